@@ -1,0 +1,86 @@
+cmake_minimum_required(VERSION 3.20)
+project(ulsph VERSION 0.1.0 LANGUAGES CXX)
+
+option(ULSPH_NATIVE "Compile the engine for the build machine's instruction set (-march=native)" ON)
+option(ULSPH_BUILD_TESTS "Build the test suite" ${PROJECT_IS_TOP_LEVEL})
+option(ULSPH_BUILD_BENCH "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(ULSPH_BUILD_APP "Build the ulsph command-line program" ${PROJECT_IS_TOP_LEVEL})
+
+if(PROJECT_IS_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# Debian's xsimd 8 lists a plain 'xtl' link dependency: find xtl first so the target exists.
+find_package(xtl CONFIG REQUIRED)
+find_package(xsimd CONFIG REQUIRED)
+find_package(tomlplusplus REQUIRED)
+
+# Warnings for our own targets only; never leaks into a host project.
+add_library(ulsph_warnings INTERFACE)
+# GCC 12 reports false maybe-uninitialized warnings inside Eigen's AVX-512 code.
+target_compile_options(ulsph_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-maybe-uninitialized)
+
+configure_file(cmake/config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp @ONLY)
+
+add_library(ulsph_engine
+  engine/src/fields.cpp
+  engine/src/thread_pool.cpp
+  engine/src/neighbours.cpp
+  engine/src/settings.cpp
+  engine/src/pipeline.cpp
+  engine/src/stages.cpp
+  engine/src/solver.cpp
+  engine/src/scene.cpp
+  engine/src/scenes.cpp
+  engine/src/output.cpp
+  engine/src/runner.cpp
+)
+add_library(ulsph::engine ALIAS ulsph_engine)
+set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph POSITION_INDEPENDENT_CODE ON)
+target_compile_features(ulsph_engine PUBLIC cxx_std_20)
+target_include_directories(ulsph_engine PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/engine/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/kernels/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ulsph_engine
+  PUBLIC Eigen3::Eigen Threads::Threads
+  PRIVATE xsimd tomlplusplus::tomlplusplus $<BUILD_INTERFACE:ulsph_warnings>)
+# Hot code is compiled here, so the host's flags do not decide the engine's speed.
+target_compile_options(ulsph_engine PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>
+  $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+
+if(ULSPH_BUILD_APP)
+  find_package(CLI11 CONFIG REQUIRED)
+  add_executable(ulsph engine/app/main.cpp)
+  target_link_libraries(ulsph PRIVATE ulsph::engine CLI11::CLI11 ulsph_warnings)
+  install(TARGETS ulsph RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
+
+# --- installation and the exported package ---
+install(TARGETS ulsph_engine EXPORT ulsphTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY engine/include/ulsph kernels/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ulsph)
+set(ULSPH_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/ulsph)
+install(EXPORT ulsphTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+configure_package_config_file(cmake/ulsphConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake
+  INSTALL_DESTINATION ${ULSPH_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake
+  DESTINATION ${ULSPH_CMAKE_DIR})
+
+if(ULSPH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(ULSPH_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,45 @@
+/// Cell-list neighbour search producing full, symmetric neighbour lists in one CSR array.
+#pragma once
+
+#include "ulsph/fields.hpp"
+#include "ulsph/thread_pool.hpp"
+
+#include <vector>
+
+namespace ulsph {
+
+/// Full neighbour lists in compressed-sparse-row form: the neighbours of particle i are
+/// indices[offsets[i] .. offsets[i+1]), sorted ascending, excluding i itself. Pair p of that
+/// range is the pair (i, indices[p]); per-pair fields are indexed by p.
+struct NeighbourList {
+    Index particles = 0;
+    double radius = 0.0;
+    std::vector<Index> offsets;
+    std::vector<NeighbourIndex> indices;
+
+    Index pairs() const { return offsets.empty() ? 0 : offsets.back(); }
+    Index begin(Index i) const { return offsets[static_cast<std::size_t>(i)]; }
+    Index end(Index i) const { return offsets[static_cast<std::size_t>(i) + 1]; }
+    double mean_neighbours() const { return particles ? double(pairs()) / double(particles) : 0.0; }
+    std::size_t bytes() const {
+        return offsets.capacity() * sizeof(Index) + indices.capacity() * sizeof(NeighbourIndex);
+    }
+};
+
+/// All j != i with |x_j - x_i| < radius, for every i, found with a cell list of cell size
+/// >= radius. Deterministic: the result does not depend on the pool's thread count.
+template <int D>
+void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
+                      NeighbourList& out);
+
+/// Brute-force O(n^2) reference of build_neighbours, for tests.
+template <int D>
+NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double radius);
+
+/// A permutation that orders particles cell by cell (cells of the given size, in lexicographic
+/// order with the last axis slowest; within a cell by index), so that neighbours are close in
+/// memory. order[new] = old.
+template <int D>
+std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cell_size);
+
+}  // namespace ulsph

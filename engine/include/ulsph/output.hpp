@@ -1,0 +1,77 @@
+/// Output writers: history.csv, VTU frames with a ParaView .pvd index, summary.json. Every file
+/// is written so that what is on disk stays readable if the run stops: rows are flushed as they
+/// come, frames and the index are written to a temporary name and renamed into place.
+#pragma once
+
+#include "ulsph/types.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace ulsph {
+
+class HistoryWriter {
+public:
+    HistoryWriter(const std::filesystem::path& file, std::vector<std::string> columns);
+    void row(const std::vector<double>& values);
+    const std::vector<std::string>& columns() const { return columns_; }
+
+private:
+    std::ofstream out_;
+    std::vector<std::string> columns_;
+};
+
+/// Point data of one frame: named arrays of n * components doubles, point-major.
+struct FrameData {
+    Index points = 0;
+    std::vector<double> position;  ///< n * 3 (2-D scenes pad z = 0)
+    std::vector<std::int64_t> id;
+    struct Array {
+        std::string name;
+        int components;
+        std::vector<double> values;
+    };
+    std::vector<Array> arrays;
+};
+
+class FrameWriter {
+public:
+    /// Frames go to dir/frames/<stem>_NNNNN.vtu, the index to dir/<stem>.pvd.
+    FrameWriter(std::filesystem::path dir, std::string stem);
+    void write(double time, const FrameData& frame);
+    int frames() const { return static_cast<int>(entries_.size()); }
+    std::filesystem::path index_file() const { return dir_ / (stem_ + ".pvd"); }
+
+private:
+    void write_index() const;
+    std::filesystem::path dir_;
+    std::string stem_;
+    std::vector<std::pair<double, std::string>> entries_;
+};
+
+/// Minimal JSON building for summary.json.
+class JsonObject {
+public:
+    JsonObject& add(const std::string& key, const std::string& value);
+    JsonObject& add(const std::string& key, const char* value) { return add(key, std::string(value)); }
+    JsonObject& add(const std::string& key, double value);
+    JsonObject& add(const std::string& key, std::int64_t value);
+    JsonObject& add(const std::string& key, int value) { return add(key, static_cast<std::int64_t>(value)); }
+    JsonObject& add(const std::string& key, bool value);
+    JsonObject& add_raw(const std::string& key, const std::string& json);
+    JsonObject& add_null(const std::string& key) { return add_raw(key, "null"); }
+    std::string str(int indent = 0) const;
+
+private:
+    std::vector<std::pair<std::string, std::string>> items_;
+};
+std::string json_escape(const std::string& s);
+std::string json_number(double v);
+
+/// Writes text to file through a temporary name and a rename, so readers never see half a file.
+void write_file_atomically(const std::filesystem::path& file, const std::string& text);
+
+}  // namespace ulsph

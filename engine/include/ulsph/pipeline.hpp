@@ -1,0 +1,79 @@
+/// Stages and the pipeline that holds them. A stage is a loop plus plumbing; it declares the
+/// fields it reads and writes, and the pipeline allocates exactly those and checks that every
+/// read has an earlier writer.
+#pragma once
+
+#include "ulsph/state.hpp"
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace ulsph {
+
+struct Access {
+    std::vector<Field> reads;
+    std::vector<Field> writes;
+};
+
+template <int D>
+class Stage {
+public:
+    virtual ~Stage() = default;
+    virtual std::string name() const = 0;
+    virtual Access access() const = 0;
+    virtual void run(StepContext<D>& ctx) = 0;
+};
+
+/// When the stages of a phase run within the solver loop.
+enum class Phase {
+    Setup,     ///< once, before the first step
+    Update,    ///< at reference updates (updated Lagrangian), before Evaluate
+    Evaluate,  ///< every step: from positions to forces
+    Advance,   ///< every step: time integration and constraints
+};
+inline constexpr int phase_count = 4;
+
+struct StageTiming {
+    std::string name;
+    double seconds = 0.0;
+    std::int64_t calls = 0;
+};
+
+template <int D>
+class Pipeline {
+public:
+    /// Fields the body provides before any stage runs.
+    explicit Pipeline(std::vector<Field> provided) : provided_(std::move(provided)) {}
+
+    Stage<D>& add(Phase phase, std::unique_ptr<Stage<D>> stage);
+
+    template <class S, class... Args>
+    S& emplace(Phase phase, Args&&... args) {
+        return static_cast<S&>(add(phase, std::make_unique<S>(std::forward<Args>(args)...)));
+    }
+
+    /// Checks the declared accesses (phase order Setup, Update, Evaluate, Advance) and allocates
+    /// every field a stage writes. Throws std::logic_error naming the stage and the field when
+    /// a stage reads a field that neither the body nor an earlier stage provides.
+    void assemble(State<D>& state) const;
+
+    void run(Phase phase, StepContext<D>& ctx);
+    bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
+
+    std::vector<StageTiming> timings() const;
+    std::vector<std::string> stage_names(Phase phase) const;
+    /// Every field some stage reads or writes, and the body's.
+    std::vector<Field> fields() const;
+
+private:
+    struct Entry {
+        std::unique_ptr<Stage<D>> stage;
+        StageTiming timing;
+    };
+    std::vector<Field> provided_;
+    std::vector<Entry> stages_[phase_count];
+};
+
+}  // namespace ulsph

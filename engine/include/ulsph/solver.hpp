@@ -1,0 +1,90 @@
+/// The solver: a body, the settings, the pipeline assembled for them, and a thin step loop.
+/// This is the embedding API: build a Body, construct a Solver, call step().
+#pragma once
+
+#include "ulsph/pipeline.hpp"
+#include "ulsph/stages.hpp"
+
+#include <functional>
+#include <memory>
+#include <vector>
+
+namespace ulsph {
+
+/// The initial state of a body, as a host gives it. Indices in fixed/symmetry refer to this
+/// order; the solver reorders particles internally and maps them back for output.
+template <int D>
+struct Body {
+    std::vector<Vec<D>> position;  ///< X, initial positions
+    std::vector<Vec<D>> velocity;  ///< v at t = 0 (empty: at rest)
+    std::vector<double> volume;    ///< V^0
+    std::vector<Index> fixed;      ///< particles held at X with zero velocity
+    struct Symmetry {
+        std::vector<Index> particles;
+        Vec<D> normal;
+    };
+    std::vector<Symmetry> symmetry;  ///< particles whose normal velocity component is zero
+
+    Index size() const { return static_cast<Index>(position.size()); }
+    /// Throws std::invalid_argument on inconsistent sizes, bad indices or non-finite values.
+    void validate() const;
+};
+
+/// Energies of the current step, with velocities synchronised to the integer time level.
+struct Energies {
+    double kinetic = 0.0;
+    double strain = 0.0;
+    double total() const { return kinetic + strain; }
+};
+
+template <int D>
+class Solver {
+public:
+    Solver(const Body<D>& body, const Settings& settings, int threads = 0);
+    ~Solver();
+
+    /// One leap-frog step: evaluate() if not yet done, then time integration.
+    void step();
+    /// Positions to forces at the current time (reference update first when due). Idempotent
+    /// within a step; diagnostics need it.
+    void evaluate();
+
+    double time() const { return state_.time; }
+    double dt() const { return state_.dt; }
+    std::int64_t steps() const { return state_.step; }
+    Index size() const { return state_.n; }
+    int threads() const { return pool_->threads(); }
+    const Settings& settings() const { return settings_; }
+    const State<D>& state() const { return state_; }
+    const Pipeline<D>& pipeline() const { return pipeline_; }
+
+    /// Internal index of the body's particle k.
+    Index internal(Index body_index) const { return internal_of_original_[static_cast<std::size_t>(body_index)]; }
+
+    // Per-particle values, by internal index, valid after evaluate().
+    Vec<D> position(Index i) const { return state_.particles.vec(Field::Position).get(i); }
+    Vec<D> initial_position(Index i) const { return state_.particles.vec(Field::InitialPosition).get(i); }
+    Mat<D> deformation_gradient(Index i) const { return state_.particles.mat(Field::DefGrad).get(i); }
+    /// v at the current integer time level: v^{n-1/2} + dt/2 F/m, constraints applied.
+    std::vector<Vec<D>> synchronized_velocity() const;
+    /// Full 3x3 Cauchy stress (plane strain adds sigma_33).
+    Eigen::Matrix3d cauchy_stress(Index i) const;
+    Energies energies() const;
+
+    std::size_t bytes() const;
+    ThreadPool& pool() { return *pool_; }
+
+private:
+    void build_pipeline(const Body<D>& body);
+
+    Settings settings_;
+    Material material_;
+    std::unique_ptr<ThreadPool> pool_;
+    State<D> state_;
+    Pipeline<D> pipeline_;
+    std::vector<Constraint<D>*> constraints_;
+    std::vector<Index> internal_of_original_;
+    bool evaluated_ = false;
+};
+
+}  // namespace ulsph

@@ -1,0 +1,154 @@
+/// The physics stages of the corrected SPH solid solver. Each cites its equation in
+/// METHOD.md; the formulas themselves live in kernels/ (smoothing kernels, materials).
+///
+/// Notation of the factored pair form used throughout: for the pair (i, j) of the reference
+/// configuration (positions X, volumes V), w_ij = V_j W'(r_ij) / r_ij and dX_ij = X_i - X_j, so
+/// that V_j gradW_j(X_i) = w_ij dX_ij and the corrected weight is g_j(X_i) = L_i w_ij dX_ij.
+#pragma once
+
+#include "ulsph/kernels/material.hpp"
+#include "ulsph/kernels/smoothing.hpp"
+#include "ulsph/pipeline.hpp"
+
+#include <variant>
+
+namespace ulsph {
+
+using Material = std::variant<kernels::NearlyIncompressibleNeoHookean, kernels::CompressibleNeoHookean>;
+Material make_material(const MaterialSettings& m);
+
+/// Builds the CSR neighbour lists in the reference configuration (support radius 2h).
+template <int D>
+class NeighbourSearch final : public Stage<D> {
+public:
+    explicit NeighbourSearch(Field reference) : reference_(reference) {}
+    std::string name() const override { return "neighbour_search"; }
+    Access access() const override { return {{reference_}, {Field::Neighbours}}; }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    Field reference_;
+};
+
+/// Corrected gradient (METHOD.md section 3): L_i = [sum_k V_k gradW_k(X_i) (x) (X_k - X_i)]^-1,
+/// stored with w_ij and beta_i = sum_k w_ik dX_ik. Fails on a singular or ill-conditioned
+/// moment matrix, naming the particle.
+template <int D>
+class KernelCorrection final : public Stage<D> {
+public:
+    KernelCorrection(Field reference, Field volume) : reference_(reference), volume_(volume) {}
+    std::string name() const override { return "kernel_correction"; }
+    Access access() const override {
+        return {{reference_, volume_, Field::Neighbours}, {Field::PairWeight, Field::Correction, Field::GradSum}};
+    }
+    void run(StepContext<D>& ctx) override;
+    /// Smallest accepted ratio of the moment matrix's extreme eigenvalues.
+    static constexpr double min_condition_ratio = 1e-8;
+
+private:
+    Field reference_, volume_;
+};
+
+/// Total Lagrangian deformation gradient (METHOD.md section 4, paper eq. 9):
+/// F_i = sum_j x_j (x) g_j(X_i) = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i.
+template <int D>
+class DeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::PairWeight, Field::Correction, Field::Neighbours},
+                {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// First Piola stress and its corrected factor Lambda_i = P(F_i) L_i (METHOD.md section 7).
+/// Stops the run at J <= 0 or a non-finite F, naming the particle.
+template <int D>
+class StressUpdate final : public Stage<D> {
+public:
+    explicit StressUpdate(Material material) : material_(material) {}
+    std::string name() const override { return "stress"; }
+    Access access() const override { return {{Field::DefGrad, Field::Correction}, {Field::StressCorrection}}; }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    Material material_;
+};
+
+/// Internal force in gather form (METHOD.md section 4, paper eq. 10-11):
+/// -T_i = -sum_j V_j P_j g_i(X_j) = V_i [sum_j w_ij Lambda_j dX_ij + Lambda_i beta_i].
+/// Writes only particle i: no atomics.
+template <int D>
+class InternalForce final : public Stage<D> {
+public:
+    std::string name() const override { return "internal_force"; }
+    Access access() const override {
+        return {{Field::StressCorrection, Field::InitialPosition, Field::Volume, Field::PairWeight, Field::GradSum,
+                 Field::Neighbours},
+                {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.
+template <int D>
+class Kick final : public Stage<D> {
+public:
+    std::string name() const override { return "kick"; }
+    Access access() const override { return {{Field::Force, Field::Mass, Field::Velocity}, {Field::Velocity}}; }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// Leap-frog drift: x^{n+1} = x^n + dt v^{n+1/2}.
+template <int D>
+class Drift final : public Stage<D> {
+public:
+    std::string name() const override { return "drift"; }
+    Access access() const override { return {{Field::Velocity, Field::Position}, {Field::Position}}; }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// A velocity constraint applied between kick and drift; also applied to the synchronised
+/// velocity the diagnostics report.
+template <int D>
+class Constraint : public Stage<D> {
+public:
+    virtual void constrain(VecView<D> v) const = 0;
+    void run(StepContext<D>& ctx) override { constrain(ctx.state.particles.vec(Field::Velocity)); }
+    /// Maps the body's particle indices to internal ones after the spatial reordering.
+    virtual void remap(const std::vector<Index>& internal_of_original) = 0;
+};
+
+/// Dirichlet: v = 0 (so x = X) on the listed particles.
+template <int D>
+class FixedConstraint final : public Constraint<D> {
+public:
+    explicit FixedConstraint(std::vector<Index> particles) : particles_(std::move(particles)) {}
+    std::string name() const override { return "fixed_constraint"; }
+    Access access() const override { return {{Field::Velocity}, {Field::Velocity}}; }
+    void constrain(VecView<D> v) const override;
+    void remap(const std::vector<Index>& internal_of_original) override;
+    const std::vector<Index>& particles() const { return particles_; }
+
+private:
+    std::vector<Index> particles_;
+};
+
+/// Symmetry plane: the normal velocity component of the listed particles is zero.
+template <int D>
+class SymmetryConstraint final : public Constraint<D> {
+public:
+    SymmetryConstraint(std::vector<Index> particles, Vec<D> normal)
+        : particles_(std::move(particles)), normal_(normal.normalized()) {}
+    std::string name() const override { return "symmetry_constraint"; }
+    Access access() const override { return {{Field::Velocity}, {Field::Velocity}}; }
+    void constrain(VecView<D> v) const override;
+    void remap(const std::vector<Index>& internal_of_original) override;
+
+private:
+    std::vector<Index> particles_;
+    Vec<D> normal_;
+};
+
+}  // namespace ulsph

@@ -1,0 +1,184 @@
+#include "ulsph/neighbours.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace ulsph {
+namespace {
+
+/// A uniform grid over the bounding box with every particle binned by counting sort.
+template <int D>
+struct CellGrid {
+    std::array<double, D> lo{};
+    std::array<Index, D> dims{};
+    double cell = 0.0;
+    std::vector<Index> start;    // per cell, into order; size cells + 1
+    std::vector<Index> order;    // particle indices grouped by cell, ascending within a cell
+    std::vector<Index> cell_of;  // per particle
+
+    Index cells() const {
+        Index c = 1;
+        for (int a = 0; a < D; ++a) c *= dims[static_cast<std::size_t>(a)];
+        return c;
+    }
+
+    Index coord(double v, int a) const {
+        Index c = static_cast<Index>(std::floor((v - lo[static_cast<std::size_t>(a)]) / cell));
+        return std::clamp<Index>(c, 0, dims[static_cast<std::size_t>(a)] - 1);
+    }
+
+    void build(VecView<D, const double> x, Index n, double min_cell) {
+        if (!(min_cell > 0.0) || !std::isfinite(min_cell))
+            throw std::invalid_argument("neighbour search: the support radius must be positive and finite");
+        std::array<double, D> hi{};
+        for (int a = 0; a < D; ++a) {
+            lo[a] = std::numeric_limits<double>::infinity();
+            hi[a] = -lo[a];
+            for (Index i = 0; i < n; ++i) {
+                const double v = x.c[a][i];
+                if (!std::isfinite(v))
+                    throw std::runtime_error("neighbour search: particle " + std::to_string(i) +
+                                             " has a non-finite position");
+                lo[a] = std::min(lo[a], v);
+                hi[a] = std::max(hi[a], v);
+            }
+        }
+        // Keep the grid no larger than a few cells per particle: a sparse body in a huge box
+        // would otherwise allocate without bound. Larger cells stay correct, only slower.
+        cell = min_cell;
+        for (;;) {
+            Index total = 1;
+            bool overflow = false;
+            for (int a = 0; a < D; ++a) {
+                const double extent = (n > 0 ? hi[a] - lo[a] : 0.0);
+                const double d = std::floor(extent / cell) + 1.0;
+                if (d > 1e9) overflow = true;
+                dims[a] = static_cast<Index>(std::min(d, 1e9));
+                total = overflow ? total : total * dims[a];
+                if (total > 1e12) overflow = true;
+            }
+            if (!overflow && total <= 8 * n + 1024) break;
+            cell *= 2.0;
+        }
+        const Index nc = cells();
+        cell_of.resize(static_cast<std::size_t>(n));
+        start.assign(static_cast<std::size_t>(nc + 1), 0);
+        for (Index i = 0; i < n; ++i) {
+            Index id = 0;
+            for (int a = D - 1; a >= 0; --a) id = id * dims[a] + coord(x.c[a][i], a);
+            cell_of[static_cast<std::size_t>(i)] = id;
+            ++start[static_cast<std::size_t>(id + 1)];
+        }
+        for (Index c = 0; c < nc; ++c) start[static_cast<std::size_t>(c + 1)] += start[static_cast<std::size_t>(c)];
+        order.resize(static_cast<std::size_t>(n));
+        std::vector<Index> fill(start.begin(), start.end() - 1);
+        for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)])]++)] = i;
+    }
+
+    /// Calls f(j) for every particle in the 3^D cells around particle i's cell.
+    template <class F>
+    void for_candidates(VecView<D, const double> x, Index i, F&& f) const {
+        std::array<Index, D> c{};
+        for (int a = 0; a < D; ++a) c[a] = coord(x.c[a][i], a);
+        std::array<Index, D> lo_c{}, hi_c{};
+        for (int a = 0; a < D; ++a) {
+            lo_c[a] = std::max<Index>(c[a] - 1, 0);
+            hi_c[a] = std::min<Index>(c[a] + 1, dims[a] - 1);
+        }
+        std::array<Index, D> k = lo_c;
+        for (;;) {
+            Index id = 0;
+            for (int a = D - 1; a >= 0; --a) id = id * dims[a] + k[a];
+            for (Index s = start[static_cast<std::size_t>(id)]; s < start[static_cast<std::size_t>(id + 1)]; ++s)
+                f(order[static_cast<std::size_t>(s)]);
+            int a = 0;
+            while (a < D) {
+                if (++k[a] <= hi_c[a]) break;
+                k[a] = lo_c[a];
+                ++a;
+            }
+            if (a == D) break;
+        }
+    }
+};
+
+template <int D>
+inline double dist2(VecView<D, const double> x, Index i, Index j) {
+    double s = 0.0;
+    for (int a = 0; a < D; ++a) {
+        const double d = x.c[a][j] - x.c[a][i];
+        s += d * d;
+    }
+    return s;
+}
+
+}  // namespace
+
+template <int D>
+void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out) {
+    if (n > static_cast<Index>(std::numeric_limits<NeighbourIndex>::max()))
+        throw std::length_error("neighbour search: too many particles for 32-bit neighbour indices");
+    CellGrid<D> grid;
+    grid.build(x, n, radius);
+    const double r2 = radius * radius;
+    out.particles = n;
+    out.radius = radius;
+    out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
+    pool.for_ranges(n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            Index count = 0;
+            grid.for_candidates(x, i, [&](Index j) { count += (j != i && dist2<D>(x, i, j) < r2); });
+            out.offsets[static_cast<std::size_t>(i + 1)] = count;
+        }
+    });
+    for (Index i = 0; i < n; ++i) out.offsets[static_cast<std::size_t>(i + 1)] += out.offsets[static_cast<std::size_t>(i)];
+    const Index pairs = out.offsets.back();
+    if (pairs > static_cast<Index>(std::numeric_limits<std::int32_t>::max()))
+        throw std::length_error("neighbour search: more than 2^31 neighbour pairs");
+    // Padded so that vector loops may read a whole register past the last pair.
+    out.indices.assign(static_cast<std::size_t>(padded_size(pairs)), 0);
+    pool.for_ranges(n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            NeighbourIndex* dst = out.indices.data() + out.offsets[static_cast<std::size_t>(i)];
+            Index k = 0;
+            grid.for_candidates(x, i, [&](Index j) {
+                if (j != i && dist2<D>(x, i, j) < r2) dst[k++] = static_cast<NeighbourIndex>(j);
+            });
+            std::sort(dst, dst + k);
+        }
+    });
+}
+
+template <int D>
+NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double radius) {
+    NeighbourList out;
+    out.particles = n;
+    out.radius = radius;
+    out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
+    for (Index i = 0; i < n; ++i) {
+        for (Index j = 0; j < n; ++j)
+            if (j != i && dist2<D>(x, i, j) < radius * radius) out.indices.push_back(static_cast<NeighbourIndex>(j));
+        out.offsets[static_cast<std::size_t>(i + 1)] = static_cast<Index>(out.indices.size());
+    }
+    return out;
+}
+
+template <int D>
+std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cell_size) {
+    CellGrid<D> grid;
+    grid.build(x, n, cell_size);
+    return grid.order;
+}
+
+template void build_neighbours<2>(VecView<2, const double>, Index, double, ThreadPool&, NeighbourList&);
+template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&);
+template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);
+template NeighbourList brute_force_neighbours<3>(VecView<3, const double>, Index, double);
+template std::vector<Index> spatial_order<2>(VecView<2, const double>, Index, double);
+template std::vector<Index> spatial_order<3>(VecView<3, const double>, Index, double);
+
+}  // namespace ulsph

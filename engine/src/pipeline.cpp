@@ -1,0 +1,99 @@
+#include "ulsph/pipeline.hpp"
+
+#include <algorithm>
+#include <sstream>
+
+namespace ulsph {
+
+template <int D>
+SimulationFailure make_failure(const State<D>& s, Index internal, const std::string& reason) {
+    std::ostringstream msg;
+    msg.precision(6);
+    const Index id = s.original_id.empty() ? internal : s.original_id[static_cast<std::size_t>(internal)];
+    msg << "step " << s.step << ", t = " << s.time << " s: particle " << id;
+    if (s.particles.has(Field::Position)) {
+        const Vec<D> x = s.particles.vec(Field::Position).get(internal);
+        msg << " at (";
+        for (int a = 0; a < D; ++a) msg << (a ? ", " : "") << x[a];
+        msg << ")";
+    }
+    msg << ": " << reason;
+    return SimulationFailure(msg.str(), id, s.step, s.time);
+}
+
+template <int D>
+Stage<D>& Pipeline<D>::add(Phase phase, std::unique_ptr<Stage<D>> stage) {
+    auto& list = stages_[static_cast<int>(phase)];
+    Entry e;
+    e.timing.name = stage->name();
+    e.stage = std::move(stage);
+    list.push_back(std::move(e));
+    return *list.back().stage;
+}
+
+template <int D>
+void Pipeline<D>::assemble(State<D>& state) const {
+    std::vector<bool> available(field_count, false);
+    for (Field f : provided_) available[static_cast<std::size_t>(f)] = true;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) {
+            const Access acc = e.stage->access();
+            for (Field f : acc.reads)
+                if (!available[static_cast<std::size_t>(f)])
+                    throw std::logic_error("pipeline: stage '" + e.stage->name() + "' reads field '" +
+                                           field_info(f).name + "', which no earlier stage writes");
+            for (Field f : acc.writes) {
+                available[static_cast<std::size_t>(f)] = true;
+                if (f == Field::Neighbours) continue;
+                const bool pair = field_info(f).location == Location::Pair;
+                // Pair fields are sized by the stage that builds the neighbour lists.
+                if (!pair && !state.particles.has(f)) state.particles.allocate(f, state.n);
+            }
+        }
+}
+
+template <int D>
+void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
+    for (auto& e : stages_[static_cast<int>(phase)]) {
+        const auto t0 = std::chrono::steady_clock::now();
+        e.stage->run(ctx);
+        e.timing.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        ++e.timing.calls;
+    }
+}
+
+template <int D>
+std::vector<StageTiming> Pipeline<D>::timings() const {
+    std::vector<StageTiming> out;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) out.push_back(e.timing);
+    return out;
+}
+
+template <int D>
+std::vector<std::string> Pipeline<D>::stage_names(Phase phase) const {
+    std::vector<std::string> out;
+    for (const auto& e : stages_[static_cast<int>(phase)]) out.push_back(e.stage->name());
+    return out;
+}
+
+template <int D>
+std::vector<Field> Pipeline<D>::fields() const {
+    std::vector<Field> out = provided_;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) {
+            const Access acc = e.stage->access();
+            out.insert(out.end(), acc.reads.begin(), acc.reads.end());
+            out.insert(out.end(), acc.writes.begin(), acc.writes.end());
+        }
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+}
+
+template class Pipeline<2>;
+template class Pipeline<3>;
+template SimulationFailure make_failure<2>(const State<2>&, Index, const std::string&);
+template SimulationFailure make_failure<3>(const State<3>&, Index, const std::string&);
+
+}  // namespace ulsph

@@ -1,0 +1,57 @@
+#include "ulsph/settings.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace ulsph {
+
+Formulation formulation_from_name(const std::string& name) {
+    if (name == "total") return Formulation::Total;
+    if (name == "updated") return Formulation::Updated;
+    if (name == "stabilized") return Formulation::Stabilized;
+    throw std::invalid_argument("unknown formulation '" + name + "'");
+}
+const char* formulation_name(Formulation f) {
+    switch (f) {
+    case Formulation::Total: return "total";
+    case Formulation::Updated: return "updated";
+    case Formulation::Stabilized: return "stabilized";
+    }
+    return "?";
+}
+
+MaterialModel material_from_name(const std::string& name) {
+    if (name == "neo_hookean") return MaterialModel::NeoHookean;
+    if (name == "compressible_neo_hookean") return MaterialModel::CompressibleNeoHookean;
+    throw std::invalid_argument("unknown material model '" + name + "'");
+}
+const char* material_name(MaterialModel m) {
+    return m == MaterialModel::NeoHookean ? "neo_hookean" : "compressible_neo_hookean";
+}
+
+double MaterialSettings::wave_speed() const {
+    return std::sqrt((bulk_modulus + 4.0 * shear_modulus / 3.0) / density);
+}
+
+double Settings::time_step() const { return dt ? *dt : cfl * spacing / material.wave_speed(); }
+
+void Settings::validate() const {
+    auto positive = [](double v, const char* what) {
+        if (!(v > 0.0) || !std::isfinite(v)) throw std::invalid_argument(std::string(what) + " must be positive and finite");
+    };
+    positive(spacing, "discretization.spacing");
+    positive(h_over_dx, "discretization.h_over_dx");
+    positive(cfl, "discretization.cfl");
+    if (dt) positive(*dt, "discretization.dt");
+    positive(material.density, "material.density");
+    positive(material.shear_modulus, "material.shear_modulus");
+    positive(material.bulk_modulus, "material.bulk_modulus");
+    if (material.model == MaterialModel::CompressibleNeoHookean &&
+        !(material.bulk_modulus - 2.0 * material.shear_modulus / 3.0 > 0.0))
+        throw std::invalid_argument("material.bulk_modulus must exceed 2/3 material.shear_modulus for the compressible law");
+    if (update_every < 1) throw std::invalid_argument("formulation.update_every must be at least 1");
+    if (!(eta >= 0.0) || !std::isfinite(eta)) throw std::invalid_argument("formulation.eta must be non-negative");
+    positive(h_scale, "formulation.h_scale");
+}
+
+}  // namespace ulsph

@@ -1,0 +1,188 @@
+#include "ulsph/solver.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace ulsph {
+
+template <int D>
+void Body<D>::validate() const {
+    const std::size_t n = position.size();
+    if (n == 0) throw std::invalid_argument("body: no particles");
+    if (volume.size() != n)
+        throw std::invalid_argument("body: " + std::to_string(volume.size()) + " volumes for " + std::to_string(n) +
+                                    " particles");
+    if (!velocity.empty() && velocity.size() != n)
+        throw std::invalid_argument("body: " + std::to_string(velocity.size()) + " velocities for " +
+                                    std::to_string(n) + " particles");
+    for (std::size_t i = 0; i < n; ++i) {
+        if (!position[i].allFinite()) throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-finite position");
+        if (!(volume[i] > 0.0) || !std::isfinite(volume[i]))
+            throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-positive volume");
+        if (!velocity.empty() && !velocity[i].allFinite())
+            throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-finite velocity");
+    }
+    auto check = [&](const std::vector<Index>& list, const char* what) {
+        for (Index k : list)
+            if (k < 0 || static_cast<std::size_t>(k) >= n)
+                throw std::invalid_argument(std::string("body: ") + what + " lists particle " + std::to_string(k) +
+                                            ", outside 0.." + std::to_string(n - 1));
+    };
+    check(fixed, "the fixed constraint");
+    for (const auto& s : symmetry) {
+        check(s.particles, "a symmetry constraint");
+        if (!(s.normal.norm() > 0.0)) throw std::invalid_argument("body: a symmetry plane has a zero normal");
+    }
+}
+
+template <int D>
+Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
+    : settings_(settings),
+      material_(make_material(settings.material)),
+      pool_(std::make_unique<ThreadPool>(threads)),
+      pipeline_({Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume}) {
+    settings_.validate();
+    body.validate();
+    const Index n = body.size();
+    state_.n = n;
+
+    // Reorder by cell so that neighbours are close in memory (random order costs ~3.5x).
+    FieldStore<D> tmp;
+    tmp.allocate(Field::Position, n);
+    for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
+    state_.original_id = spatial_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
+    internal_of_original_.assign(static_cast<std::size_t>(n), 0);
+    for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)])] = k;
+
+    auto& ps = state_.particles;
+    for (Field f : {Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume}) ps.allocate(f, n);
+    for (Index k = 0; k < n; ++k) {
+        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)]);
+        ps.vec(Field::Position).set(k, body.position[o]);
+        ps.vec(Field::InitialPosition).set(k, body.position[o]);
+        ps.vec(Field::Velocity).set(k, body.velocity.empty() ? Vec<D>::Zero() : body.velocity[o]);
+        ps.scalar(Field::Volume)[k] = body.volume[o];
+        ps.scalar(Field::Mass)[k] = settings_.material.density * body.volume[o];
+    }
+    state_.dt = settings_.time_step();
+
+    build_pipeline(body);
+    pipeline_.assemble(state_);
+    // Constraints act from t = 0: the initial velocity already satisfies them.
+    for (auto* c : constraints_) c->constrain(ps.vec(Field::Velocity));
+    StepContext<D> ctx{state_, *pool_, settings_};
+    pipeline_.run(Phase::Setup, ctx);
+}
+
+template <int D>
+Solver<D>::~Solver() = default;
+
+template <int D>
+void Solver<D>::build_pipeline(const Body<D>& body) {
+    if (settings_.formulation != Formulation::Total)
+        throw std::invalid_argument(std::string("formulation.kind '") + formulation_name(settings_.formulation) +
+                                    "' is not implemented yet; use \"total\"");
+    auto& p = pipeline_;
+    // Total Lagrangian: neighbours and corrections once, in the initial configuration.
+    p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::InitialPosition);
+    p.template emplace<KernelCorrection<D>>(Phase::Setup, Field::InitialPosition, Field::Volume);
+    p.template emplace<DeformationGradient<D>>(Phase::Evaluate);
+    p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_);
+    p.template emplace<InternalForce<D>>(Phase::Evaluate);
+    p.template emplace<Kick<D>>(Phase::Advance);
+    if (!body.fixed.empty()) {
+        auto& c = p.template emplace<FixedConstraint<D>>(Phase::Advance, body.fixed);
+        c.remap(internal_of_original_);
+        constraints_.push_back(&c);
+    }
+    for (const auto& s : body.symmetry) {
+        auto& c = p.template emplace<SymmetryConstraint<D>>(Phase::Advance, s.particles, s.normal);
+        c.remap(internal_of_original_);
+        constraints_.push_back(&c);
+    }
+    p.template emplace<Drift<D>>(Phase::Advance);
+}
+
+template <int D>
+void Solver<D>::evaluate() {
+    if (evaluated_) return;
+    StepContext<D> ctx{state_, *pool_, settings_};
+    pipeline_.run(Phase::Evaluate, ctx);
+    evaluated_ = true;
+}
+
+template <int D>
+void Solver<D>::step() {
+    evaluate();
+    StepContext<D> ctx{state_, *pool_, settings_};
+    pipeline_.run(Phase::Advance, ctx);
+    ++state_.step;
+    state_.time = static_cast<double>(state_.step) * state_.dt;
+    evaluated_ = false;
+}
+
+template <int D>
+std::vector<Vec<D>> Solver<D>::synchronized_velocity() const {
+    const Index n = state_.n;
+    FieldStore<D> tmp;
+    tmp.allocate(Field::Velocity, n);
+    const auto v = tmp.vec(Field::Velocity);
+    const auto vh = state_.particles.vec(Field::Velocity);
+    const double half = state_.step == 0 ? 0.0 : 0.5 * state_.dt;
+    const bool has_force = state_.particles.has(Field::Force) && evaluated_;
+    for (Index i = 0; i < n; ++i) {
+        Vec<D> vi = vh.get(i);
+        if (has_force && half > 0.0)
+            vi += half * state_.particles.vec(Field::Force).get(i) / state_.particles.scalar(Field::Mass)[i];
+        v.set(i, vi);
+    }
+    for (auto* c : constraints_) c->constrain(v);
+    std::vector<Vec<D>> out(static_cast<std::size_t>(n));
+    for (Index i = 0; i < n; ++i) out[static_cast<std::size_t>(i)] = v.get(i);
+    return out;
+}
+
+template <int D>
+Eigen::Matrix3d Solver<D>::cauchy_stress(Index i) const {
+    const Mat<D> F = deformation_gradient(i);
+    Eigen::Matrix3d s = Eigen::Matrix3d::Zero();
+    std::visit(
+        [&](const auto& law) {
+            const Mat<D> sd = law.template cauchy<D>(F);
+            s.template topLeftCorner<D, D>() = sd;
+            if constexpr (D == 2) s(2, 2) = law.cauchy_33_plane_strain(F);
+        },
+        material_);
+    return s;
+}
+
+template <int D>
+Energies Solver<D>::energies() const {
+    const auto v = synchronized_velocity();
+    const double* m = state_.particles.scalar(Field::Mass);
+    const double* V = state_.particles.scalar(Field::Volume);
+    Energies e;
+    for (Index i = 0; i < state_.n; ++i) e.kinetic += 0.5 * m[i] * v[static_cast<std::size_t>(i)].squaredNorm();
+    if (state_.particles.has(Field::DefGrad) && evaluated_) {
+        std::visit(
+            [&](const auto& law) {
+                for (Index i = 0; i < state_.n; ++i) e.strain += V[i] * law.template energy<D>(deformation_gradient(i));
+            },
+            material_);
+    }
+    return e;
+}
+
+template <int D>
+std::size_t Solver<D>::bytes() const {
+    return state_.particles.bytes() + state_.pairs.bytes() + state_.neighbours.bytes() +
+           state_.original_id.capacity() * sizeof(Index) * 2;
+}
+
+template struct Body<2>;
+template struct Body<3>;
+template class Solver<2>;
+template class Solver<3>;
+
+}  // namespace ulsph

@@ -1,0 +1,272 @@
+#include "ulsph/stages.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <cmath>
+#include <sstream>
+#include <utility>
+
+namespace ulsph {
+
+Material make_material(const MaterialSettings& m) {
+    if (m.model == MaterialModel::NeoHookean)
+        return kernels::NearlyIncompressibleNeoHookean{m.shear_modulus, m.bulk_modulus};
+    return kernels::CompressibleNeoHookean{m.shear_modulus, m.bulk_modulus - 2.0 * m.shear_modulus / 3.0};
+}
+
+namespace {
+
+/// Smallest internal index flagged by a chunked check, or -1; deterministic at any thread count.
+template <class Check>
+Index first_failure(ThreadPool& pool, Index n, Check&& check) {
+    return pool.reduce<Index>(
+        n, Index(-1),
+        [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i)
+                if (check(i)) return i;
+            return Index(-1);
+        },
+        [](Index acc, Index part) { return acc >= 0 ? acc : part; });
+}
+
+}  // namespace
+
+template <int D>
+void NeighbourSearch<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& ps = s.particles;
+    build_neighbours<D>(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
+}
+
+template <int D>
+void KernelCorrection<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& nl = s.neighbours;
+    s.pairs.allocate(Field::PairWeight, nl.pairs());
+    const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());
+    const auto X = std::as_const(s.particles).vec(reference_);
+    const double* V = std::as_const(s.particles).scalar(volume_);
+    double* w = s.pairs.scalar(Field::PairWeight);
+    const auto L = s.particles.mat(Field::Correction);
+    const auto beta = s.particles.vec(Field::GradSum);
+    const NeighbourIndex* idx = nl.indices.data();
+
+    std::vector<double> condition(static_cast<std::size_t>(s.n), 1.0);
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            const Vec<D> Xi = X.get(i);
+            Mat<D> M = Mat<D>::Zero();
+            Vec<D> bsum = Vec<D>::Zero();
+            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+                const Index j = idx[p];
+                const Vec<D> dX = Xi - X.get(j);
+                const double wij = V[j] * kernel.d1_over_r(dX.norm());
+                w[p] = wij;
+                M.noalias() -= wij * dX * dX.transpose();
+                bsum += wij * dX;
+            }
+            // M = sum_k V_k gradW_k (x) (X_k - X_i) is symmetric positive definite when the
+            // neighbours span the space; its eigenvalues measure how well.
+            Eigen::SelfAdjointEigenSolver<Mat<D>> eig(M, Eigen::EigenvaluesOnly);
+            const auto ev = eig.eigenvalues();
+            const double ratio = ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
+            condition[static_cast<std::size_t>(i)] = ratio;
+            if (ratio > min_condition_ratio) {
+                const Mat<D> Li = M.inverse();
+                L.set(i, 0.5 * (Li + Li.transpose()));
+            } else {
+                L.set(i, Mat<D>::Zero());
+            }
+            beta.set(i, bsum);
+        }
+    });
+    const Index bad = first_failure(ctx.pool, s.n, [&](Index i) {
+        return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
+    });
+    if (bad >= 0) {
+        std::ostringstream why;
+        why << "the moment matrix is singular or ill-conditioned (eigenvalue ratio "
+            << condition[static_cast<std::size_t>(bad)] << ", " << (nl.end(bad) - nl.begin(bad))
+            << " neighbours); the particle has too few neighbours spanning the space "
+               "(raise discretization.h_over_dx)";
+        throw make_failure(s, bad, why.str());
+    }
+}
+
+template <int D>
+void DeformationGradient<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& nl = s.neighbours;
+    const auto& cps = s.particles;
+    const auto x = cps.vec(Field::Position);
+    const auto X = cps.vec(Field::InitialPosition);
+    const auto L = cps.mat(Field::Correction);
+    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
+    const NeighbourIndex* idx = nl.indices.data();
+    const Index* off = nl.offsets.data();
+    const auto F = s.particles.mat(Field::DefGrad);
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            double xi[D], Xi[D], A[D][D] = {};
+            for (int a = 0; a < D; ++a) {
+                xi[a] = x.c[a][i];
+                Xi[a] = X.c[a][i];
+            }
+            for (Index p = off[i]; p < off[i + 1]; ++p) {
+                const NeighbourIndex j = idx[p];
+                const double wij = w[p];
+                double dx[D], dX[D];
+                for (int a = 0; a < D; ++a) {
+                    dx[a] = wij * (x.c[a][j] - xi[a]);
+                    dX[a] = Xi[a] - X.c[a][j];
+                }
+                for (int a = 0; a < D; ++a)
+                    for (int c = 0; c < D; ++c) A[a][c] += dx[a] * dX[c];
+            }
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) {
+                    double v = 0.0;
+                    for (int k = 0; k < D; ++k) v += A[a][k] * L.c[D * k + c][i];
+                    F.c[D * a + c][i] = v;
+                }
+        }
+    });
+}
+
+template <int D>
+void StressUpdate<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto F = std::as_const(s.particles).mat(Field::DefGrad);
+    const auto L = std::as_const(s.particles).mat(Field::Correction);
+    const auto Lambda = s.particles.mat(Field::StressCorrection);
+    std::visit(
+        [&](const auto& law) {
+            const Index bad = ctx.pool.template reduce<Index>(
+                s.n, Index(-1),
+                [&](Index b, Index e) {
+                    Index first = -1;
+                    for (Index i = b; i < e; ++i) {
+                        const Mat<D> Fi = F.get(i);
+                        const double J = Fi.determinant();
+                        if (!(J > 0.0) || !std::isfinite(J) || !Fi.allFinite()) {
+                            if (first < 0) first = i;
+                            Lambda.set(i, Mat<D>::Zero());
+                            continue;
+                        }
+                        const Mat<D> P = law.template piola<D>(Fi, J, Fi.inverse());
+                        Lambda.set(i, P * L.get(i));
+                    }
+                    return first;
+                },
+                [](Index acc, Index part) { return acc >= 0 ? acc : part; });
+            if (bad >= 0) {
+                const double J = F.get(bad).determinant();
+                std::ostringstream why;
+                if (std::isfinite(J))
+                    why << "J = det F = " << J << " <= 0 (the particle is inverted)";
+                else
+                    why << "the deformation gradient is not finite (NaN or infinity)";
+                throw make_failure(s, bad, why.str());
+            }
+        },
+        material_);
+}
+
+template <int D>
+void InternalForce<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& nl = s.neighbours;
+    const auto& cps = s.particles;
+    const auto X = cps.vec(Field::InitialPosition);
+    const auto Lam = cps.mat(Field::StressCorrection);
+    const auto beta = cps.vec(Field::GradSum);
+    const double* V = cps.scalar(Field::Volume);
+    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
+    const NeighbourIndex* idx = nl.indices.data();
+    const Index* off = nl.offsets.data();
+    const auto f = s.particles.vec(Field::Force);
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            double Xi[D], acc[D] = {};
+            for (int a = 0; a < D; ++a) Xi[a] = X.c[a][i];
+            for (Index p = off[i]; p < off[i + 1]; ++p) {
+                const NeighbourIndex j = idx[p];
+                const double wij = w[p];
+                double dX[D];
+                for (int a = 0; a < D; ++a) dX[a] = wij * (Xi[a] - X.c[a][j]);
+                for (int a = 0; a < D; ++a)
+                    for (int c = 0; c < D; ++c) acc[a] += Lam.c[D * a + c][j] * dX[c];
+            }
+            for (int a = 0; a < D; ++a) {
+                double self = 0.0;
+                for (int c = 0; c < D; ++c) self += Lam.c[D * a + c][i] * beta.c[c][i];
+                f.c[a][i] = V[i] * (acc[a] + self);
+            }
+        }
+    });
+}
+
+template <int D>
+void Kick<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto f = std::as_const(s.particles).vec(Field::Force);
+    const double* m = std::as_const(s.particles).scalar(Field::Mass);
+    const auto v = s.particles.vec(Field::Velocity);
+    const double dt = s.step == 0 ? 0.5 * s.dt : s.dt;
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (int a = 0; a < D; ++a)
+            for (Index i = b; i < e; ++i) v.c[a][i] += dt * f.c[a][i] / m[i];
+    });
+}
+
+template <int D>
+void Drift<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto v = std::as_const(s.particles).vec(Field::Velocity);
+    const auto x = s.particles.vec(Field::Position);
+    const double dt = s.dt;
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (int a = 0; a < D; ++a)
+            for (Index i = b; i < e; ++i) x.c[a][i] += dt * v.c[a][i];
+    });
+}
+
+template <int D>
+void FixedConstraint<D>::constrain(VecView<D> v) const {
+    for (Index i : particles_)
+        for (int a = 0; a < D; ++a) v.c[a][i] = 0.0;
+}
+
+template <int D>
+void FixedConstraint<D>::remap(const std::vector<Index>& internal_of_original) {
+    for (Index& i : particles_) i = internal_of_original[static_cast<std::size_t>(i)];
+}
+
+template <int D>
+void SymmetryConstraint<D>::constrain(VecView<D> v) const {
+    for (Index i : particles_) {
+        const Vec<D> vi = v.get(i);
+        v.set(i, vi - vi.dot(normal_) * normal_);
+    }
+}
+
+template <int D>
+void SymmetryConstraint<D>::remap(const std::vector<Index>& internal_of_original) {
+    for (Index& i : particles_) i = internal_of_original[static_cast<std::size_t>(i)];
+}
+
+#define ULSPH_INSTANTIATE(D)                  \
+    template class NeighbourSearch<D>;        \
+    template class KernelCorrection<D>;       \
+    template class DeformationGradient<D>;    \
+    template class StressUpdate<D>;           \
+    template class InternalForce<D>;          \
+    template class Kick<D>;                   \
+    template class Drift<D>;                  \
+    template class FixedConstraint<D>;        \
+    template class SymmetryConstraint<D>;
+ULSPH_INSTANTIATE(2)
+ULSPH_INSTANTIATE(3)
+#undef ULSPH_INSTANTIATE
+
+}  // namespace ulsph
