@@ -56,6 +56,12 @@ public:
     int threads() const { return pool_->threads(); }
     const Settings& settings() const { return settings_; }
     const State<D>& state() const { return state_; }
+    /// Write access for hosts that set positions or velocities between steps; the next
+    /// diagnostics call re-evaluates.
+    State<D>& mutable_state() {
+        evaluated_ = false;
+        return state_;
+    }
     const Pipeline<D>& pipeline() const { return pipeline_; }
 
     /// Internal index of the body's particle k.

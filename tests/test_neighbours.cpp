@@ -1,0 +1,89 @@
+// The cell-list neighbour lists equal brute force, on random and lattice sets, in 2-D and 3-D.
+#include "support.hpp"
+
+#include "ulsph/neighbours.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <random>
+
+using namespace ulsph;
+
+namespace {
+
+template <int D>
+FieldStore<D> points(const std::vector<Vec<D>>& p) {
+    FieldStore<D> s;
+    s.allocate(Field::Position, static_cast<Index>(p.size()));
+    for (std::size_t i = 0; i < p.size(); ++i) s.vec(Field::Position).set(static_cast<Index>(i), p[i]);
+    return s;
+}
+
+template <int D>
+void compare(const std::vector<Vec<D>>& p, double radius, int threads) {
+    const FieldStore<D> s = points<D>(p);
+    const Index n = static_cast<Index>(p.size());
+    ThreadPool pool(threads);
+    NeighbourList fast;
+    build_neighbours<D>(s.vec(Field::Position), n, radius, pool, fast);
+    const NeighbourList ref = brute_force_neighbours<D>(s.vec(Field::Position), n, radius);
+    REQUIRE(fast.offsets == ref.offsets);
+    REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), fast.indices.begin()));
+    // Symmetric: j in N(i) iff i in N(j).
+    for (Index i = 0; i < n; ++i)
+        for (Index q = fast.begin(i); q < fast.end(i); ++q) {
+            const Index j = fast.indices[static_cast<std::size_t>(q)];
+            const auto b = fast.indices.begin() + fast.begin(j), e = fast.indices.begin() + fast.end(j);
+            CHECK(std::binary_search(b, e, static_cast<NeighbourIndex>(i)));
+        }
+    CHECK(fast.pairs() > 0);
+}
+
+template <int D>
+std::vector<Vec<D>> random_points(int n, double size, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(0.0, size);
+    std::vector<Vec<D>> p(static_cast<std::size_t>(n));
+    for (auto& x : p)
+        for (int a = 0; a < D; ++a) x[a] = u(rng);
+    return p;
+}
+
+}  // namespace
+
+TEST_CASE("neighbour lists equal brute force on random sets") {
+    for (int threads : {1, 2}) {
+        compare<2>(random_points<2>(1500, 1.0, 1), 0.06, threads);
+        compare<3>(random_points<3>(2000, 1.0, 2), 0.13, threads);
+        // A very anisotropic set (a thin rod) exercises the grid size limit.
+        auto rod = random_points<3>(800, 1.0, 3);
+        for (auto& x : rod) x[0] *= 100.0;
+        compare<3>(rod, 0.2, threads);
+    }
+}
+
+TEST_CASE("neighbour lists equal brute force on lattices, with points on cell boundaries") {
+    const auto b2 = test::block<2>({30, 20}, 0.1);
+    compare<2>(b2.position, 0.26, 2);
+    compare<2>(b2.position, 0.2, 2);  // exactly two spacings: neighbours at distance 0.2 excluded
+    const auto b3 = test::block<3>({12, 10, 9}, 0.1);
+    compare<3>(b3.position, 0.26, 2);
+    compare<3>(test::block<3>({10, 10, 10}, 0.1, 0.3).position, 0.26, 1);
+}
+
+TEST_CASE("spatial order is a permutation that groups particles by cell") {
+    const auto p = random_points<3>(3000, 1.0, 4);
+    const FieldStore<3> s = points<3>(p);
+    auto order = spatial_order<3>(s.vec(Field::Position), 3000, 0.1);
+    REQUIRE(order.size() == 3000);
+    auto sorted = order;
+    std::sort(sorted.begin(), sorted.end());
+    for (Index i = 0; i < 3000; ++i) CHECK(sorted[static_cast<std::size_t>(i)] == i);
+    // Consecutive particles in the new order are mostly close: the mean jump is far below the
+    // mean distance of random pairs (~0.66).
+    double jump = 0.0;
+    for (std::size_t k = 1; k < order.size(); ++k)
+        jump += (p[static_cast<std::size_t>(order[k])] - p[static_cast<std::size_t>(order[k - 1])]).norm();
+    CHECK(jump / 2999.0 < 0.15);
+}
