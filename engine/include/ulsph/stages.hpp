@@ -60,6 +60,11 @@ public:
                 {Field::DefGrad}};
     }
     void run(StepContext<D>& ctx) override;
+    /// Doubles per particle in the gather cache: x then X, padded to a cache line in 3-D.
+    static constexpr int pack_stride = D == 3 ? 8 : 4;
+
+private:
+    AlignedBuffer pack_;  ///< [x_j, X_j] per particle, so a neighbour costs one cache line
 };
 
 /// First Piola stress and its corrected factor Lambda_i = P(F_i) L_i (METHOD.md section 7).
@@ -89,6 +94,10 @@ public:
                 {Field::Force}};
     }
     void run(StepContext<D>& ctx) override;
+    static constexpr int pack_stride = D * D + D;
+
+private:
+    AlignedBuffer pack_;  ///< [Lambda_j, X_j] per particle: the neighbour's data contiguous
 };
 
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.
