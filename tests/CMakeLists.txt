@@ -42,3 +42,12 @@ add_test(NAME "consumer: find_package(ulsph) from an installed tree"
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -DCONFIG=$<CONFIG>
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties("consumer: find_package(ulsph) from an installed tree" PROPERTIES TIMEOUT 600)
+
+# VTU frames decode and agree with history.csv (Debian's python3 with numpy, from tools/setup).
+if(TARGET ulsph AND EXISTS /usr/bin/python3)
+  add_test(NAME "frames: VTU frames decode and agree with history.csv"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_frames.py ${CMAKE_CURRENT_BINARY_DIR}/cli_short)
+  set_tests_properties("frames: VTU frames decode and agree with history.csv" PROPERTIES
+    FIXTURES_REQUIRED short_run)
+  set_tests_properties("cli: a short cylinder run completes" PROPERTIES FIXTURES_SETUP short_run)
+endif()

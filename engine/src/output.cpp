@@ -40,6 +40,8 @@ std::string vtk_binary(const std::vector<T>& values) {
            base64(reinterpret_cast<const unsigned char*>(values.data()), bytes);
 }
 
+std::vector<float> to_float(const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); }
+
 }  // namespace
 
 void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
@@ -87,22 +89,23 @@ void FrameWriter::write(double time, const FrameData& f) {
       << "<UnstructuredGrid>\n<Piece NumberOfPoints=\"" << n << "\" NumberOfCells=\"" << n << "\">\n";
     s << "<FieldData><DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">"
       << std::setprecision(17) << time << "</DataArray></FieldData>\n";
-    s << "<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"binary\">\n"
-      << vtk_binary(f.position) << "\n</DataArray></Points>\n";
-    std::vector<std::int64_t> conn(static_cast<std::size_t>(n)), offs(static_cast<std::size_t>(n));
+    // Frames are for looking at: Float32 halves their size; history.csv keeps full precision.
+    s << "<Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"binary\">\n"
+      << vtk_binary(to_float(f.position)) << "\n</DataArray></Points>\n";
+    std::vector<std::int32_t> conn(static_cast<std::size_t>(n)), offs(static_cast<std::size_t>(n));
     std::vector<std::uint8_t> types(static_cast<std::size_t>(n), 1);  // VTK_VERTEX
     for (Index i = 0; i < n; ++i) {
-        conn[static_cast<std::size_t>(i)] = i;
-        offs[static_cast<std::size_t>(i)] = i + 1;
+        conn[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+        offs[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i + 1);
     }
-    s << "<Cells>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"binary\">\n" << vtk_binary(conn)
-      << "\n</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"binary\">\n" << vtk_binary(offs)
+    s << "<Cells>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"binary\">\n" << vtk_binary(conn)
+      << "\n</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"binary\">\n" << vtk_binary(offs)
       << "\n</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"binary\">\n" << vtk_binary(types)
       << "\n</DataArray>\n</Cells>\n<PointData>\n";
     s << "<DataArray type=\"Int64\" Name=\"id\" format=\"binary\">\n" << vtk_binary(f.id) << "\n</DataArray>\n";
     for (const auto& a : f.arrays)
-        s << "<DataArray type=\"Float64\" Name=\"" << a.name << "\" NumberOfComponents=\"" << a.components
-          << "\" format=\"binary\">\n" << vtk_binary(a.values) << "\n</DataArray>\n";
+        s << "<DataArray type=\"Float32\" Name=\"" << a.name << "\" NumberOfComponents=\"" << a.components
+          << "\" format=\"binary\">\n" << vtk_binary(to_float(a.values)) << "\n</DataArray>\n";
     s << "</PointData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
     write_file_atomically(dir_ / rel, s.str());
     entries_.emplace_back(time, rel);
