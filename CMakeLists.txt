@@ -34,6 +34,7 @@ add_library(ulsph_engine
   engine/src/settings.cpp
   engine/src/pipeline.cpp
   engine/src/stages.cpp
+  engine/src/correction.cpp
   engine/src/solver.cpp
   engine/src/scene.cpp
   engine/src/scenes.cpp

@@ -39,6 +39,7 @@ void run_stage(benchmark::State& bs, MakeStage&& make, double items_per_run) {
     Solver<3>& sv = solver(static_cast<int>(bs.range(0)));
     auto stage = make(sv);
     StepContext<3> ctx{sv.mutable_state(), sv.pool(), sv.settings()};
+    stage->run(ctx);  // first touch of the stage's scratch is not what is measured
     for (auto _ : bs) {
         stage->run(ctx);
         benchmark::ClobberMemory();

@@ -1,5 +1,7 @@
 #include "ulsph/stages.hpp"
 
+#include "loop_helpers.hpp"
+
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <cmath>
@@ -14,83 +16,12 @@ Material make_material(const MaterialSettings& m) {
     return kernels::CompressibleNeoHookean{m.shear_modulus, m.bulk_modulus - 2.0 * m.shear_modulus / 3.0};
 }
 
-namespace {
-
-/// Smallest internal index flagged by a chunked check, or -1; deterministic at any thread count.
-template <class Check>
-Index first_failure(ThreadPool& pool, Index n, Check&& check) {
-    return pool.reduce<Index>(
-        n, Index(-1),
-        [&](Index b, Index e) {
-            for (Index i = b; i < e; ++i)
-                if (check(i)) return i;
-            return Index(-1);
-        },
-        [](Index acc, Index part) { return acc >= 0 ? acc : part; });
-}
-
-}  // namespace
 
 template <int D>
 void NeighbourSearch<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto& ps = s.particles;
     build_neighbours<D>(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
-}
-
-template <int D>
-void KernelCorrection<D>::run(StepContext<D>& ctx) {
-    auto& s = ctx.state;
-    const auto& nl = s.neighbours;
-    s.pairs.allocate(Field::PairWeight, nl.pairs());
-    const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());
-    const auto X = std::as_const(s.particles).vec(reference_);
-    const double* V = std::as_const(s.particles).scalar(volume_);
-    double* w = s.pairs.scalar(Field::PairWeight);
-    const auto L = s.particles.mat(Field::Correction);
-    const auto beta = s.particles.vec(Field::GradSum);
-    const NeighbourIndex* idx = nl.indices.data();
-
-    std::vector<double> condition(static_cast<std::size_t>(s.n), 1.0);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            const Vec<D> Xi = X.get(i);
-            Mat<D> M = Mat<D>::Zero();
-            Vec<D> bsum = Vec<D>::Zero();
-            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-                const Index j = idx[p];
-                const Vec<D> dX = Xi - X.get(j);
-                const double wij = V[j] * kernel.d1_over_r(dX.norm());
-                w[p] = wij;
-                M.noalias() -= wij * dX * dX.transpose();
-                bsum += wij * dX;
-            }
-            // M = sum_k V_k gradW_k (x) (X_k - X_i) is symmetric positive definite when the
-            // neighbours span the space; its eigenvalues measure how well.
-            Eigen::SelfAdjointEigenSolver<Mat<D>> eig(M, Eigen::EigenvaluesOnly);
-            const auto ev = eig.eigenvalues();
-            const double ratio = ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
-            condition[static_cast<std::size_t>(i)] = ratio;
-            if (ratio > min_condition_ratio) {
-                const Mat<D> Li = M.inverse();
-                L.set(i, 0.5 * (Li + Li.transpose()));
-            } else {
-                L.set(i, Mat<D>::Zero());
-            }
-            beta.set(i, bsum);
-        }
-    });
-    const Index bad = first_failure(ctx.pool, s.n, [&](Index i) {
-        return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
-    });
-    if (bad >= 0) {
-        std::ostringstream why;
-        why << "the moment matrix is singular or ill-conditioned (eigenvalue ratio "
-            << condition[static_cast<std::size_t>(bad)] << ", " << (nl.end(bad) - nl.begin(bad))
-            << " neighbours); the particle has too few neighbours spanning the space "
-               "(raise discretization.h_over_dx)";
-        throw make_failure(s, bad, why.str());
-    }
 }
 
 template <int D>
@@ -305,7 +236,6 @@ Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi) {
     template Vec<D> corrected_gradient<D>(const State<D>&, Index, const double*); \
     template std::vector<Vec<D>> corrected_weights<D>(const State<D>&, Index); \
     template class NeighbourSearch<D>;        \
-    template class KernelCorrection<D>;       \
     template class DeformationGradient<D>;    \
     template class StressUpdate<D>;           \
     template class InternalForce<D>;          \

@@ -29,6 +29,13 @@ enum class Field : int {
     StressCorrection, ///< Lambda = P L, the per-particle factor of the force sum
     PairWeight,       ///< per pair: w_ij = V_j W'(r_ij) / r_ij in the reference configuration
     Neighbours,       ///< the CSR neighbour lists (a structure, not an array of values)
+    // Stabilized updated Lagrangian only (METHOD.md section 6):
+    HessianPairWeight,  ///< per pair: V_j (W''(r) - W'(r)/r) / r^2, the radial part of V_j HW
+    HessianA,           ///< Ah_ps = sum_q A_pqs h_q, the third-order correction contracted with h
+    CorrectedH,         ///< l_i = L_i h
+    HessianSelf,        ///< Hhat_i(x_i) h, the self weight of the corrected Hessian times h
+    IncDefGrad0,        ///< f0_i = sum_j x_j (x) g_j(x_i), the unstabilized incremental gradient
+    Piola,              ///< P^r, first Piola stress relative to the reference configuration
     Count
 };
 
@@ -57,6 +64,12 @@ inline const FieldInfo& field_info(Field f) {
         {"stress_correction", Shape::Matrix, Location::Particle},
         {"pair_weight", Shape::Scalar, Location::Pair},
         {"neighbour_lists", Shape::Scalar, Location::Pair},
+        {"hessian_pair_weight", Shape::Scalar, Location::Pair},
+        {"hessian_a_h", Shape::Matrix, Location::Particle},
+        {"correction_h", Shape::Vector, Location::Particle},
+        {"hessian_self_h", Shape::Vector, Location::Particle},
+        {"incremental_deformation_gradient", Shape::Matrix, Location::Particle},
+        {"piola_reference", Shape::Matrix, Location::Particle},
     }};
     return table[static_cast<std::size_t>(f)];
 }
@@ -107,6 +120,13 @@ public:
         const int nc = component_count<D>(field_info(f).shape);
         if (static_cast<int>(col.size()) != nc) col.resize(static_cast<std::size_t>(nc));
         for (auto& b : col) b.resize(n);
+    }
+    /// Like allocate, but keeps existing memory when large enough and leaves values unset.
+    void allocate_for_overwrite(Field f, Index n) {
+        auto& col = columns_[idx(f)];
+        const int nc = component_count<D>(field_info(f).shape);
+        if (static_cast<int>(col.size()) != nc) col.resize(static_cast<std::size_t>(nc));
+        for (auto& b : col) b.resize_for_overwrite(n);
     }
     void release(Field f) { columns_[idx(f)].clear(); }
 

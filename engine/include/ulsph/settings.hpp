@@ -38,6 +38,8 @@ struct Settings {
     MaterialSettings material;
 
     double smoothing_length() const { return h_over_dx * spacing; }
+    /// The stabilization vector h = h_scale dx (1, ..., 1) (METHOD.md section 6).
+    double stabilization_component() const { return h_scale * spacing; }
     double support_radius() const { return 2.0 * smoothing_length(); }
     /// The time step the solver takes: the fixed dt, or the CFL step.
     double time_step() const;

@@ -31,22 +31,46 @@ private:
 };
 
 /// Corrected gradient (METHOD.md section 3): L_i = [sum_k V_k gradW_k(X_i) (x) (X_k - X_i)]^-1,
-/// stored with w_ij and beta_i = sum_k w_ik dX_ik. Fails on a singular or ill-conditioned
-/// moment matrix, naming the particle.
+/// stored with w_ij and beta_i = sum_k w_ik dX_ik. With `hessian`, also the corrected Hessian
+/// of section 6 (A and B corrections) in the factored form the stabilized stages use. Fails
+/// on a singular or ill-conditioned moment matrix, naming the particle.
+///
+/// The default path is SIMD (xsimd): neighbour data is gathered once into per-pair SoA
+/// scratch, then the kernel derivatives run as a flat vector loop over pairs and the moment
+/// sums as vector loops over each particle's contiguous pairs. `simd = false` selects the
+/// scalar reference (Eigen, pair by pair) that the tests compare against.
 template <int D>
 class KernelCorrection final : public Stage<D> {
 public:
-    KernelCorrection(Field reference, Field volume) : reference_(reference), volume_(volume) {}
-    std::string name() const override { return "kernel_correction"; }
+    struct Options {
+        Field reference = Field::InitialPosition;
+        Field volume = Field::Volume;
+        bool hessian = false;
+        bool simd = true;
+    };
+    explicit KernelCorrection(Options o) : o_(o) {}
+    KernelCorrection(Field reference, Field volume) : o_{reference, volume, false, true} {}
+    std::string name() const override { return o_.hessian ? "kernel_and_hessian_correction" : "kernel_correction"; }
     Access access() const override {
-        return {{reference_, volume_, Field::Neighbours}, {Field::PairWeight, Field::Correction, Field::GradSum}};
+        Access a{{o_.reference, o_.volume, Field::Neighbours}, {Field::PairWeight, Field::Correction, Field::GradSum}};
+        if (o_.hessian)
+            a.writes.insert(a.writes.end(),
+                            {Field::HessianPairWeight, Field::HessianA, Field::CorrectedH, Field::HessianSelf});
+        return a;
     }
     void run(StepContext<D>& ctx) override;
     /// Smallest accepted ratio of the moment matrix's extreme eigenvalues.
     static constexpr double min_condition_ratio = 1e-8;
 
 private:
-    Field reference_, volume_;
+    void run_reference(StepContext<D>& ctx, std::vector<double>& condition);
+    void run_simd(StepContext<D>& ctx, std::vector<double>& condition);
+    /// Dense per-particle algebra shared by both paths: L, beta, and the Hessian terms.
+    struct Moments;
+    void finish_particle(StepContext<D>& ctx, Index i, const Moments& m, std::vector<double>& condition) const;
+    Options o_;
+    std::array<AlignedBuffer, D> dX_;  ///< per-pair scratch (SIMD path)
+    AlignedBuffer vj_;
 };
 
 /// Total Lagrangian deformation gradient (METHOD.md section 4, paper eq. 9):

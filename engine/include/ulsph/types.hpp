@@ -35,7 +35,7 @@ public:
     AlignedBuffer& operator=(const AlignedBuffer& o) {
         if (this != &o) {
             resize(o.size_);
-            if (o.padded_ > 0) std::memcpy(data_, o.data_, sizeof(double) * o.padded_);
+            if (o.size_ > 0) std::memcpy(data_, o.data_, sizeof(double) * padded_size(o.size_));
         }
         return *this;
     }
@@ -43,42 +43,43 @@ public:
     AlignedBuffer& operator=(AlignedBuffer&& o) noexcept { swap(o); return *this; }
     ~AlignedBuffer() { release(); }
 
+    /// Sets the size to n with every value (and the padding) zero.
     void resize(Index n) {
-        const Index padded = padded_size(n);
-        if (padded != padded_) {
-            release();
-            if (padded > 0) {
-                data_ = static_cast<double*>(
-                    ::operator new[](sizeof(double) * padded, std::align_val_t(buffer_alignment)));
-            }
-            padded_ = padded;
-        }
+        reserve_exact(padded_size(n));
         size_ = n;
-        if (padded_ > 0) std::memset(data_, 0, sizeof(double) * padded_);
+        if (capacity_ > 0) std::memset(data_, 0, sizeof(double) * capacity_);
+    }
+    /// Sets the size to n keeping the memory when it is large enough (no reallocation, no
+    /// clearing): for scratch and per-pair arrays rebuilt at every reference update. Only the
+    /// padding past n is zeroed; the values themselves are left for the caller to overwrite.
+    void resize_for_overwrite(Index n) {
+        const Index padded = padded_size(n);
+        if (padded > capacity_) reserve_exact(padded + padded / 4);
+        size_ = n;
+        for (Index k = n; k < padded; ++k) data_[k] = 0.0;
     }
     void swap(AlignedBuffer& o) noexcept {
         std::swap(data_, o.data_);
         std::swap(size_, o.size_);
-        std::swap(padded_, o.padded_);
+        std::swap(capacity_, o.capacity_);
+        std::swap(huge_, o.huge_);
     }
     double* data() { return data_; }
     const double* data() const { return data_; }
     Index size() const { return size_; }
-    Index padded() const { return padded_; }
+    Index padded() const { return padded_size(size_); }
+    Index capacity() const { return capacity_; }
     double& operator[](Index i) { return data_[i]; }
     double operator[](Index i) const { return data_[i]; }
-    std::size_t bytes() const { return sizeof(double) * static_cast<std::size_t>(padded_); }
+    std::size_t bytes() const { return sizeof(double) * static_cast<std::size_t>(capacity_); }
 
 private:
-    void release() {
-        if (data_) ::operator delete[](data_, std::align_val_t(buffer_alignment));
-        data_ = nullptr;
-        padded_ = 0;
-        size_ = 0;
-    }
+    void reserve_exact(Index capacity);
+    void release();
     double* data_ = nullptr;
     Index size_ = 0;
-    Index padded_ = 0;
+    Index capacity_ = 0;
+    bool huge_ = false;
 };
 
 }  // namespace ulsph

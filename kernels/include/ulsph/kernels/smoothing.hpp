@@ -39,6 +39,8 @@ public:
     }
 
     KernelKind kind() const { return kind_; }
+    /// Normalisation sigma_d h^-d.
+    double sigma() const { return sigma_; }
     double h() const { return h_; }
     double support() const { return 2.0 * h_; }
 
