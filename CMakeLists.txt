@@ -35,6 +35,8 @@ add_library(ulsph_engine
   engine/src/pipeline.cpp
   engine/src/stages.cpp
   engine/src/correction.cpp
+  engine/src/stabilized.cpp
+  engine/src/reference.cpp
   engine/src/solver.cpp
   engine/src/scene.cpp
   engine/src/scenes.cpp

@@ -52,7 +52,7 @@ TEST_CASE("an unstable time step stops the run with a named particle, step and t
     std::string line;
     std::getline(h, line);
     const auto columns = std::count(line.begin(), line.end(), ',') + 1;
-    CHECK(columns == 7);
+    CHECK(columns == 9);
     int rows = 0;
     while (std::getline(h, line)) {
         ++rows;

@@ -60,7 +60,7 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
     for (int a = 0; a < D; ++a) beta[a] = m.beta[static_cast<std::size_t>(a)];
     // M = sum_k V_k gradW_k (x) (X_k - X_i) is symmetric positive definite when the neighbours
     // span the space; the ratio of its extreme eigenvalues says how well.
-    Eigen::SelfAdjointEigenSolver<Mat<D>> eig(M, Eigen::EigenvaluesOnly);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eig(Eigen::Matrix<double, D, D>(M), Eigen::EigenvaluesOnly);
     const auto ev = eig.eigenvalues();
     double ratio = ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
     Mat<D> L = Mat<D>::Zero();
@@ -71,7 +71,7 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
     ps.mat(Field::Correction).set(i, L);
     ps.vec(Field::GradSum).set(i, beta);
     if (o_.hessian) {
-        Eigen::SelfAdjointEigenSolver<Mat<D>> eigx(Mx, Eigen::EigenvaluesOnly);
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eigx(Eigen::Matrix<double, D, D>(Mx), Eigen::EigenvaluesOnly);
         const auto evx = eigx.eigenvalues();
         const double rx = evx.maxCoeff() > 0.0 ? evx.minCoeff() / evx.maxCoeff() : -1.0;
         ratio = std::min(ratio, rx);

@@ -36,6 +36,7 @@ FrameData frame_of(const Solver<D>& sv) {
     FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
+    FrameData::Array mode{"mode_indicator", 1, sv.mode_indicator()};
     const auto v = sv.synchronized_velocity();
     for (Index i = 0; i < n; ++i) {
         const std::size_t k = static_cast<std::size_t>(i);
@@ -51,7 +52,7 @@ FrameData frame_of(const Solver<D>& sv) {
         vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
         szz.values[k] = s(2, 2);
     }
-    f.arrays = {std::move(disp), std::move(vel), std::move(J), std::move(vm), std::move(szz)};
+    f.arrays = {std::move(disp), std::move(vel), std::move(J), std::move(vm), std::move(szz), std::move(mode)};
     return f;
 }
 
@@ -138,6 +139,8 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
 
         std::vector<std::string> cols{"time", "kinetic_energy", "strain_energy", "total_energy"};
         for (const auto& p : setup.probes) cols.push_back(p.name);
+        cols.push_back("mode_indicator_max");
+        cols.push_back("mode_indicator_mean");
         history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
         if (c.write_frames) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
@@ -153,6 +156,14 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 const Energies e = sv.energies();
                 std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
                 for (const auto& p : setup.probes) row.push_back(p.eval(sv));
+                const std::vector<double> mode = sv.mode_indicator();
+                double mmax = 0.0, msum = 0.0;
+                for (double m : mode) {
+                    mmax = std::max(mmax, m);
+                    msum += m;
+                }
+                row.push_back(mmax);
+                row.push_back(msum / double(mode.size()));
                 history->row(row);
                 if (frames) frames->write(sv.time(), frame_of<D>(sv));
                 while (next_output <= sv.time() + 1e-6 * sv.dt()) next_output += c.output_every;

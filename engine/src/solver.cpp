@@ -73,6 +73,10 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
     for (auto* c : constraints_) c->constrain(ps.vec(Field::Velocity));
     StepContext<D> ctx{state_, *pool_, settings_};
     pipeline_.run(Phase::Setup, ctx);
+    // The zero-energy-mode indicator is measured over the initial neighbours; an updated
+    // Lagrangian run rebuilds its lists, so it keeps a copy of the first ones for that alone.
+    if (settings_.formulation != Formulation::Total)
+        initial_neighbours_ = std::make_unique<NeighbourList>(state_.neighbours);
 }
 
 template <int D>
@@ -80,16 +84,40 @@ Solver<D>::~Solver() = default;
 
 template <int D>
 void Solver<D>::build_pipeline(const Body<D>& body) {
-    if (settings_.formulation != Formulation::Total)
-        throw std::invalid_argument(std::string("formulation.kind '") + formulation_name(settings_.formulation) +
-                                    "' is not implemented yet; use \"total\"");
     auto& p = pipeline_;
-    // Total Lagrangian: neighbours and corrections once, in the initial configuration.
-    p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::InitialPosition);
-    p.template emplace<KernelCorrection<D>>(Phase::Setup, Field::InitialPosition, Field::Volume);
-    p.template emplace<DeformationGradient<D>>(Phase::Evaluate);
-    p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_);
-    p.template emplace<InternalForce<D>>(Phase::Evaluate);
+    const Formulation f = settings_.formulation;
+    if (f == Formulation::Total) {
+        // Neighbours and corrections once, in the initial configuration (METHOD.md section 4).
+        p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::InitialPosition);
+        p.template emplace<KernelCorrection<D>>(Phase::Setup, Field::InitialPosition, Field::Volume);
+        p.template emplace<DeformationGradient<D>>(Phase::Evaluate);
+        p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_);
+        p.template emplace<InternalForce<D>>(Phase::Evaluate);
+    } else {
+        // Updated Lagrangian (section 5): the same neighbour and correction stages in the
+        // reference configuration, rebuilt at every update; stabilized adds the Hessian (section 6).
+        const bool stab = f == Formulation::Stabilized;
+        const typename KernelCorrection<D>::Options corr{Field::RefPosition, Field::RefVolume, stab, true};
+        p.template emplace<ReferenceInit<D>>(Phase::Setup);
+        p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::RefPosition);
+        p.template emplace<KernelCorrection<D>>(Phase::Setup, corr);
+        if (stab)
+            p.template emplace<StabilizedDeformationGradient<D>>(Phase::Update);
+        else
+            p.template emplace<DeformationGradient<D>>(Phase::Update, Field::RefPosition);
+        p.template emplace<ReferenceUpdate<D>>(Phase::Update);
+        p.template emplace<NeighbourSearch<D>>(Phase::Update, Field::RefPosition);
+        p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
+        if (stab) {
+            p.template emplace<StabilizedDeformationGradient<D>>(Phase::Evaluate);
+            p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
+            p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
+        } else {
+            p.template emplace<DeformationGradient<D>>(Phase::Evaluate, Field::RefPosition);
+            p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true);
+            p.template emplace<InternalForce<D>>(Phase::Evaluate, Field::RefPosition, Field::RefVolume);
+        }
+    }
     p.template emplace<Kick<D>>(Phase::Advance);
     if (!body.fixed.empty()) {
         auto& c = p.template emplace<FixedConstraint<D>>(Phase::Advance, body.fixed);
@@ -105,9 +133,50 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
 }
 
 template <int D>
+void Solver<D>::update_reference() {
+    if (settings_.formulation == Formulation::Total)
+        throw std::logic_error("update_reference: a total Lagrangian solver has no reference updates");
+    StepContext<D> ctx{state_, *pool_, settings_};
+    pipeline_.run(Phase::Update, ctx);
+    last_update_step_ = state_.step;
+    evaluated_ = false;
+}
+
+template <int D>
+std::vector<double> Solver<D>::mode_indicator() const {
+    const NeighbourList& nl = initial_neighbours_ ? *initial_neighbours_ : state_.neighbours;
+    const kernels::Kernel<D> kernel(settings_.kernel, settings_.smoothing_length());
+    const auto x = state_.particles.vec(Field::Position);
+    const auto X = state_.particles.vec(Field::InitialPosition);
+    const auto F = state_.particles.mat(Field::DefGrad);
+    std::vector<double> e(static_cast<std::size_t>(state_.n), 0.0);
+    pool_->for_ranges(state_.n, [&](Index b, Index end) {
+        for (Index i = b; i < end; ++i) {
+            const Mat<D> Fi = F.get(i);
+            double num = 0.0, den = 0.0;
+            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+                const Index j = nl.indices[static_cast<std::size_t>(p)];
+                const Vec<D> dX = X.get(j) - X.get(i);
+                const double W = kernel.value(dX.norm());
+                num += W * (x.get(j) - x.get(i) - Fi * dX).norm();
+                den += W * dX.norm();
+            }
+            e[static_cast<std::size_t>(i)] = den > 0.0 ? num / den : 0.0;
+        }
+    });
+    return e;
+}
+
+template <int D>
 void Solver<D>::evaluate() {
     if (evaluated_) return;
     StepContext<D> ctx{state_, *pool_, settings_};
+    const int k = settings_.update_every;
+    if (settings_.formulation != Formulation::Total && state_.step > 0 && state_.step % k == 0 &&
+        last_update_step_ != state_.step) {
+        pipeline_.run(Phase::Update, ctx);
+        last_update_step_ = state_.step;
+    }
     pipeline_.run(Phase::Evaluate, ctx);
     evaluated_ = true;
 }
@@ -177,7 +246,7 @@ Energies Solver<D>::energies() const {
 template <int D>
 std::size_t Solver<D>::bytes() const {
     return state_.particles.bytes() + state_.pairs.bytes() + state_.neighbours.bytes() +
-           state_.original_id.capacity() * sizeof(Index) * 2;
+           (initial_neighbours_ ? initial_neighbours_->bytes() : 0) + state_.original_id.capacity() * sizeof(Index) * 2;
 }
 
 template struct Body<2>;

@@ -30,8 +30,10 @@ void DeformationGradient<D>::run(StepContext<D>& ctx) {
     const auto& nl = s.neighbours;
     const auto& cps = s.particles;
     const auto x = cps.vec(Field::Position);
-    const auto X = cps.vec(Field::InitialPosition);
+    const auto X = cps.vec(ref_);
     const auto L = cps.mat(Field::Correction);
+    const bool ul = updated();
+    const auto Fr = ul ? cps.mat(Field::RefDefGrad) : MatView<D, const double>{};
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const NeighbourIndex* idx = nl.indices.data();
     const Index* off = nl.offsets.data();
@@ -65,10 +67,20 @@ void DeformationGradient<D>::run(StepContext<D>& ctx) {
                 for (int a = 0; a < D; ++a)
                     for (int c = 0; c < D; ++c) A[a][c] += dx[a] * dX[c];
             }
+            double f[D][D];
             for (int a = 0; a < D; ++a)
                 for (int c = 0; c < D; ++c) {
                     double v = 0.0;
                     for (int k = 0; k < D; ++k) v += A[a][k] * L.c[D * k + c][i];
+                    f[a][c] = v;
+                }
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) {
+                    double v = f[a][c];
+                    if (ul) {
+                        v = 0.0;
+                        for (int k = 0; k < D; ++k) v += f[a][k] * Fr.c[D * k + c][i];
+                    }
                     F.c[D * a + c][i] = v;
                 }
         }
@@ -80,7 +92,9 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto F = std::as_const(s.particles).mat(Field::DefGrad);
     const auto L = std::as_const(s.particles).mat(Field::Correction);
+    const auto Fr = updated_ ? std::as_const(s.particles).mat(Field::RefDefGrad) : MatView<D, const double>{};
     const auto Lambda = s.particles.mat(Field::StressCorrection);
+    const auto Pout = store_piola_ ? s.particles.mat(Field::Piola) : MatView<D>{};
     std::visit(
         [&](const auto& law) {
             const Index bad = ctx.pool.template reduce<Index>(
@@ -93,10 +107,16 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
                         if (!(J > 0.0) || !std::isfinite(J) || !Fi.allFinite()) {
                             if (first < 0) first = i;
                             Lambda.set(i, Mat<D>::Zero());
+                            if (store_piola_) Pout.set(i, Mat<D>::Zero());
                             continue;
                         }
-                        const Mat<D> P = law.template piola<D>(Fi, J, Fi.inverse());
+                        Mat<D> P = law.template piola<D>(Fi, J, Fi.inverse());
+                        if (updated_) {
+                            const Mat<D> Fri = Fr.get(i);
+                            P = (P * Fri.transpose() / Fri.determinant()).eval();
+                        }
                         Lambda.set(i, P * L.get(i));
+                        if (store_piola_) Pout.set(i, P);
                     }
                     return first;
                 },
@@ -119,10 +139,10 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto& nl = s.neighbours;
     const auto& cps = s.particles;
-    const auto X = cps.vec(Field::InitialPosition);
+    const auto X = cps.vec(ref_);
     const auto Lam = cps.mat(Field::StressCorrection);
     const auto beta = cps.vec(Field::GradSum);
-    const double* V = cps.scalar(Field::Volume);
+    const double* V = cps.scalar(vol_);
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const NeighbourIndex* idx = nl.indices.data();
     const Index* off = nl.offsets.data();
@@ -212,7 +232,7 @@ void SymmetryConstraint<D>::remap(const std::vector<Index>& internal_of_original
 
 template <int D>
 std::vector<Vec<D>> corrected_weights(const State<D>& s, Index i) {
-    const auto X = s.particles.vec(Field::InitialPosition);
+    const auto X = s.particles.vec(s.particles.has(Field::RefPosition) ? Field::RefPosition : Field::InitialPosition);
     const Mat<D> L = s.particles.mat(Field::Correction).get(i);
     const double* w = s.pairs.scalar(Field::PairWeight);
     std::vector<Vec<D>> g;

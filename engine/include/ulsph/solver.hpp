@@ -76,6 +76,11 @@ public:
     /// Full 3x3 Cauchy stress (plane strain adds sigma_33).
     Eigen::Matrix3d cauchy_stress(Index i) const;
     Energies energies() const;
+    /// Zero-energy-mode indicator per particle (internal order), over the initial neighbours:
+    /// e_i = sum_j W_ij |x_j - x_i - F_i (X_j - X_i)| / sum_j W_ij |X_j - X_i|.
+    std::vector<double> mode_indicator() const;
+    /// Makes the current configuration the reference now (updated Lagrangian only).
+    void update_reference();
 
     std::size_t bytes() const;
     ThreadPool& pool() { return *pool_; }
@@ -90,6 +95,8 @@ private:
     Pipeline<D> pipeline_;
     std::vector<Constraint<D>*> constraints_;
     std::vector<Index> internal_of_original_;
+    std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
+    std::int64_t last_update_step_ = 0;
     bool evaluated_ = false;
 };
 

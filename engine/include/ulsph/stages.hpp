@@ -73,55 +73,138 @@ private:
     AlignedBuffer vj_;
 };
 
-/// Total Lagrangian deformation gradient (METHOD.md section 4, paper eq. 9):
-/// F_i = sum_j x_j (x) g_j(X_i) = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i.
+/// Deformation gradient (METHOD.md sections 4 and 5, paper eq. 9): the incremental gradient
+/// f_i = sum_j x_j (x) g_j(x^r_i) = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i in the reference
+/// configuration; total Lagrangian F = f (reference X), updated Lagrangian F = f F^r.
 template <int D>
 class DeformationGradient final : public Stage<D> {
 public:
+    /// reference: InitialPosition (total Lagrangian) or RefPosition (updated, F = f F^r).
+    explicit DeformationGradient(Field reference = Field::InitialPosition) : ref_(reference) {}
     std::string name() const override { return "deformation_gradient"; }
     Access access() const override {
-        return {{Field::Position, Field::InitialPosition, Field::PairWeight, Field::Correction, Field::Neighbours},
-                {Field::DefGrad}};
+        Access a{{Field::Position, ref_, Field::PairWeight, Field::Correction, Field::Neighbours}, {Field::DefGrad}};
+        if (updated()) a.reads.push_back(Field::RefDefGrad);
+        return a;
     }
     void run(StepContext<D>& ctx) override;
     /// Doubles per particle in the gather cache: x then X, padded to a cache line in 3-D.
     static constexpr int pack_stride = D == 3 ? 8 : 4;
 
 private:
+    bool updated() const { return ref_ != Field::InitialPosition; }
+    Field ref_;
     AlignedBuffer pack_;  ///< [x_j, X_j] per particle, so a neighbour costs one cache line
 };
 
 /// First Piola stress and its corrected factor Lambda_i = P(F_i) L_i (METHOD.md section 7).
-/// Stops the run at J <= 0 or a non-finite F, naming the particle.
+/// Updated Lagrangian: the stress relative to the reference, P^r = det(f) sigma f^-T
+/// = P(F) F^rT / det F^r (section 5). Stops the run at J <= 0 or a non-finite F, naming the
+/// particle.
 template <int D>
 class StressUpdate final : public Stage<D> {
 public:
-    explicit StressUpdate(Material material) : material_(material) {}
+    /// updated: read F^r; store_piola: also write P^r (the stabilized force needs it).
+    explicit StressUpdate(Material material, bool updated = false, bool store_piola = false)
+        : material_(material), updated_(updated), store_piola_(store_piola) {}
     std::string name() const override { return "stress"; }
-    Access access() const override { return {{Field::DefGrad, Field::Correction}, {Field::StressCorrection}}; }
+    Access access() const override {
+        Access a{{Field::DefGrad, Field::Correction}, {Field::StressCorrection}};
+        if (updated_) a.reads.push_back(Field::RefDefGrad);
+        if (store_piola_) a.writes.push_back(Field::Piola);
+        return a;
+    }
     void run(StepContext<D>& ctx) override;
 
 private:
     Material material_;
+    bool updated_, store_piola_;
 };
 
-/// Internal force in gather form (METHOD.md section 4, paper eq. 10-11):
-/// -T_i = -sum_j V_j P_j g_i(X_j) = V_i [sum_j w_ij Lambda_j dX_ij + Lambda_i beta_i].
-/// Writes only particle i: no atomics.
+/// Internal force in gather form (METHOD.md sections 4-5, paper eq. 10-11):
+/// -T_i = -sum_j V_j P_j g_i(X_j) = V_i [sum_j w_ij Lambda_j dX_ij + Lambda_i beta_i], in the
+/// reference configuration (X, V^0 for total Lagrangian; x^r, V^r for updated). Writes only
+/// particle i: no atomics.
 template <int D>
 class InternalForce final : public Stage<D> {
 public:
+    InternalForce(Field reference = Field::InitialPosition, Field volume = Field::Volume)
+        : ref_(reference), vol_(volume) {}
     std::string name() const override { return "internal_force"; }
     Access access() const override {
-        return {{Field::StressCorrection, Field::InitialPosition, Field::Volume, Field::PairWeight, Field::GradSum,
-                 Field::Neighbours},
+        return {{Field::StressCorrection, ref_, vol_, Field::PairWeight, Field::GradSum, Field::Neighbours},
                 {Field::Force}};
     }
     void run(StepContext<D>& ctx) override;
     static constexpr int pack_stride = D * D + D;
 
 private:
+    Field ref_, vol_;
     AlignedBuffer pack_;  ///< [Lambda_j, X_j] per particle: the neighbour's data contiguous
+};
+
+/// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
+template <int D>
+class ReferenceInit final : public Stage<D> {
+public:
+    std::string name() const override { return "reference_init"; }
+    Access access() const override {
+        return {{Field::InitialPosition, Field::Volume}, {Field::RefPosition, Field::RefVolume, Field::RefDefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// The reference update of the updated Lagrangian form (METHOD.md section 5): x^r <- x,
+/// F^r <- F (F just evaluated with the old reference), V^r <- det(F^r) V^0. Neighbours and
+/// corrections are rebuilt after it by their own stages.
+template <int D>
+class ReferenceUpdate final : public Stage<D> {
+public:
+    std::string name() const override { return "reference_update"; }
+    Access access() const override {
+        return {{Field::Position, Field::DefGrad, Field::Volume}, {Field::RefPosition, Field::RefDefGrad, Field::RefVolume}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// Stabilized deformation gradient (METHOD.md section 6, paper eq. 17-20), two one-ring passes:
+///   f0_k = sum_j x_j (x) g_j(x_k);
+///   f_i  = f0_i + eta [ sum_j x_j (x) (Hhat_j(x_i) h) - sum_k f0_k (g_k(x_i) . h) ];
+/// F = f F^r. The stabilized weights s_j reach neighbours of neighbours and are never stored.
+template <int D>
+class StabilizedDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::HessianPairWeight,
+                 Field::Correction, Field::CorrectedH, Field::HessianA, Field::RefDefGrad, Field::Neighbours},
+                {Field::IncDefGrad0, Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
+/// two one-ring passes:
+///   Q pass: Qs_i = sum_j w_ij (dX_ij . l_j) P_j + (beta_i . l_i) P_i, l = L h, so that
+///           Lambda'_i = (P_i + eta Qs_i) L_i carries the -eta sum_k Q_k g_j(x_k) term;
+///   pass 2: -T_i = V_i [sum_j w_ij Lambda'_j dX_ij + Lambda'_i beta_i]
+///                  - eta V_i [sum_j (P_j (wa_ij (dX_ij . h) dX_ij + w_ij h) - Gamma_j dX_ij)
+///                             + P_i Hhat_i(x_i) h],   Gamma_j = V_j P_j Ah_j,
+///           the last bracket being sum_i V_i P_i Hhat_j(x_i) h gathered at j. Writes only particle i.
+template <int D>
+class StabilizedForce final : public Stage<D> {
+public:
+    std::string name() const override { return "stabilized_internal_force"; }
+    Access access() const override {
+        return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::HessianPairWeight,
+                 Field::Correction, Field::CorrectedH, Field::HessianA, Field::HessianSelf, Field::GradSum,
+                 Field::Neighbours},
+                {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    AlignedBuffer lambda_, gamma_;  ///< per particle Lambda' and Gamma = V P Ah (D*D each, AoS)
 };
 
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.

@@ -15,8 +15,11 @@ using Index = std::int64_t;
 /// Neighbour indices are 32-bit: it halves the bandwidth of the hottest arrays.
 using NeighbourIndex = std::uint32_t;
 
-template <int D> using Vec = Eigen::Matrix<double, D, 1>;
-template <int D> using Mat = Eigen::Matrix<double, D, D>;
+// DontAlign: the engine is compiled with -march=native and a host may not be; over-aligned
+// Eigen types (a 2x2 matrix is 32-byte aligned under AVX, 16 under SSE) would give the two sides
+// different layouts of the same struct. Unaligned fixed-size types have one layout everywhere.
+template <int D> using Vec = Eigen::Matrix<double, D, 1, Eigen::ColMajor | Eigen::DontAlign>;
+template <int D> using Mat = Eigen::Matrix<double, D, D, Eigen::ColMajor | Eigen::DontAlign>;
 
 /// Every per-particle and per-pair array is padded to a multiple of this many doubles
 /// (one AVX-512 register, one 64-byte cache line) and aligned to 64 bytes.

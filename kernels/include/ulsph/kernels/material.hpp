@@ -8,7 +8,7 @@
 
 namespace ulsph::kernels {
 
-template <int D> using Mat = Eigen::Matrix<double, D, D>;
+template <int D> using Mat = Eigen::Matrix<double, D, D, Eigen::ColMajor | Eigen::DontAlign>;
 
 /// tr(C) of the full 3-D deformation: plane strain adds F33^2 = 1.
 template <int D>

@@ -1,0 +1,34 @@
+/// Scalar reference implementations of the corrections (METHOD.md sections 3 and 6), written
+/// straight from the formulas, pair by pair, for tests and cross-checks against the stages and
+/// against ../shared/reference/stabilization_2d.py. Slow; never used by the solver.
+#pragma once
+
+#include "ulsph/state.hpp"
+
+#include <map>
+#include <vector>
+
+namespace ulsph::reference {
+
+/// Weights of one particle: one entry per CSR neighbour, plus the self weight.
+template <class T>
+struct Weights {
+    std::vector<T> neighbours;
+    T self;
+};
+
+/// g_k(x_i) = V_k L(x_i) gradW_k(x_i), self = -sum_k g_k, in the configuration `position`.
+template <int D>
+Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, Index i, Field position, Field volume);
+
+/// Hhat_k(x_i) = V_k [HW_k(x_i) + delta_ik B(x_i) + A(x_i).(x_i - x_k)].
+template <int D>
+Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, Index i, Field position, Field volume);
+
+/// Stabilized weights s_j(x_i) = g_j(x_i) + eta [Hhat_j(x_i) h - sum_k g_j(x_k) (g_k(x_i).h)]
+/// for every j of the two-ring of i (i itself included), h = h_scale dx (1, ..., 1).
+template <int D>
+std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& settings, Index i, Field position,
+                                           Field volume);
+
+}  // namespace ulsph::reference

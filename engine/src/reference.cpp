@@ -1,0 +1,125 @@
+#include "ulsph/reference.hpp"
+
+#include "ulsph/kernels/smoothing.hpp"
+
+#include <Eigen/LU>
+
+namespace ulsph::reference {
+
+template <int D>
+Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
+    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const auto x = s.particles.vec(position);
+    const double* V = s.particles.scalar(volume);
+    const auto& nl = s.neighbours;
+    Mat<D> M = Mat<D>::Zero();
+    std::vector<Vec<D>> grads;
+    for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+        const Index k = nl.indices[static_cast<std::size_t>(p)];
+        const Vec<D> gw = kernel.gradient(Vec<D>(x.get(i) - x.get(k)));
+        grads.push_back(gw);
+        M += V[k] * gw * (x.get(k) - x.get(i)).transpose();
+    }
+    const Mat<D> L = M.inverse();
+    Weights<Vec<D>> out;
+    out.self = Vec<D>::Zero();
+    for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+        const Index k = nl.indices[static_cast<std::size_t>(p)];
+        const Vec<D> g = V[k] * (L * grads[static_cast<std::size_t>(p - nl.begin(i))]);
+        out.neighbours.push_back(g);
+        out.self -= g;
+    }
+    return out;
+}
+
+template <int D>
+Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
+    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const auto x = s.particles.vec(position);
+    const double* V = s.particles.scalar(volume);
+    const auto& nl = s.neighbours;
+    // Sums over k include k = i (r = 0: HW = W''(0) I, x_k - x_i = 0).
+    std::vector<Index> ks{i};
+    for (Index p = nl.begin(i); p < nl.end(i); ++p) ks.push_back(nl.indices[static_cast<std::size_t>(p)]);
+    Mat<D> Mx = Mat<D>::Zero(), sumHW = Mat<D>::Zero();
+    double T[D][D][D] = {};
+    for (Index k : ks) {
+        const Vec<D> r = x.get(k) - x.get(i);
+        const Mat<D> HW = kernel.hessian(Vec<D>(x.get(i) - x.get(k)));
+        Mx += V[k] * r * r.transpose();
+        sumHW += V[k] * HW;
+        for (int p = 0; p < D; ++p)
+            for (int q = 0; q < D; ++q)
+                for (int t = 0; t < D; ++t) T[p][q][t] += V[k] * HW(p, q) * r[t];
+    }
+    const Mat<D> Mi = Mx.inverse();
+    double A[D][D][D] = {};
+    for (int p = 0; p < D; ++p)
+        for (int q = 0; q < D; ++q)
+            for (int t = 0; t < D; ++t)
+                for (int u = 0; u < D; ++u) A[p][q][t] += T[p][q][u] * Mi(u, t);
+    auto A_dot = [&](const Vec<D>& v) {
+        Mat<D> m = Mat<D>::Zero();
+        for (int p = 0; p < D; ++p)
+            for (int q = 0; q < D; ++q)
+                for (int t = 0; t < D; ++t) m(p, q) += A[p][q][t] * v[t];
+        return m;
+    };
+    Mat<D> sumAr = Mat<D>::Zero();
+    for (Index k : ks) sumAr += V[k] * A_dot(Vec<D>(x.get(k) - x.get(i)));
+    const Mat<D> B = (-sumHW + sumAr) / V[i];
+    Weights<Mat<D>> out;
+    for (std::size_t n = 1; n < ks.size(); ++n) {
+        const Index k = ks[n];
+        out.neighbours.push_back(V[k] * (kernel.hessian(Vec<D>(x.get(i) - x.get(k))) + A_dot(Vec<D>(x.get(i) - x.get(k)))));
+    }
+    out.self = V[i] * (kernel.hessian(Vec<D>::Zero()) + B);
+    return out;
+}
+
+template <int D>
+std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& settings, Index i, Field position,
+                                           Field volume) {
+    const auto& nl = s.neighbours;
+    const Vec<D> h = Vec<D>::Constant(settings.stabilization_component());
+    const double eta = settings.eta;
+    auto ring = [&](Index a) {
+        std::vector<Index> r{a};
+        for (Index p = nl.begin(a); p < nl.end(a); ++p) r.push_back(nl.indices[static_cast<std::size_t>(p)]);
+        return r;
+    };
+    auto g_of = [&](Index a) {  // j -> g_j(x_a), self included
+        std::map<Index, Vec<D>> m;
+        const auto w = corrected_gradient<D>(s, settings, a, position, volume);
+        m[a] = w.self;
+        const auto r = ring(a);
+        for (std::size_t n = 1; n < r.size(); ++n) m[r[n]] = w.neighbours[n - 1];
+        return m;
+    };
+    const auto gi = g_of(i);
+    const auto Hi = corrected_hessian<D>(s, settings, i, position, volume);
+    std::map<Index, Vec<D>> out;
+    auto add = [&](Index j, const Vec<D>& v) {  // Eigen vectors are not zero-initialised
+        auto [it, fresh] = out.try_emplace(j, Vec<D>::Zero());
+        it->second += v;
+    };
+    for (const auto& [j, g] : gi) add(j, g);
+    const auto ri = ring(i);
+    add(i, eta * (Hi.self * h));
+    for (std::size_t n = 1; n < ri.size(); ++n) add(ri[n], eta * (Hi.neighbours[n - 1] * h));
+    for (const auto& [k, gk] : gi) {
+        const double c = gk.dot(h);
+        for (const auto& [j, gjk] : g_of(k)) add(j, -eta * c * gjk);
+    }
+    return out;
+}
+
+#define ULSPH_INSTANTIATE(D)                                                                                   \
+    template Weights<Vec<D>> corrected_gradient<D>(const State<D>&, const Settings&, Index, Field, Field);     \
+    template Weights<Mat<D>> corrected_hessian<D>(const State<D>&, const Settings&, Index, Field, Field);      \
+    template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field);
+ULSPH_INSTANTIATE(2)
+ULSPH_INSTANTIATE(3)
+#undef ULSPH_INSTANTIATE
+
+}  // namespace ulsph::reference

@@ -1,0 +1,147 @@
+// The updated Lagrangian reference update (METHOD.md section 5), with and without the
+// stabilization.
+#include "support.hpp"
+
+#include <doctest/doctest.h>
+
+#include <cstring>
+#include <random>
+
+using namespace ulsph;
+
+namespace {
+
+template <int D>
+std::vector<double> snapshot(const Solver<D>& s) {
+    std::vector<double> out;
+    for (Index i = 0; i < s.size(); ++i) {
+        const Eigen::Matrix3d sig = s.cauchy_stress(i);
+        out.insert(out.end(), sig.data(), sig.data() + 9);
+    }
+    const auto f = s.state().particles.vec(Field::Force);
+    for (Index i = 0; i < s.size(); ++i)
+        for (int a = 0; a < D; ++a) out.push_back(f.c[a][i]);
+    return out;
+}
+
+double max_rel_diff(const std::vector<double>& a, const std::vector<double>& b) {
+    double scale = 0.0, d = 0.0;
+    for (std::size_t k = 0; k < a.size(); ++k) scale = std::max(scale, std::abs(a[k]));
+    for (std::size_t k = 0; k < a.size(); ++k) d = std::max(d, std::abs(a[k] - b[k]));
+    return d / scale;
+}
+
+}  // namespace
+
+TEST_CASE("a reference update with no motion changes neither the stress nor the forces") {
+    for (Formulation f : {Formulation::Updated, Formulation::Stabilized}) {
+        CAPTURE(formulation_name(f));
+        const double dx = 0.01;
+        auto body = test::block<3>({7, 6, 6}, dx, 0.2);
+        std::mt19937 rng(2);
+        std::uniform_real_distribution<double> u(-0.3, 0.3);
+        for (const auto& x : body.position) body.velocity.push_back(Vec<3>(u(rng), u(rng) + 5.0 * x[0], u(rng)));
+        Solver<3> solver(body, test::settings(dx, f), 2);
+        for (int k = 0; k < 7; ++k) solver.step();  // two updates on the way, at steps 3 and 6
+        solver.update_reference();                  // the reference is now the current state
+        solver.evaluate();
+        const auto before = snapshot<3>(solver);
+        solver.update_reference();  // no motion since the last update
+        solver.evaluate();
+        const auto after = snapshot<3>(solver);
+        const double d = max_rel_diff(before, after);
+        MESSAGE(formulation_name(f) << ": relative change " << d);
+        CHECK(d < 1e-12);
+        CHECK(solver.energies().strain > 0.0);
+    }
+}
+
+TEST_CASE("updating every step under an affine motion reproduces the total Lagrangian F exactly") {
+    for (Formulation f : {Formulation::Updated, Formulation::Stabilized}) {
+        CAPTURE(formulation_name(f));
+        const double dx = 0.01;
+        const auto body = test::block<3>({7, 6, 6}, dx, 0.2);
+        Settings s = test::settings(dx, f);
+        s.update_every = 1;
+        Solver<3> solver(body, s, 2);
+        Mat<3> B;
+        B << 0.02, 0.01, -0.015, 0.005, -0.01, 0.02, 0.01, 0.0, 0.03;
+        double worst = 0.0;
+        for (int step = 1; step <= 30; ++step) {
+            const Mat<3> A = Mat<3>::Identity() + step * B + 0.01 * step * step * B * B;
+            test::deform<3>(solver.mutable_state(), [&](const Vec<3>& X) { return Vec<3>(A * X); });
+            solver.evaluate();
+            for (Index i = 0; i < solver.size(); ++i)
+                worst = std::max(worst, (solver.deformation_gradient(i) - A).cwiseAbs().maxCoeff());
+            solver.update_reference();
+        }
+        MESSAGE(formulation_name(f) << ": worst |F - A| over 30 updates " << worst);
+        CHECK(worst < 1e-12);
+    }
+}
+
+TEST_CASE("linear and angular momentum are conserved with the stabilization on") {
+    const double dx = 0.01;
+    auto body = test::block<3>({8, 7, 6}, dx, 0.2);
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    const Vec<3> centre(0.035, 0.03, 0.025), omega(2.0, -3.0, 4.0);
+    for (auto& x : body.position) x -= centre;
+    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
+    Solver<3> solver(body, test::settings(dx, Formulation::Stabilized), 2);
+    auto momenta = [&](Vec<3>& P, Vec<3>& L, double& ps, double& ls) {
+        const auto& st = solver.state();
+        const auto x = st.particles.vec(Field::Position);
+        const auto v = st.particles.vec(Field::Velocity);
+        const double* m = st.particles.scalar(Field::Mass);
+        P = L = Vec<3>::Zero();
+        ps = ls = 0.0;
+        for (Index i = 0; i < st.n; ++i) {
+            P += m[i] * v.get(i);
+            L += m[i] * x.get(i).cross(v.get(i));
+            ps += m[i] * v.get(i).norm();
+            ls += m[i] * x.get(i).norm() * v.get(i).norm();
+        }
+    };
+    Vec<3> P0, L0, P1, L1;
+    double ps, ls, dummy1, dummy2;
+    momenta(P0, L0, ps, ls);
+    for (int k = 0; k < 100; ++k) solver.step();
+    momenta(P1, L1, dummy1, dummy2);
+    const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
+    MESSAGE("stabilized, 100 steps, 33 updates: linear " << dP << ", angular " << dL);
+    CHECK(dP < 1e-13);
+    CHECK(dL < 1e-13);
+}
+
+TEST_CASE("updated and stabilized runs are bitwise identical with 1 and 2 threads") {
+    for (Formulation f : {Formulation::Updated, Formulation::Stabilized}) {
+        const double dx = 0.01;
+        auto body = test::block<3>({8, 7, 6}, dx, 0.2);
+        for (const auto& x : body.position) body.velocity.push_back(Vec<3>(10.0 * x[2], 0.0, -10.0 * x[0]));
+        std::vector<std::vector<double>> runs;
+        for (int threads : {1, 2}) {
+            Solver<3> solver(body, test::settings(dx, f), threads);
+            for (int k = 0; k < 20; ++k) solver.step();
+            solver.evaluate();
+            runs.push_back(snapshot<3>(solver));
+        }
+        CHECK(std::memcmp(runs[0].data(), runs[1].data(), runs[0].size() * sizeof(double)) == 0);
+    }
+}
+
+TEST_CASE("an updated Lagrangian reference that loses its neighbours is reported, not used") {
+    const double dx = 0.01;
+    auto body = test::block<3>({5, 5, 5}, dx);
+    Solver<3> solver(body, test::settings(dx, Formulation::Updated), 1);
+    // Tear a corner particle far away from the body, then update the reference.
+    const Index victim = solver.internal(0);
+    solver.mutable_state().particles.vec(Field::Position).c[0][victim] += 1.0;
+    try {
+        solver.update_reference();
+        FAIL("expected a SimulationFailure");
+    } catch (const SimulationFailure& f) {
+        CHECK(f.particle() == 0);
+        CHECK(std::string(f.what()).find("reference configuration") != std::string::npos);
+    }
+}
