@@ -51,3 +51,15 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
     FIXTURES_REQUIRED short_run)
   set_tests_properties("cli: a short cylinder run completes" PROPERTIES FIXTURES_SETUP short_run)
 endif()
+
+# The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
+add_executable(dump_weights_2d dump_weights_2d.cpp)
+target_link_libraries(dump_weights_2d PRIVATE ulsph::engine ulsph_warnings)
+set(ULSPH_SHARED_REFERENCE ${PROJECT_SOURCE_DIR}/../shared/reference/stabilization_2d.py)
+if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
+  add_test(NAME "reference: C++ weights match stabilization_2d.py on its 12 x 12 grid"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_reference_2d.py $<TARGET_FILE:dump_weights_2d>
+      ${ULSPH_SHARED_REFERENCE})
+else()
+  message(WARNING "../shared/reference/stabilization_2d.py not found: the numpy cross-check is not registered")
+endif()

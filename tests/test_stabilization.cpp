@@ -188,12 +188,12 @@ TEST_CASE("a zig-zag field has zero corrected gradient and a clearly non-zero st
         Vec<2> s = Vec<2>::Zero();
         for (const auto& [j, sj] : reference::stabilized_weights<2>(st, solver.settings(), i, Xr, Vr))
             s += psi[static_cast<std::size_t>(j)] * sj;
-        stab_min = std::min(stab_min, std::abs(s[0]));
+        stab_min = std::min(stab_min, s.cwiseAbs().minCoeff());
     }
-    MESSAGE(interior << " interior particles: plain |grad| max " << plain << ", stabilized |d/dx| min " << stab_min);
+    MESSAGE(interior << " interior particles: plain |grad| max " << plain << ", stabilized min |component| " << stab_min);
     CHECK(interior == 36);
     CHECK(plain < 1e-12);
-    CHECK(stab_min > 0.1);  // the numpy reference gives 0.1169 (eta = 1, h = dx)
+    CHECK(stab_min > 0.1);  // the numpy reference gives 0.1169 (eta = 1, h = dx (1, 1))
 }
 
 namespace {
