@@ -87,3 +87,29 @@ TEST_CASE("spatial order is a permutation that groups particles by cell") {
         jump += (p[static_cast<std::size_t>(order[k])] - p[static_cast<std::size_t>(order[k - 1])]).norm();
     CHECK(jump / 2999.0 < 0.15);
 }
+
+TEST_CASE("the Verlet builder gives the exact lists as points move, rebuilding candidates only when needed") {
+    auto p = random_points<3>(3000, 1.0, 8);
+    FieldStore<3> s = points<3>(p);
+    const Index n = 3000;
+    const double radius = 0.12;
+    ThreadPool pool(2);
+    NeighbourBuilder<3> builder(0.25);
+    std::mt19937 rng(6);
+    std::normal_distribution<double> step(0.0, 1.0);
+    for (int round = 0; round < 12; ++round) {
+        NeighbourList fast;
+        builder.build(std::as_const(s).vec(Field::Position), n, radius, pool, fast);
+        const NeighbourList ref = brute_force_neighbours<3>(std::as_const(s).vec(Field::Position), n, radius);
+        REQUIRE(fast.offsets == ref.offsets);
+        REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), fast.indices.begin()));
+        // Small moves for a while, then a large one that must trigger a candidate rebuild.
+        const double amp = round == 6 ? 0.05 : 0.002;
+        auto x = s.vec(Field::Position);
+        for (Index i = 0; i < n; ++i)
+            for (int a = 0; a < 3; ++a) x.c[a][i] += amp * step(rng);
+    }
+    MESSAGE("candidate builds: " << builder.candidate_builds());
+    CHECK(builder.candidate_builds() >= 2);
+    CHECK(builder.candidate_builds() <= 6);
+}

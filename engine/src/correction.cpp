@@ -60,7 +60,9 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
     for (int a = 0; a < D; ++a) beta[a] = m.beta[static_cast<std::size_t>(a)];
     // M = sum_k V_k gradW_k (x) (X_k - X_i) is symmetric positive definite when the neighbours
     // span the space; the ratio of its extreme eigenvalues says how well.
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eig(Eigen::Matrix<double, D, D>(M), Eigen::EigenvaluesOnly);
+    // Closed-form eigenvalues (2x2, 3x3): an iterative solver here cost more than the sums.
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eig;
+    eig.computeDirect(Eigen::Matrix<double, D, D>(M), Eigen::EigenvaluesOnly);
     const auto ev = eig.eigenvalues();
     double ratio = ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
     Mat<D> L = Mat<D>::Zero();
@@ -71,7 +73,8 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
     ps.mat(Field::Correction).set(i, L);
     ps.vec(Field::GradSum).set(i, beta);
     if (o_.hessian) {
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eigx(Eigen::Matrix<double, D, D>(Mx), Eigen::EigenvaluesOnly);
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D, D>> eigx;
+        eigx.computeDirect(Eigen::Matrix<double, D, D>(Mx), Eigen::EigenvaluesOnly);
         const auto evx = eigx.eigenvalues();
         const double rx = evx.maxCoeff() > 0.0 ? evx.minCoeff() / evx.maxCoeff() : -1.0;
         ratio = std::min(ratio, rx);
@@ -81,19 +84,18 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
         if (ratio > min_condition_ratio) {
             const Mat<D> Mxi = Mx.inverse();
             // T_pqs = sum_k V_k HW_k,pq (X_k - X_i)_s = -S3_pqs - delta_pq beta_s
-            auto S3 = [&](int p, int q, int s) {
-                std::array<int, 3> t{p, q, s};
-                std::sort(t.begin(), t.end());
-                for (int k = 0; k < Sym<D>::n3; ++k)
-                    if (sym.three[static_cast<std::size_t>(k)] == t) return m.S3[static_cast<std::size_t>(k)];
-                return 0.0;
-            };
+            double S3[D][D][D];
+            for (int k = 0; k < Sym<D>::n3; ++k) {
+                const auto [p, q, t] = sym.three[static_cast<std::size_t>(k)];
+                const double v = m.S3[static_cast<std::size_t>(k)];
+                S3[p][q][t] = S3[p][t][q] = S3[q][p][t] = S3[q][t][p] = S3[t][p][q] = S3[t][q][p] = v;
+            }
             double A[D][D][D];
             for (int p = 0; p < D; ++p)
                 for (int q = 0; q < D; ++q)
                     for (int t = 0; t < D; ++t) {
                         double v = 0.0;
-                        for (int s = 0; s < D; ++s) v += (-S3(p, q, s) - (p == q ? beta[s] : 0.0)) * Mxi(s, t);
+                        for (int s = 0; s < D; ++s) v += (-S3[p][q][s] - (p == q ? beta[s] : 0.0)) * Mxi(s, t);
                         A[p][q][t] = v;
                     }
             const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());

@@ -43,25 +43,36 @@ template class FieldStore<3>;
 
 namespace ulsph {
 
+namespace {
+constexpr std::size_t huge_threshold = std::size_t(4) << 20;
+constexpr std::size_t huge_alignment = std::size_t(2) << 20;
+std::size_t alignment_for(std::size_t bytes) { return bytes >= huge_threshold ? huge_alignment : buffer_alignment; }
+}  // namespace
+
 // Large arrays are aligned to 2 MiB and advised as huge pages: first-touch page faults of a
 // 100 MB per-pair array otherwise cost about a second on this machine's VMs.
+void* huge_page_allocate(std::size_t bytes) {
+    void* p = ::operator new[](bytes, std::align_val_t(alignment_for(bytes)));
+#ifdef MADV_HUGEPAGE
+    if (bytes >= huge_threshold) madvise(p, bytes, MADV_HUGEPAGE);
+#endif
+    return p;
+}
+
+void huge_page_free(void* p, std::size_t bytes) noexcept {
+    if (p) ::operator delete[](p, std::align_val_t(alignment_for(bytes)));
+}
+
 void AlignedBuffer::reserve_exact(Index capacity) {
     if (capacity == capacity_) return;
     release();
     if (capacity <= 0) return;
-    const std::size_t bytes = sizeof(double) * static_cast<std::size_t>(capacity);
-    const bool huge = bytes >= (std::size_t(4) << 20);
-    const std::size_t align = huge ? (std::size_t(2) << 20) : buffer_alignment;
-    data_ = static_cast<double*>(::operator new[](bytes, std::align_val_t(align)));
-#ifdef MADV_HUGEPAGE
-    if (huge) madvise(data_, bytes, MADV_HUGEPAGE);
-#endif
+    data_ = static_cast<double*>(huge_page_allocate(sizeof(double) * static_cast<std::size_t>(capacity)));
     capacity_ = capacity;
-    huge_ = huge;
 }
 
 void AlignedBuffer::release() {
-    if (data_) ::operator delete[](data_, std::align_val_t(huge_ ? (std::size_t(2) << 20) : buffer_alignment));
+    huge_page_free(data_, sizeof(double) * static_cast<std::size_t>(capacity_));
     data_ = nullptr;
     capacity_ = 0;
     size_ = 0;

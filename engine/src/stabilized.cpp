@@ -91,26 +91,60 @@ void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     });
     // Pass 2: f_i = f0_i + eta [sum_j (x_j - x_i) (x) Hhat_j(x_i) h - sum_j (f0_j - f0_i) (g_j(x_i).h)]
     // (the self weights drop out of both sums because sum_j Hhat_j = 0 and sum_j g_j = 0).
+    // Neighbour data is gathered from a per-particle cache [x, x^r, V, f0] (one or two lines).
+    constexpr int S = 2 * D + 1 + D * D;
+    if (pack_.size() != S * s.n) pack_.resize(S * s.n);
+    double* pk = pack_.data();
     const auto f0c = std::as_const(s.particles).mat(Field::IncDefGrad0);
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const Mat<D> Ahi = Ah.get(i);
-            const Vec<D> li = ell.get(i);
-            const Mat<D> f0i = f0c.get(i);
-            Mat<D> S = Mat<D>::Zero();
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const Index j = idx[p];
-                Vec<D> dX, dx;
-                for (int a = 0; a < D; ++a) {
-                    dX[a] = X.c[a][i] - X.c[a][j];
-                    dx[a] = x.c[a][j] - x.c[a][i];
-                }
-                const Vec<D> Hh = (wa[p] * dX.sum() * hc) * dX + Vec<D>::Constant(w[p] * hc) + V[j] * (Ahi * dX);
-                const double gh = w[p] * dX.dot(li);
-                S.noalias() += dx * Hh.transpose() - gh * (f0c.get(j) - f0i);
+            double* q = pk + S * i;
+            for (int a = 0; a < D; ++a) {
+                q[a] = x.c[a][i];
+                q[D + a] = X.c[a][i];
             }
-            const Mat<D> fi = f0i + eta * S;
-            F.set(i, fi * Fr.get(i));
+            q[2 * D] = V[i];
+            for (int a = 0; a < D * D; ++a) q[2 * D + 1 + a] = f0c.c[a][i];
+        }
+    });
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            const double* qi = pk + S * i;
+            double Ahi[D][D], li[D], acc[D][D] = {};
+            for (int a = 0; a < D; ++a) {
+                li[a] = ell.c[a][i];
+                for (int c = 0; c < D; ++c) Ahi[a][c] = Ah.c[D * a + c][i];
+            }
+            for (Index p = off[i]; p < off[i + 1]; ++p) {
+                const double* qj = pk + S * static_cast<Index>(idx[p]);
+                double dX[D], dx[D], sumdX = 0.0, dXl = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    dX[a] = qi[D + a] - qj[D + a];
+                    dx[a] = qj[a] - qi[a];
+                    sumdX += dX[a];
+                    dXl += dX[a] * li[a];
+                }
+                const double wh = w[p] * hc, wadh = wa[p] * sumdX * hc, Vj = qj[2 * D];
+                const double gh = w[p] * dXl;
+                double Hh[D];
+                for (int a = 0; a < D; ++a) {
+                    double t = 0.0;
+                    for (int c = 0; c < D; ++c) t += Ahi[a][c] * dX[c];
+                    Hh[a] = wadh * dX[a] + wh + Vj * t;
+                }
+                for (int a = 0; a < D; ++a)
+                    for (int c = 0; c < D; ++c)
+                        acc[a][c] += dx[a] * Hh[c] - gh * (qj[2 * D + 1 + D * a + c] - qi[2 * D + 1 + D * a + c]);
+            }
+            double fi[D][D];
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) fi[a][c] = qi[2 * D + 1 + D * a + c] + eta * acc[a][c];
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) {
+                    double v = 0.0;
+                    for (int k = 0; k < D; ++k) v += fi[a][k] * Fr.c[D * k + c][i];
+                    F.c[D * a + c][i] = v;
+                }
         }
     });
 }
@@ -135,51 +169,89 @@ void StabilizedForce<D>::run(StepContext<D>& ctx) {
     const auto f = s.particles.vec(Field::Force);
     const double eta = ctx.settings.eta;
     const double hc = ctx.settings.stabilization_component();
-    if (lambda_.size() != D * D * s.n) lambda_.resize(D * D * s.n);
-    if (gamma_.size() != D * D * s.n) gamma_.resize(D * D * s.n);
-    double* lam = lambda_.data();
-    double* gam = gamma_.data();
-    auto put = [](double* dst, Index i, const Mat<D>& m) {
-        for (int a = 0; a < D; ++a)
-            for (int c = 0; c < D; ++c) dst[D * D * i + D * a + c] = m(a, c);
-    };
-    auto get = [](const double* src, Index i) {
-        Mat<D> m;
-        for (int a = 0; a < D; ++a)
-            for (int c = 0; c < D; ++c) m(a, c) = src[D * D * i + D * a + c];
-        return m;
-    };
-    // Q pass: Lambda'_i = (P_i + eta Qs_i) L_i, Qs_i = sum_j w_ij (dX_ij . l_j) P_j + (beta_i . l_i) P_i;
-    // and Gamma_i = V_i P_i Ah_i.
+    // Gather caches: [P, l, x^r] for the Q pass, [Lambda', P, Gamma, x^r] for pass 2.
+    constexpr int SQ = D * D + 2 * D;
+    constexpr int ST = 3 * D * D + D;
+    if (lambda_.size() != SQ * s.n) lambda_.resize(SQ * s.n);
+    if (gamma_.size() != ST * s.n) gamma_.resize(ST * s.n);
+    double* pq = lambda_.data();
+    double* pt = gamma_.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const Mat<D> Pi = P.get(i);
-            Mat<D> Qs = beta.get(i).dot(ell.get(i)) * Pi;
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const Index j = idx[p];
-                double t = 0.0;
-                for (int a = 0; a < D; ++a) t += (X.c[a][i] - X.c[a][j]) * ell.c[a][j];
-                Qs.noalias() += (w[p] * t) * P.get(j);
+            double* q = pq + SQ * i;
+            for (int a = 0; a < D * D; ++a) q[a] = P.c[a][i];
+            for (int a = 0; a < D; ++a) {
+                q[D * D + a] = ell.c[a][i];
+                q[D * D + D + a] = X.c[a][i];
             }
-            put(lam, i, (Pi + eta * Qs) * L.get(i));
-            put(gam, i, V[i] * Pi * Ah.get(i));
+        }
+    });
+    // Q pass: Lambda'_i = (P_i + eta Qs_i) L_i, Qs_i = sum_j w_ij (dX_ij . l_j) P_j + (beta_i . l_i) P_i;
+    // Gamma_i = V_i P_i Ah_i.
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            const double* qi = pq + SQ * i;
+            double bl = 0.0;
+            for (int a = 0; a < D; ++a) bl += beta.c[a][i] * ell.c[a][i];
+            double Qs[D * D];
+            for (int a = 0; a < D * D; ++a) Qs[a] = bl * qi[a];
+            for (Index p = off[i]; p < off[i + 1]; ++p) {
+                const double* qj = pq + SQ * static_cast<Index>(idx[p]);
+                double t = 0.0;
+                for (int a = 0; a < D; ++a) t += (qi[D * D + D + a] - qj[D * D + D + a]) * qj[D * D + a];
+                const double c = w[p] * t;
+                for (int a = 0; a < D * D; ++a) Qs[a] += c * qj[a];
+            }
+            double* o = pt + ST * i;
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) {
+                    double lam = 0.0, gam = 0.0;
+                    for (int k = 0; k < D; ++k) {
+                        lam += (qi[D * a + k] + eta * Qs[D * a + k]) * L.c[D * k + c][i];
+                        gam += qi[D * a + k] * Ah.c[D * k + c][i];
+                    }
+                    o[D * a + c] = lam;
+                    o[D * D + D * a + c] = qi[D * a + c];
+                    o[2 * D * D + D * a + c] = V[i] * gam;
+                }
+            for (int a = 0; a < D; ++a) o[3 * D * D + a] = X.c[a][i];
         }
     });
     // Pass 2.
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const Vec<D> h = Vec<D>::Constant(hc);
-            Vec<D> plain = get(lam, i) * beta.get(i);
-            Vec<D> stab = P.get(i) * self.get(i);
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const Index j = idx[p];
-                Vec<D> dX;
-                for (int a = 0; a < D; ++a) dX[a] = X.c[a][i] - X.c[a][j];
-                plain.noalias() += w[p] * (get(lam, j) * dX);
-                const Vec<D> hv = (wa[p] * dX.dot(h)) * dX + w[p] * h;
-                stab.noalias() += P.get(j) * hv - get(gam, j) * dX;
+            const double* qi = pt + ST * i;
+            double plain[D], stab[D];
+            for (int a = 0; a < D; ++a) {
+                double u = 0.0, v = 0.0;
+                for (int c = 0; c < D; ++c) {
+                    u += qi[D * a + c] * beta.c[c][i];
+                    v += qi[D * D + D * a + c] * self.c[c][i];
+                }
+                plain[a] = u;
+                stab[a] = v;
             }
-            f.set(i, V[i] * (plain - eta * stab));
+            for (Index p = off[i]; p < off[i + 1]; ++p) {
+                const double* qj = pt + ST * static_cast<Index>(idx[p]);
+                double dX[D], sumdX = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    dX[a] = qi[3 * D * D + a] - qj[3 * D * D + a];
+                    sumdX += dX[a];
+                }
+                const double wij = w[p], wadh = wa[p] * sumdX * hc, wh = wij * hc;
+                double hv[D];
+                for (int a = 0; a < D; ++a) hv[a] = wadh * dX[a] + wh;
+                for (int a = 0; a < D; ++a) {
+                    double u = 0.0, v = 0.0;
+                    for (int c = 0; c < D; ++c) {
+                        u += qj[D * a + c] * dX[c];
+                        v += qj[D * D + D * a + c] * hv[c] - qj[2 * D * D + D * a + c] * dX[c];
+                    }
+                    plain[a] += wij * u;
+                    stab[a] += v;
+                }
+            }
+            for (int a = 0; a < D; ++a) f.c[a][i] = V[i] * (plain[a] - eta * stab[a]);
         }
     });
 }

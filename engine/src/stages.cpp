@@ -21,7 +21,11 @@ template <int D>
 void NeighbourSearch<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto& ps = s.particles;
-    build_neighbours<D>(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
+    // The initial configuration is searched once; a moving reference reuses Verlet candidates.
+    if (reference_ == Field::InitialPosition)
+        build_neighbours<D>(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
+    else
+        builder_.build(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
 }
 
 template <int D>

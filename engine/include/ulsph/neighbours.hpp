@@ -15,7 +15,7 @@ struct NeighbourList {
     Index particles = 0;
     double radius = 0.0;
     std::vector<Index> offsets;
-    std::vector<NeighbourIndex> indices;
+    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> indices;
 
     Index pairs() const { return offsets.empty() ? 0 : offsets.back(); }
     Index begin(Index i) const { return offsets[static_cast<std::size_t>(i)]; }
@@ -28,9 +28,30 @@ struct NeighbourList {
 
 /// All j != i with |x_j - x_i| < radius, for every i, found with a cell list of cell size
 /// >= radius. Deterministic: the result does not depend on the pool's thread count.
+/// `scratch` (optional) is reused memory for repeated builds.
 template <int D>
-void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
-                      NeighbourList& out);
+void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
+                      std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>* scratch = nullptr);
+
+/// Repeated neighbour builds of slowly moving points (the updated Lagrangian reference) through a
+/// Verlet candidate list: candidates within radius (1 + skin) come from the cell list, and are
+/// rebuilt only when some point has moved more than skin * radius / 2 since; each build then
+/// filters the candidates. The lists are exactly those of build_neighbours.
+template <int D>
+class NeighbourBuilder {
+public:
+    explicit NeighbourBuilder(double skin = 0.25) : skin_(skin) {}
+    void build(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out);
+    int candidate_builds() const { return candidate_builds_; }
+
+private:
+    double skin_;
+    double radius_ = 0.0;
+    int candidate_builds_ = 0;
+    NeighbourList candidates_;
+    std::vector<double> x0_;  ///< positions at the last candidate build, point-major
+    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_, grid_scratch_;
+};
 
 /// Brute-force O(n^2) reference of build_neighbours, for tests.
 template <int D>

@@ -28,6 +28,7 @@ public:
 
 private:
     Field reference_;
+    NeighbourBuilder<D> builder_;  ///< keeps Verlet candidates across reference updates
 };
 
 /// Corrected gradient (METHOD.md section 3): L_i = [sum_k V_k gradW_k(X_i) (x) (X_k - X_i)]^-1,
@@ -181,6 +182,9 @@ public:
                 {Field::IncDefGrad0, Field::DefGrad}};
     }
     void run(StepContext<D>& ctx) override;
+
+private:
+    AlignedBuffer pack_;  ///< per particle [x, x^r, V^r, f0]: the pass-2 gather cache
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
@@ -204,7 +208,8 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer lambda_, gamma_;  ///< per particle Lambda' and Gamma = V P Ah (D*D each, AoS)
+    AlignedBuffer lambda_;  ///< Q-pass gather cache [P, l, x^r] per particle
+    AlignedBuffer gamma_;   ///< pass-2 gather cache [Lambda', P, Gamma = V P Ah, x^r] per particle
 };
 
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.

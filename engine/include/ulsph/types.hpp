@@ -65,7 +65,6 @@ public:
         std::swap(data_, o.data_);
         std::swap(size_, o.size_);
         std::swap(capacity_, o.capacity_);
-        std::swap(huge_, o.huge_);
     }
     double* data() { return data_; }
     const double* data() const { return data_; }
@@ -82,7 +81,23 @@ private:
     double* data_ = nullptr;
     Index size_ = 0;
     Index capacity_ = 0;
-    bool huge_ = false;
+};
+
+/// Allocates large blocks 2 MiB aligned and advised as huge pages (first-touch faults of 4 KiB
+/// pages dominate a fresh 100 MB array on this machine's VMs); small blocks as usual.
+void* huge_page_allocate(std::size_t bytes);
+void huge_page_free(void* p, std::size_t bytes) noexcept;
+
+template <class T>
+struct HugePageAllocator {
+    using value_type = T;
+    HugePageAllocator() = default;
+    template <class U>
+    HugePageAllocator(const HugePageAllocator<U>&) noexcept {}
+    T* allocate(std::size_t n) { return static_cast<T*>(huge_page_allocate(n * sizeof(T))); }
+    void deallocate(T* p, std::size_t n) noexcept { huge_page_free(p, n * sizeof(T)); }
+    template <class U>
+    bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
 };
 
 }  // namespace ulsph
