@@ -44,8 +44,11 @@ int main(int argc, char** argv) {
                            : progress == "update" ? ulsph::ProgressMode::Update
                                                   : ulsph::ProgressMode::Off;
         std::cout << "ulsph " << ulsph::version << ": scene '" << config.name << "' (" << config.kind << ", "
-                  << config.dimension << "-D, " << ulsph::formulation_name(config.settings.formulation)
-                  << " Lagrangian), dx = " << config.settings.spacing << " m, to t = " << config.end_time << " s"
+                  << config.dimension << "-D, "
+                  << (config.settings.formulation == ulsph::Formulation::Total     ? "total Lagrangian"
+                      : config.settings.formulation == ulsph::Formulation::Updated ? "updated Lagrangian"
+                                                                                    : "stabilized updated Lagrangian")
+                  << "), dx = " << config.settings.spacing << " m, to t = " << config.end_time << " s"
                   << std::endl;
         const ulsph::RunSummary s = ulsph::run_scene(config, opt);
         std::printf("%s: %lld particles (%.1f neighbours each), %lld steps of dt = %.4g s, %d thread%s\n",

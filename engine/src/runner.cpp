@@ -129,6 +129,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     std::ostream& pout = opt.progress_stream ? *opt.progress_stream : std::cerr;
     Progress progress(opt.progress, pout, c.end_time, sum.particles);
     std::int64_t total_steps = 0;
+    HistoryTable table;
     try {
         solver = std::make_unique<Solver<D>>(setup.body, c.settings, opt.threads);
         auto& sv = *solver;
@@ -142,6 +143,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         cols.push_back("mode_indicator_max");
         cols.push_back("mode_indicator_mean");
         history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
+        table.columns = cols;
         if (c.write_frames) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
         total_steps = static_cast<std::int64_t>(std::ceil(c.end_time / sv.dt() - 1e-9));
@@ -165,6 +167,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 row.push_back(mmax);
                 row.push_back(msum / double(mode.size()));
                 history->row(row);
+                table.rows.push_back(row);
                 if (frames) frames->write(sv.time(), frame_of<D>(sv));
                 while (next_output <= sv.time() + 1e-6 * sv.dt()) next_output += c.output_every;
             }
@@ -229,6 +232,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     }
     j.add_raw("stages", stages + (stages.size() > 1 ? "\n  ]" : "]"));
     j.add_raw("fields", fields + "]");
+    if (setup.summarize) setup.summarize(table, j);
     j.add("status", sum.status).add("message", sum.message);
     if (!failure_json.empty()) j.add_raw("failure", failure_json);
     write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");

@@ -173,6 +173,23 @@ const std::vector<SceneKindInfo>& scene_kinds() {
           {"length", 3.24, true, "cylinder length along z, m"},
           {"velocity", 1.88, false, "initial velocity of the whole body in +x, m/s"},
           {"fixed_layers", 1, true, "particle layers at the base held fixed from t = 0"}}},
+        {"rubber_ring", 2, "ring",
+         {{"outer_radius", 0.04, true, "m"},
+          {"inner_radius", 0.03, true, "m"},
+          {"velocity", 0.59, true, "speed towards the wall (-x), m/s"},
+          {"gap", 0.001, true, "initial distance from the ring to the wall, m"}}},
+        {"punch", 2, "punch",
+         {{"width", 0.03, true, "block width (x) of the quarter domain, m"},
+          {"height", 0.01, true, "block height (y) of the quarter domain, m"},
+          {"half_width", 0.005, true, "half-width of the rigid punch, m"},
+          {"corner_radius", 0.0005, true, "radius of the punch's rounded corners, m"},
+          {"speed", 1.0, true, "punch speed (downwards), m/s"},
+          {"stroke", 0.005, true, "punch travel, m"}}},
+        {"oscillating_plate", 2, "plate",
+         {{"length", 0.2, true, "free length L, m"},
+          {"thickness", 0.02, true, "thickness H, m"},
+          {"clamp_length", 0.04, true, "length held inside the fixed support, m"},
+          {"vf", 0.01, true, "tip speed of the first mode as a fraction of c0 = sqrt(K / rho)"}}},
     };
     return kinds;
 }

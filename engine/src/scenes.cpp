@@ -1,7 +1,11 @@
 #include "ulsph/scenes.hpp"
 
+#include "ulsph/output.hpp"
+
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <numbers>
 
 namespace ulsph {
 
@@ -19,7 +23,183 @@ Index nearest_particle(const Body<D>& body, const Vec<D>& p) {
     return best;
 }
 
+std::vector<double> HistoryTable::column(const std::string& name) const {
+    for (std::size_t k = 0; k < columns.size(); ++k)
+        if (columns[k] == name) {
+            std::vector<double> out;
+            for (const auto& r : rows) out.push_back(r[k]);
+            return out;
+        }
+    return {};
+}
+
 namespace {
+
+[[noreturn]] void too_coarse(const SceneConfig& c, const std::string& what) {
+    throw SceneError(c.file.string() + ": key 'discretization.spacing': " + std::to_string(c.settings.spacing) +
+                     " m is too coarse for " + what);
+}
+
+/// Probes of the reaction on a shape, averaged over the time since the previous output, and of
+/// its position.
+template <int D>
+void add_shape_probes(SceneSetup<D>& s, std::size_t k, const std::string& name) {
+    struct Last {
+        double t = 0.0;
+        Vec<D> impulse = Vec<D>::Zero();
+        Vec<D> force = Vec<D>::Zero();
+    };
+    auto last = std::make_shared<Last>();
+    auto force = [last, k](const Solver<D>& sv, int a) {
+        const Contact<D>* c = sv.contact();
+        if (sv.time() > last->t) {
+            // Reaction on the shape = minus the momentum it gives the body, per unit time.
+            last->force = -(c->impulse(k) - last->impulse) / (sv.time() - last->t);
+            last->impulse = c->impulse(k);
+            last->t = sv.time();
+        }
+        return last->force[a];
+    };
+    s.probes.push_back({name + "_fx", [force](const Solver<D>& sv) { return force(sv, 0); }});
+    s.probes.push_back({name + "_fy", [force](const Solver<D>& sv) { return force(sv, 1); }});
+    s.probes.push_back({name + "_x", [k](const Solver<D>& sv) { return sv.contact()->shapes()[k].position(sv.time())[0]; }});
+    s.probes.push_back({name + "_y", [k](const Solver<D>& sv) { return sv.contact()->shapes()[k].position(sv.time())[1]; }});
+}
+
+template <int D>
+double min_J(const Solver<D>& sv) {
+    double m = std::numeric_limits<double>::infinity();
+    for (Index i = 0; i < sv.size(); ++i) m = std::min(m, sv.deformation_gradient(i).determinant());
+    return m;
+}
+
+/// One ring of the two-ring collision (paper section 5.2): the symmetry plane of the collision
+/// is a fixed frictionless wall `gap` away, and the ring moves towards it at `velocity`.
+SceneSetup<2> rubber_ring(const SceneConfig& c) {
+    const double dx = c.settings.spacing;
+    const double Ro = c.param("outer_radius"), Ri = c.param("inner_radius");
+    if (!(Ri < Ro)) throw SceneError(c.file.string() + ": key 'ring.inner_radius': must be below ring.outer_radius");
+    if (Ro - Ri < 3 * dx) too_coarse(c, "a ring wall of " + std::to_string(Ro - Ri) + " m (need 3 particles)");
+    SceneSetup<2> s;
+    auto& b = s.body;
+    const int n = static_cast<int>(std::ceil(Ro / dx)) + 1;
+    // A square lattice offset by dx/2 so that no particle sits on the axes' ends twice.
+    for (int j = -n; j <= n; ++j)
+        for (int i = -n; i <= n; ++i) {
+            const double x = (i + 0.5) * dx, y = (j + 0.5) * dx, r = std::hypot(x, y);
+            if (r >= Ro || r < Ri) continue;
+            b.position.emplace_back(x, y);
+            b.velocity.emplace_back(-c.param("velocity"), 0.0);
+            b.volume.push_back(dx * dx);
+        }
+    RigidShape<2> wall;
+    wall.name = "wall";
+    wall.kind = RigidShape<2>::Kind::Plane;
+    wall.origin = Vec<2>(-Ro - c.param("gap"), 0.0);
+    wall.normal = Vec<2>(1.0, 0.0);
+    b.shapes.push_back(wall);
+    const Index top = nearest_particle<2>(b, Vec<2>(0.0, Ro));
+    s.probes.push_back({"max_uy", [](const Solver<2>& sv) {
+                            double m = 0.0;
+                            for (Index i = 0; i < sv.size(); ++i)
+                                m = std::max(m, sv.position(i)[1] - sv.initial_position(i)[1]);
+                            return m;
+                        }});
+    // sigma_xx at the top point: the hoop stress, in tension on the outer fibre first.
+    s.probes.push_back({"s_top", [top](const Solver<2>& sv) { return sv.cauchy_stress(sv.internal(top))(0, 0); }});
+    s.probes.push_back({"min_J", min_J<2>});
+    add_shape_probes<2>(s, 0, "wall");
+    return s;
+}
+
+/// The punch test (paper section 5.3), quarter domain with symmetry planes x = 0 and y = 0, a
+/// rigid frictionless punch with rounded corners pressed down on the top edge.
+SceneSetup<2> punch(const SceneConfig& c) {
+    const double dx = c.settings.spacing;
+    const double W = c.param("width"), H = c.param("height");
+    const int nx = static_cast<int>(std::lround(W / dx)), ny = static_cast<int>(std::lround(H / dx));
+    if (nx < 4 || ny < 4) too_coarse(c, "the punch block");
+    if (c.param("corner_radius") > c.param("half_width"))
+        throw SceneError(c.file.string() + ": key 'punch.corner_radius': must not exceed punch.half_width");
+    SceneSetup<2> s;
+    auto& b = s.body;
+    Body<2>::Symmetry sx{{}, Vec<2>(1.0, 0.0)}, sy{{}, Vec<2>(0.0, 1.0)};
+    // Lattice points i dx: the first column and row lie on the symmetry planes.
+    for (int j = 0; j <= ny; ++j)
+        for (int i = 0; i <= nx; ++i) {
+            b.position.emplace_back(i * dx, j * dx);
+            b.volume.push_back(dx * dx);
+            const Index k = static_cast<Index>(b.position.size()) - 1;
+            if (i == 0) sx.particles.push_back(k);
+            if (j == 0) sy.particles.push_back(k);
+        }
+    b.symmetry = {sx, sy};
+    RigidShape<2> tool;
+    tool.name = "punch";
+    tool.kind = RigidShape<2>::Kind::Punch;
+    tool.origin = Vec<2>(0.0, ny * dx);
+    tool.velocity = Vec<2>(0.0, -c.param("speed"));
+    tool.stroke = c.param("stroke");
+    tool.half_width = c.param("half_width");
+    tool.corner_radius = c.param("corner_radius");
+    b.shapes.push_back(tool);
+    add_shape_probes<2>(s, 0, "punch");
+    const double top = ny * dx;
+    s.probes.push_back({"punch_depth", [top](const Solver<2>& sv) { return top - sv.contact()->shapes()[0].position(sv.time())[1]; }});
+    s.probes.push_back({"min_J", min_J<2>});
+    return s;
+}
+
+/// The oscillating plate (Gray, Monaghan & Swift 2001; METHOD.md section 9): a cantilever
+/// clamped over clamp_length inside a fixed support, started with the first-mode velocity.
+SceneSetup<2> oscillating_plate(const SceneConfig& c) {
+    const double dx = c.settings.spacing;
+    const double L = c.param("length"), H = c.param("thickness"), Lc = c.param("clamp_length");
+    const int ny = static_cast<int>(std::lround(H / dx));
+    if (ny < 3) too_coarse(c, "a plate " + std::to_string(H) + " m thick (need 3 particles)");
+    const auto& m = c.settings.material;
+    const double c0 = std::sqrt(m.bulk_modulus / m.density);
+    const double kL = 1.875, k = kL / L;
+    auto mode = [&](double x) {
+        const double a = (std::cos(kL) + std::cosh(kL)) / (std::sin(kL) + std::sinh(kL));
+        return (std::cos(k * x) - std::cosh(k * x)) - a * (std::sin(k * x) - std::sinh(k * x));
+    };
+    const double vtip = c.param("vf") * c0;
+    SceneSetup<2> s;
+    auto& b = s.body;
+    const int nc = static_cast<int>(std::lround(Lc / dx)), nl = static_cast<int>(std::lround(L / dx));
+    for (int j = 0; j < ny; ++j)
+        for (int i = -nc; i < nl; ++i) {
+            const double x = (i + 0.5) * dx, y = (j + 0.5) * dx - 0.5 * H;
+            b.position.emplace_back(x, y);
+            b.volume.push_back(dx * dx);
+            b.velocity.emplace_back(0.0, x > 0.0 ? vtip * mode(x) / mode(L) : 0.0);
+            if (x < 0.0) b.fixed.push_back(static_cast<Index>(b.position.size()) - 1);
+        }
+    const Index tip = nearest_particle<2>(b, Vec<2>(L, 0.0));
+    s.probes.push_back({"tip_uy", [tip](const Solver<2>& sv) {
+                            const Index i = sv.internal(tip);
+                            return sv.position(i)[1] - sv.initial_position(i)[1];
+                        }});
+    // Thin-plate first mode: omega^2 = E H^2 k^4 / (12 rho (1 - nu^2)).
+    const double K = m.bulk_modulus, mu = m.shear_modulus;
+    const double E = 9.0 * K * mu / (3.0 * K + mu), nu = (3.0 * K - 2.0 * mu) / (2.0 * (3.0 * K + mu));
+    const double omega = std::sqrt(E * H * H * std::pow(k, 4) / (12.0 * m.density * (1.0 - nu * nu)));
+    const double analytic = 2.0 * std::numbers::pi / omega;
+    s.summarize = [analytic](const HistoryTable& h, JsonObject& j) {
+        const auto t = h.column("time"), u = h.column("tip_uy");
+        // Upward zero crossings of tip_uy after the start, linearly interpolated.
+        std::vector<double> down;
+        for (std::size_t k = 1; k < u.size(); ++k)
+            if (u[k - 1] > 0.0 && u[k] <= 0.0) down.push_back(t[k - 1] + (t[k] - t[k - 1]) * u[k - 1] / (u[k - 1] - u[k]));
+        double measured = NAN;
+        if (down.size() >= 2) measured = (down.back() - down.front()) / double(down.size() - 1);
+        j.add("period_analytic", analytic).add("period_measured", measured);
+        j.add("period_error", std::isfinite(measured) ? (measured - analytic) / analytic : NAN);
+        j.add("period_crossings", static_cast<std::int64_t>(down.size()));
+    };
+    return s;
+}
 
 /// The paper's bending cylinder (METHOD.md section 9): axis z, base at z = 0, the whole body
 /// moving at `velocity` in +x with the base layers held fixed from t = 0.
@@ -72,6 +252,10 @@ SceneSetup<D> build_scene(const SceneConfig& config) {
         throw SceneError(config.file.string() + ": scene '" + config.kind + "' is " + std::to_string(config.dimension) + "-D");
     if constexpr (D == 3) {
         if (config.kind == "bending_cylinder") return bending_cylinder(config);
+    } else {
+        if (config.kind == "rubber_ring") return rubber_ring(config);
+        if (config.kind == "punch") return punch(config);
+        if (config.kind == "oscillating_plate") return oscillating_plate(config);
     }
     throw SceneError(config.file.string() + ": key 'scene.kind': no " + std::to_string(D) + "-D builder for \"" +
                      config.kind + "\"");

@@ -30,6 +30,7 @@ void Body<D>::validate() const {
                                             ", outside 0.." + std::to_string(n - 1));
     };
     check(fixed, "the fixed constraint");
+    for (const auto& shape : shapes) shape.validate();
     for (const auto& s : symmetry) {
         check(s.particles, "a symmetry constraint");
         if (!(s.normal.norm() > 0.0)) throw std::invalid_argument("body: a symmetry plane has a zero normal");
@@ -130,6 +131,8 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         constraints_.push_back(&c);
     }
     p.template emplace<Drift<D>>(Phase::Advance);
+    // Only a scene with rigid shapes has a contact stage; it acts on x^{n+1} and v^{n+1/2}.
+    if (!body.shapes.empty()) contact_ = &p.template emplace<Contact<D>>(Phase::Advance, body.shapes);
 }
 
 template <int D>

@@ -54,7 +54,6 @@ void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     const auto x = cps.vec(Field::Position);
     const auto X = cps.vec(Field::RefPosition);
     const double* V = cps.scalar(Field::RefVolume);
-    const auto L = cps.mat(Field::Correction);
     const auto ell = cps.vec(Field::CorrectedH);
     const auto Ah = cps.mat(Field::HessianA);
     const auto Fr = cps.mat(Field::RefDefGrad);
@@ -67,28 +66,8 @@ void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     const double eta = ctx.settings.eta;
     const double hc = ctx.settings.stabilization_component();
 
-    // Pass 1: f0_i = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i.
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            double A[D][D] = {};
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const Index j = idx[p];
-                double dx[D], dX[D];
-                for (int a = 0; a < D; ++a) {
-                    dx[a] = w[p] * (x.c[a][j] - x.c[a][i]);
-                    dX[a] = X.c[a][i] - X.c[a][j];
-                }
-                for (int a = 0; a < D; ++a)
-                    for (int c = 0; c < D; ++c) A[a][c] += dx[a] * dX[c];
-            }
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) {
-                    double v = 0.0;
-                    for (int k = 0; k < D; ++k) v += A[a][k] * L.c[D * k + c][i];
-                    f0.c[D * a + c][i] = v;
-                }
-        }
-    });
+    // Pass 1: f0_i = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i, the plain incremental gradient.
+    incremental_gradient<D>(ctx, Field::RefPosition, false, f0, pack1_);
     // Pass 2: f_i = f0_i + eta [sum_j (x_j - x_i) (x) Hhat_j(x_i) h - sum_j (f0_j - f0_i) (g_j(x_i).h)]
     // (the self weights drop out of both sums because sum_j Hhat_j = 0 and sum_j g_j = 0).
     // Neighbour data is gathered from a per-particle cache [x, x^r, V, f0] (one or two lines).

@@ -29,28 +29,27 @@ void NeighbourSearch<D>::run(StepContext<D>& ctx) {
 }
 
 template <int D>
-void DeformationGradient<D>::run(StepContext<D>& ctx) {
+void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F, MatView<D> out, AlignedBuffer& pack) {
     auto& s = ctx.state;
     const auto& nl = s.neighbours;
     const auto& cps = s.particles;
     const auto x = cps.vec(Field::Position);
-    const auto X = cps.vec(ref_);
+    const auto X = cps.vec(reference);
     const auto L = cps.mat(Field::Correction);
-    const bool ul = updated();
-    const auto Fr = ul ? cps.mat(Field::RefDefGrad) : MatView<D, const double>{};
+    const auto Fr = times_ref_F ? cps.mat(Field::RefDefGrad) : MatView<D, const double>{};
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const NeighbourIndex* idx = nl.indices.data();
     const Index* off = nl.offsets.data();
-    const auto F = s.particles.mat(Field::DefGrad);
     // Gather cache: the SoA components of a neighbour live in 2D separate arrays; packing them
     // per particle first turns 2D scattered loads per pair into one cache line (measured 1.2x on one core).
-    if (pack_.size() != pack_stride * s.n) pack_.resize(pack_stride * s.n);
-    double* pk = pack_.data();
+    constexpr int stride = DeformationGradient<D>::pack_stride;
+    if (pack.size() != stride * s.n) pack.resize(stride * s.n);
+    double* pk = pack.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i)
             for (int a = 0; a < D; ++a) {
-                pk[pack_stride * i + a] = x.c[a][i];
-                pk[pack_stride * i + D + a] = X.c[a][i];
+                pk[stride * i + a] = x.c[a][i];
+                pk[stride * i + D + a] = X.c[a][i];
             }
     });
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
@@ -61,7 +60,7 @@ void DeformationGradient<D>::run(StepContext<D>& ctx) {
                 Xi[a] = X.c[a][i];
             }
             for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* q = pk + pack_stride * static_cast<Index>(idx[p]);
+                const double* q = pk + stride * static_cast<Index>(idx[p]);
                 const double wij = w[p];
                 double dx[D], dX[D];
                 for (int a = 0; a < D; ++a) {
@@ -81,14 +80,19 @@ void DeformationGradient<D>::run(StepContext<D>& ctx) {
             for (int a = 0; a < D; ++a)
                 for (int c = 0; c < D; ++c) {
                     double v = f[a][c];
-                    if (ul) {
+                    if (times_ref_F) {
                         v = 0.0;
                         for (int k = 0; k < D; ++k) v += f[a][k] * Fr.c[D * k + c][i];
                     }
-                    F.c[D * a + c][i] = v;
+                    out.c[D * a + c][i] = v;
                 }
         }
     });
+}
+
+template <int D>
+void DeformationGradient<D>::run(StepContext<D>& ctx) {
+    incremental_gradient<D>(ctx, ref_, updated(), ctx.state.particles.mat(Field::DefGrad), pack_);
 }
 
 template <int D>
@@ -257,6 +261,7 @@ Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi) {
 }
 
 #define ULSPH_INSTANTIATE(D)                  \
+    template void incremental_gradient<D>(StepContext<D>&, Field, bool, MatView<D>, AlignedBuffer&); \
     template Vec<D> corrected_gradient<D>(const State<D>&, Index, const double*); \
     template std::vector<Vec<D>> corrected_weights<D>(const State<D>&, Index); \
     template class NeighbourSearch<D>;        \

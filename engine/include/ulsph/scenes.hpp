@@ -1,6 +1,7 @@
 /// The built-in scene kinds: each turns a SceneConfig into a Body and its probes.
 #pragma once
 
+#include "ulsph/output.hpp"
 #include "ulsph/scene.hpp"
 #include "ulsph/solver.hpp"
 
@@ -17,10 +18,19 @@ struct Probe {
     std::function<double(const Solver<D>&)> eval;
 };
 
+/// The history columns and rows recorded so far, for scene-specific summary entries.
+struct HistoryTable {
+    std::vector<std::string> columns;
+    std::vector<std::vector<double>> rows;
+    std::vector<double> column(const std::string& name) const;
+};
+
 template <int D>
 struct SceneSetup {
     Body<D> body;
     std::vector<Probe<D>> probes;
+    /// Extra summary.json entries computed from the history (e.g. the plate's period).
+    std::function<void(const HistoryTable&, JsonObject&)> summarize;
 };
 
 /// Builds the body and probes of the scene's kind. Throws SceneError for a kind of another

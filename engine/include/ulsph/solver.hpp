@@ -2,6 +2,7 @@
 /// This is the embedding API: build a Body, construct a Solver, call step().
 #pragma once
 
+#include "ulsph/contact.hpp"
 #include "ulsph/pipeline.hpp"
 #include "ulsph/stages.hpp"
 
@@ -24,6 +25,7 @@ struct Body {
         Vec<D> normal;
     };
     std::vector<Symmetry> symmetry;  ///< particles whose normal velocity component is zero
+    std::vector<RigidShape<D>> shapes;  ///< rigid frictionless tools and walls (unilateral contact)
 
     Index size() const { return static_cast<Index>(position.size()); }
     /// Throws std::invalid_argument on inconsistent sizes, bad indices or non-finite values.
@@ -83,6 +85,8 @@ public:
     void update_reference();
 
     std::size_t bytes() const;
+    /// The contact stage, or nullptr for a scene without rigid shapes.
+    const Contact<D>* contact() const { return contact_; }
     ThreadPool& pool() { return *pool_; }
 
 private:
@@ -94,6 +98,7 @@ private:
     State<D> state_;
     Pipeline<D> pipeline_;
     std::vector<Constraint<D>*> constraints_;
+    Contact<D>* contact_ = nullptr;
     std::vector<Index> internal_of_original_;
     std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     std::int64_t last_update_step_ = 0;

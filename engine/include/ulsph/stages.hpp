@@ -98,6 +98,12 @@ private:
     AlignedBuffer pack_;  ///< [x_j, X_j] per particle, so a neighbour costs one cache line
 };
 
+/// The loop of DeformationGradient: out_i = f_i (times F^r_i with times_ref_F), with
+/// f_i = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i in the configuration `reference`; `pack` is the
+/// caller's gather cache.
+template <int D>
+void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F, MatView<D> out, AlignedBuffer& pack);
+
 /// First Piola stress and its corrected factor Lambda_i = P(F_i) L_i (METHOD.md section 7).
 /// Updated Lagrangian: the stress relative to the reference, P^r = det(f) sigma f^-T
 /// = P(F) F^rT / det F^r (section 5). Stops the run at J <= 0 or a non-finite F, naming the
@@ -184,7 +190,8 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer pack_;  ///< per particle [x, x^r, V^r, f0]: the pass-2 gather cache
+    AlignedBuffer pack1_;  ///< pass-1 gather cache (as DeformationGradient's)
+    AlignedBuffer pack_;   ///< per particle [x, x^r, V^r, f0]: the pass-2 gather cache
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
