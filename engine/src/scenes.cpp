@@ -143,6 +143,14 @@ SceneSetup<2> punch(const SceneConfig& c) {
     tool.half_width = c.param("half_width");
     tool.corner_radius = c.param("corner_radius");
     b.shapes.push_back(tool);
+    // By symmetry no material crosses the planes x = 0 and y = 0: besides the normal-velocity
+    // constraint on the particles lying on them, the planes are fixed frictionless walls for all.
+    for (int a = 0; a < 2; ++a) {
+        RigidShape<2> plane;
+        plane.name = a == 0 ? "symmetry_x" : "symmetry_y";
+        plane.normal = a == 0 ? Vec<2>(1.0, 0.0) : Vec<2>(0.0, 1.0);
+        b.shapes.push_back(plane);
+    }
     add_shape_probes<2>(s, 0, "punch");
     const double top = ny * dx;
     s.probes.push_back({"punch_depth", [top](const Solver<2>& sv) { return top - sv.contact()->shapes()[0].position(sv.time())[1]; }});
