@@ -129,45 +129,38 @@ TEST_CASE("the SIMD corrections equal the scalar reference stage, and the factor
     CHECK(worst_h < 1e-10);
 }
 
+namespace {
+
+/// max |sum_j s_j| dx and max |sum_j x_j (x) s_j - I| over every `stride`-th particle.
+template <int D>
+std::pair<double, double> patch_residuals(const Body<D>& body, double dx, Index stride) {
+    Solver<D> solver(body, stabilized_settings<D>(dx), 1);
+    const auto& st = solver.state();
+    const auto X = st.particles.vec(Xr);
+    double w0 = 0.0, w1 = 0.0;
+    for (Index i = 0; i < st.n; i += stride) {
+        Vec<D> s0 = Vec<D>::Zero();
+        Mat<D> s1 = Mat<D>::Zero();
+        for (const auto& [j, sj] : reference::stabilized_weights<D>(st, solver.settings(), i, Xr, Vr)) {
+            s0 += sj;
+            s1 += X.get(j) * sj.transpose();
+        }
+        w0 = std::max(w0, s0.norm() * dx);
+        w1 = std::max(w1, (s1 - Mat<D>::Identity()).cwiseAbs().maxCoeff());
+    }
+    return {w0, w1};
+}
+
+}  // namespace
+
 TEST_CASE("stabilized weights keep the patch test: sum s_j = 0 and sum x_j (x) s_j = I") {
     const double dx = 0.01;
-    for (int D3 : {0, 1}) {
-        if (D3) {
-            Solver<3> solver(test::block<3>({6, 6, 6}, dx, 0.2), stabilized_settings<3>(dx), 1);
-            const auto& st = solver.state();
-            const auto X = st.particles.vec(Xr);
-            double w0 = 0.0, w1 = 0.0;
-            for (Index i = 0; i < st.n; i += 7) {
-                Vec<3> s0 = Vec<3>::Zero();
-                Mat<3> s1 = Mat<3>::Zero();
-                for (const auto& [j, sj] : reference::stabilized_weights<3>(st, solver.settings(), i, Xr, Vr)) {
-                    s0 += sj;
-                    s1 += X.get(j) * sj.transpose();
-                }
-                w0 = std::max(w0, s0.norm() * dx);
-                w1 = std::max(w1, (s1 - Mat<3>::Identity()).cwiseAbs().maxCoeff());
-            }
-            CHECK(w0 < 1e-12);
-            CHECK(w1 < 1e-12);
-        } else {
-            Solver<2> solver(test::block<2>({12, 10}, dx, 0.2), stabilized_settings<2>(dx), 1);
-            const auto& st = solver.state();
-            const auto X = st.particles.vec(Xr);
-            double w0 = 0.0, w1 = 0.0;
-            for (Index i = 0; i < st.n; ++i) {
-                Vec<2> s0 = Vec<2>::Zero();
-                Mat<2> s1 = Mat<2>::Zero();
-                for (const auto& [j, sj] : reference::stabilized_weights<2>(st, solver.settings(), i, Xr, Vr)) {
-                    s0 += sj;
-                    s1 += X.get(j) * sj.transpose();
-                }
-                w0 = std::max(w0, s0.norm() * dx);
-                w1 = std::max(w1, (s1 - Mat<2>::Identity()).cwiseAbs().maxCoeff());
-            }
-            CHECK(w0 < 1e-12);
-            CHECK(w1 < 1e-12);
-        }
-    }
+    const auto [a2, b2] = patch_residuals<2>(test::block<2>({12, 10}, dx, 0.2), dx, 1);
+    CHECK(a2 < 1e-12);
+    CHECK(b2 < 1e-12);
+    const auto [a3, b3] = patch_residuals<3>(test::block<3>({6, 6, 6}, dx, 0.2), dx, 7);
+    CHECK(a3 < 1e-12);
+    CHECK(b3 < 1e-12);
 }
 
 TEST_CASE("a zig-zag field has zero corrected gradient and a clearly non-zero stabilized one") {
