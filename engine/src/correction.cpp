@@ -98,8 +98,7 @@ void KernelCorrection<D>::finish_particle(StepContext<D>& ctx, Index i, const Mo
                         for (int s = 0; s < D; ++s) v += (-S3[p][q][s] - (p == q ? beta[s] : 0.0)) * Mxi(s, t);
                         A[p][q][t] = v;
                     }
-            const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());
-            const double w0 = kernel.radial(0.0).d2;
+            const double w0 = w0_;
             const double Vi = ps.scalar(o_.volume)[i];
             // B = (1/V_i) [ -sum_k V_k HW_k + sum_k V_k A.(X_k - X_i) ], self term V_i W''(0) I included
             Mat<D> B = -(S2 + (m.sw + Vi * w0) * Mat<D>::Identity());
@@ -309,6 +308,7 @@ void KernelCorrection<D>::run(StepContext<D>& ctx) {
     if (o_.hessian) s.pairs.allocate_for_overwrite(Field::HessianPairWeight, nl.pairs());
     // Coincident particles would divide by r = 0 below; they are a malformed body.
     std::vector<double> condition(static_cast<std::size_t>(s.n), 1.0);
+    w0_ = kernels::Kernel<D>(ctx.settings.kernel, ctx.settings.smoothing_length()).radial(0.0).d2;
     if (o_.simd)
         run_simd(ctx, condition);
     else

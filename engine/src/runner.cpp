@@ -25,7 +25,7 @@ std::string format_duration(double s) {
 }
 
 template <int D>
-FrameData frame_of(const Solver<D>& sv) {
+FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
     FrameData f;
     const Index n = sv.size();
     f.points = n;
@@ -36,7 +36,7 @@ FrameData frame_of(const Solver<D>& sv) {
     FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array mode{"mode_indicator", 1, sv.mode_indicator()};
+    FrameData::Array mode{"mode_indicator", 1, std::move(mode_indicator)};
     const auto v = sv.synchronized_velocity();
     for (Index i = 0; i < n; ++i) {
         const std::size_t k = static_cast<std::size_t>(i);
@@ -168,7 +168,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 row.push_back(msum / double(mode.size()));
                 history->row(row);
                 table.rows.push_back(row);
-                if (frames) frames->write(sv.time(), frame_of<D>(sv));
+                if (frames) frames->write(sv.time(), frame_of<D>(sv, mode));
                 while (next_output <= sv.time() + 1e-6 * sv.dt()) next_output += c.output_every;
             }
             if (last) break;

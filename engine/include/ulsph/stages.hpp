@@ -70,6 +70,7 @@ private:
     struct Moments;
     void finish_particle(StepContext<D>& ctx, Index i, const Moments& m, std::vector<double>& condition) const;
     Options o_;
+    double w0_ = 0.0;                  ///< W''(0), set once per run
     std::array<AlignedBuffer, D> dX_;  ///< per-pair scratch (SIMD path)
     AlignedBuffer vj_;
 };
