@@ -36,6 +36,7 @@ add_library(ulsph_engine
   engine/src/stages.cpp
   engine/src/correction.cpp
   engine/src/stabilized.cpp
+  engine/src/quadratic.cpp
   engine/src/reference.cpp
   engine/src/contact.cpp
   engine/src/solver.cpp

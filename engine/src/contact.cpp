@@ -68,7 +68,7 @@ void Contact<D>::run(StepContext<D>& ctx) {
     const auto x = s.particles.vec(Field::Position);
     const auto v = s.particles.vec(Field::Velocity);
     const double* m = std::as_const(s.particles).scalar(Field::Mass);
-    const double t = (static_cast<double>(s.step) + 1.0) * s.dt;  // positions are at t^{n+1} now
+    const double t = s.time_at(s.step + 1);  // positions are at t^{n+1} now
     for (std::size_t k = 0; k < shapes_.size(); ++k) {
         const RigidShape<D>& shape = shapes_[k];
         const Vec<D> vs = shape.velocity_at(t);

@@ -264,6 +264,20 @@ std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cel
     return grid.order;
 }
 
+void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool) {
+    nl.reverse.resize(static_cast<std::size_t>(nl.pairs()));
+    const auto* idx = nl.indices.data();
+    pool.for_ranges(nl.particles, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i)
+            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+                const Index j = idx[p];
+                const auto* first = idx + nl.begin(j);
+                const auto* it = std::lower_bound(first, idx + nl.end(j), static_cast<NeighbourIndex>(i));
+                nl.reverse[static_cast<std::size_t>(p)] = nl.begin(j) + (it - first);
+            }
+    });
+}
+
 template void build_neighbours<2>(VecView<2, const double>, Index, double, ThreadPool&, NeighbourList&,
                                   std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>*);
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,

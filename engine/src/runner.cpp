@@ -111,6 +111,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         .add("update_every", c.settings.update_every)
         .add("eta", c.settings.eta)
         .add("h_scale", c.settings.h_scale)
+        .add("hessian", hessian_name(c.settings.hessian))
+        .add("update_strain", c.settings.update_strain)
+        .add("dt_control", time_step_control_name(c.settings.dt_control))
+        .add("dt_safety", c.settings.dt_safety)
         .add("kernel", kernels::kernel_name(c.settings.kernel))
         .add("spacing", c.settings.spacing)
         .add("h_over_dx", c.settings.h_over_dx)
@@ -142,18 +146,28 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         for (const auto& p : setup.probes) cols.push_back(p.name);
         cols.push_back("mode_indicator_max");
         cols.push_back("mode_indicator_mean");
+        const bool updated = c.settings.formulation != Formulation::Total;
+        if (updated) {
+            cols.push_back("reference_updates");  // in the interval since the previous row
+            cols.push_back("update_energy");      // sum over those updates of E(new ref) - E(old ref)
+            cols.push_back("dt");
+        }
         history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
         table.columns = cols;
         if (c.write_frames) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
+        // The planned count at the initial step; the loop itself runs to end_time, since the
+        // operator's time-step bound may shrink dt at reference updates.
         total_steps = static_cast<std::int64_t>(std::ceil(c.end_time / sv.dt() - 1e-9));
         double next_output = 0.0;
         double step_seconds = 0.0;
-        for (std::int64_t n = 0;; ++n) {
+        std::int64_t updates_before = 0;
+        double update_energy_before = 0.0;
+        for (;;) {
             const auto t0 = Clock::now();
             sv.evaluate();
             step_seconds += seconds_since(t0);
-            const bool last = n == total_steps;
+            const bool last = sv.time() >= c.end_time - 1e-9 * sv.dt();
             if (last || sv.time() >= next_output - 1e-6 * sv.dt()) {
                 const Energies e = sv.energies();
                 std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
@@ -166,6 +180,13 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 }
                 row.push_back(mmax);
                 row.push_back(msum / double(mode.size()));
+                if (updated) {
+                    row.push_back(double(sv.reference_updates() - updates_before));
+                    row.push_back(sv.update_energy() - update_energy_before);
+                    row.push_back(sv.dt());
+                    updates_before = sv.reference_updates();
+                    update_energy_before = sv.update_energy();
+                }
                 history->row(row);
                 table.rows.push_back(row);
                 if (frames) frames->write(sv.time(), frame_of<D>(sv, mode));
@@ -202,6 +223,16 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         sum.step_seconds > 0 ? double(sum.particles) * double(sum.steps) / sum.step_seconds : 0.0;
 
     JsonObject j = info;
+    if (solver) {
+        const auto& sv = *solver;
+        const auto finite_or_null = [](double v) { return std::isfinite(v) ? v : -1.0; };
+        j.add("dt_cfl", sv.cfl_time_step())
+            .add("dt_final", sv.dt())
+            .add("dt_factor_min", sv.dt_factor_min())
+            .add("dt_stable_min", finite_or_null(sv.stable_time_step_min()))
+            .add("reference_updates", static_cast<std::int64_t>(sv.reference_updates()))
+            .add("update_energy", sv.update_energy());
+    }
     j.add("particles", sum.particles)
         .add("neighbors_mean", sum.neighbors_mean)
         .add("steps", sum.steps)

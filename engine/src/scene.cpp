@@ -243,6 +243,13 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     s.cfl = r.number("discretization", "cfl", 0.3);
     if (s.cfl > 1.0) r.fail("discretization.cfl", "expected a Courant number in (0, 1], got " + std::to_string(s.cfl));
     s.dt = r.number_opt("discretization", "dt", true);
+    s.dt_control = time_step_control_from_name(
+        r.choice("discretization", "dt_control", std::string("operator"), {"operator", "cfl"}));
+    s.dt_safety = r.number("discretization", "dt_safety", 0.5);
+    if (s.dt_safety > 1.0)
+        r.fail("discretization.dt_safety", "expected a fraction of the stability limit in (0, 1], got " +
+                                               std::to_string(s.dt_safety));
+    s.power_iterations = static_cast<int>(r.integer("discretization", "power_iterations", 3, 1, 1000));
 
     s.material.model = material_from_name(
         r.choice("material", "model", std::string("neo_hookean"), {"neo_hookean", "compressible_neo_hookean"}));
@@ -256,6 +263,10 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     s.eta = r.number("formulation", "eta", 1.5, false);
     if (s.eta < 0.0) r.fail("formulation.eta", "expected a non-negative number, got " + std::to_string(s.eta));
     s.h_scale = r.number("formulation", "h_scale", 1.0);
+    s.update_strain = r.number("formulation", "update_strain", 0.0, false);
+    if (s.update_strain < 0.0)
+        r.fail("formulation.update_strain", "expected a non-negative strain (0 = off), got " + std::to_string(s.update_strain));
+    s.hessian = hessian_from_name(r.choice("formulation", "hessian", std::string("paper"), {"paper", "quadratic"}));
 
     c.output_every = r.number("output", "every", c.end_time / 100.0);
     c.write_frames = r.boolean("output", "frames", true);

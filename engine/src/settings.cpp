@@ -20,6 +20,20 @@ const char* formulation_name(Formulation f) {
     return "?";
 }
 
+HessianForm hessian_from_name(const std::string& name) {
+    if (name == "paper") return HessianForm::Paper;
+    if (name == "quadratic") return HessianForm::Quadratic;
+    throw std::invalid_argument("unknown Hessian form '" + name + "'");
+}
+const char* hessian_name(HessianForm h) { return h == HessianForm::Paper ? "paper" : "quadratic"; }
+
+TimeStepControl time_step_control_from_name(const std::string& name) {
+    if (name == "cfl") return TimeStepControl::Cfl;
+    if (name == "operator") return TimeStepControl::Operator;
+    throw std::invalid_argument("unknown time step control '" + name + "'");
+}
+const char* time_step_control_name(TimeStepControl c) { return c == TimeStepControl::Cfl ? "cfl" : "operator"; }
+
 MaterialModel material_from_name(const std::string& name) {
     if (name == "neo_hookean") return MaterialModel::NeoHookean;
     if (name == "compressible_neo_hookean") return MaterialModel::CompressibleNeoHookean;
@@ -52,6 +66,11 @@ void Settings::validate() const {
     if (update_every < 1) throw std::invalid_argument("formulation.update_every must be at least 1");
     if (!(eta >= 0.0) || !std::isfinite(eta)) throw std::invalid_argument("formulation.eta must be non-negative");
     positive(h_scale, "formulation.h_scale");
+    if (!(update_strain >= 0.0) || !std::isfinite(update_strain))
+        throw std::invalid_argument("formulation.update_strain must be non-negative (0 = off)");
+    if (!(dt_safety > 0.0 && dt_safety <= 1.0))
+        throw std::invalid_argument("discretization.dt_safety must be in (0, 1]");
+    if (power_iterations < 1) throw std::invalid_argument("discretization.power_iterations must be at least 1");
 }
 
 }  // namespace ulsph

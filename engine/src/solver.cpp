@@ -1,6 +1,8 @@
 #include "ulsph/solver.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -67,6 +69,9 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
         ps.scalar(Field::Mass)[k] = settings_.material.density * body.volume[o];
     }
     state_.dt = settings_.time_step();
+    state_.dt_prev = state_.dt;
+    dt_cfl_ = settings_.cfl * settings_.spacing / settings_.material.wave_speed();
+    dt_stable_ = dt_stable_min_ = std::numeric_limits<double>::infinity();
 
     build_pipeline(body);
     pipeline_.assemble(state_);
@@ -78,6 +83,11 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
     // Lagrangian run rebuilds its lists, so it keeps a copy of the first ones for that alone.
     if (settings_.formulation != Formulation::Total)
         initial_neighbours_ = std::make_unique<NeighbourList>(state_.neighbours);
+    pipeline_.run(Phase::Evaluate, ctx);
+    evaluated_ = true;
+    control_time_step(30);
+    state_.dt_prev = state_.dt;
+    measure_incremental_strain();
 }
 
 template <int D>
@@ -97,19 +107,29 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
     } else {
         // Updated Lagrangian (section 5): the same neighbour and correction stages in the
         // reference configuration, rebuilt at every update; stabilized adds the Hessian (section 6).
+        // The quadratic form (section 6.2) replaces the paper's Hessian stages by its own.
         const bool stab = f == Formulation::Stabilized;
-        const typename KernelCorrection<D>::Options corr{Field::RefPosition, Field::RefVolume, stab, true};
+        const bool quad = stab && settings_.hessian == HessianForm::Quadratic;
+        const typename KernelCorrection<D>::Options corr{Field::RefPosition, Field::RefVolume, stab && !quad, true};
         p.template emplace<ReferenceInit<D>>(Phase::Setup);
         p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Setup, corr);
-        if (stab)
+        if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Setup);
+        if (quad)
+            p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Update);
+        else if (stab)
             p.template emplace<StabilizedDeformationGradient<D>>(Phase::Update);
         else
             p.template emplace<DeformationGradient<D>>(Phase::Update, Field::RefPosition);
         p.template emplace<ReferenceUpdate<D>>(Phase::Update);
         p.template emplace<NeighbourSearch<D>>(Phase::Update, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
-        if (stab) {
+        if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Update);
+        if (quad) {
+            p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Evaluate);
+            p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
+            p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
+        } else if (stab) {
             p.template emplace<StabilizedDeformationGradient<D>>(Phase::Evaluate);
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
             p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
@@ -142,7 +162,94 @@ void Solver<D>::update_reference() {
     StepContext<D> ctx{state_, *pool_, settings_};
     pipeline_.run(Phase::Update, ctx);
     last_update_step_ = state_.step;
+    ++updates_;
     evaluated_ = false;
+}
+
+template <int D>
+double Solver<D>::max_eigenvalue(int iterations) {
+    evaluate();
+    const Index n = state_.n;
+    auto& ps = state_.particles;
+    const double* m = ps.scalar(Field::Mass);
+    std::array<std::vector<double>, D> x0, f0;
+    for (int a = 0; a < D; ++a) {
+        x0[a].assign(ps.vec(Field::Position).c[a], ps.vec(Field::Position).c[a] + n);
+        f0[a].assign(ps.vec(Field::Force).c[a], ps.vec(Field::Force).c[a] + n);
+        if (power_[a].size() != static_cast<std::size_t>(n)) {
+            // A deterministic start with content at every wavelength.
+            power_[a].resize(static_cast<std::size_t>(n));
+            for (Index i = 0; i < n; ++i)
+                power_[a][static_cast<std::size_t>(i)] = std::sin(0.7 * double(i) + 1.9 * double(a) + 0.3 * double(i % 7));
+        }
+    }
+    VecView<D> v;
+    for (int a = 0; a < D; ++a) v.c[a] = power_[a].data();
+    StepContext<D> ctx{state_, *pool_, settings_};
+    double lambda = 0.0;
+    const auto x = ps.vec(Field::Position);
+    const auto f = std::as_const(ps).vec(Field::Force);
+    for (int it = 0; it < iterations; ++it) {
+        for (auto* c : constraints_) c->constrain(v);
+        double vmax = 0.0;
+        for (int a = 0; a < D; ++a)
+            for (Index i = 0; i < n; ++i) vmax = std::max(vmax, std::abs(v.c[a][i]));
+        if (!(vmax > 0.0)) break;
+        // A perturbation of 1e-6 dx keeps the difference linear and far above round-off.
+        const double eps = 1e-6 * settings_.spacing / vmax;
+        for (int a = 0; a < D; ++a)
+            for (Index i = 0; i < n; ++i) x.c[a][i] = x0[a][static_cast<std::size_t>(i)] + eps * v.c[a][i];
+        pipeline_.run(Phase::Evaluate, ctx);
+        double num = 0.0, den = 0.0, amax = 0.0;
+        for (Index i = 0; i < n; ++i)
+            for (int a = 0; a < D; ++a) {
+                const double Av = -(f.c[a][i] - f0[a][static_cast<std::size_t>(i)]) / (eps * m[i]);
+                den += m[i] * v.c[a][i] * v.c[a][i];
+                num += m[i] * Av * Av;
+                v.c[a][i] = Av;
+                amax = std::max(amax, std::abs(Av));
+            }
+        lambda = den > 0.0 ? std::sqrt(num / den) : 0.0;
+        if (!(amax > 0.0) || !std::isfinite(amax)) break;
+        for (int a = 0; a < D; ++a)
+            for (Index i = 0; i < n; ++i) v.c[a][i] /= amax;  // keep the vector of order one
+    }
+    for (int a = 0; a < D; ++a) std::copy(x0[a].begin(), x0[a].end(), x.c[a]);
+    pipeline_.run(Phase::Evaluate, ctx);
+    return lambda;
+}
+
+template <int D>
+void Solver<D>::control_time_step(int iterations) {
+    if (settings_.dt_control != TimeStepControl::Operator) return;
+    const double lambda = max_eigenvalue(iterations);
+    dt_stable_ = lambda > 0.0 ? 2.0 / std::sqrt(lambda) : std::numeric_limits<double>::infinity();
+    dt_stable_min_ = std::min(dt_stable_min_, dt_stable_);
+    if (settings_.dt) return;  // a fixed step is the user's choice; the bound is only reported
+    const double dt = std::min(dt_cfl_, settings_.dt_safety * dt_stable_);
+    if (dt != state_.dt) {
+        state_.time_base = state_.time;
+        state_.step_base = state_.step;
+        state_.dt = dt;
+    }
+    dt_factor_min_ = std::min(dt_factor_min_, dt / dt_cfl_);
+}
+
+template <int D>
+void Solver<D>::measure_incremental_strain() {
+    if (settings_.formulation == Formulation::Total || !(settings_.update_strain > 0.0)) return;
+    const auto F = state_.particles.mat(Field::DefGrad);
+    const auto Fr = state_.particles.mat(Field::RefDefGrad);
+    max_incremental_strain_ = pool_->template reduce<double>(
+        state_.n, 0.0,
+        [&](Index b, Index e) {
+            double mx = 0.0;
+            for (Index i = b; i < e; ++i)
+                mx = std::max(mx, (F.get(i) * Fr.get(i).inverse() - Mat<D>::Identity()).norm());
+            return mx;
+        },
+        [](double a, double b) { return std::max(a, b); });
+    strain_due_ = max_incremental_strain_ > settings_.update_strain;
 }
 
 template <int D>
@@ -174,14 +281,26 @@ template <int D>
 void Solver<D>::evaluate() {
     if (evaluated_) return;
     StepContext<D> ctx{state_, *pool_, settings_};
-    const int k = settings_.update_every;
-    if (settings_.formulation != Formulation::Total && state_.step > 0 && state_.step % k == 0 &&
-        last_update_step_ != state_.step) {
+    const bool due = settings_.formulation != Formulation::Total && state_.step > last_update_step_ &&
+                     (state_.step - last_update_step_ >= settings_.update_every || strain_due_);
+    if (due) {
+        // The energy with the old reference's forces, then the update (section 5), then the same
+        // with the new one: the difference is what the update itself does to the energy.
+        pipeline_.run(Phase::Evaluate, ctx);
+        evaluated_ = true;
+        const double before = energies().total();
         pipeline_.run(Phase::Update, ctx);
         last_update_step_ = state_.step;
+        ++updates_;
+        strain_due_ = false;
+        pipeline_.run(Phase::Evaluate, ctx);
+        update_energy_ += energies().total() - before;
+        control_time_step(settings_.power_iterations);
+    } else {
+        pipeline_.run(Phase::Evaluate, ctx);
     }
-    pipeline_.run(Phase::Evaluate, ctx);
     evaluated_ = true;
+    measure_incremental_strain();
 }
 
 template <int D>
@@ -190,7 +309,8 @@ void Solver<D>::step() {
     StepContext<D> ctx{state_, *pool_, settings_};
     pipeline_.run(Phase::Advance, ctx);
     ++state_.step;
-    state_.time = static_cast<double>(state_.step) * state_.dt;
+    state_.time = state_.time_at(state_.step);
+    state_.dt_prev = state_.dt;
     evaluated_ = false;
 }
 
@@ -201,7 +321,7 @@ std::vector<Vec<D>> Solver<D>::synchronized_velocity() const {
     tmp.allocate(Field::Velocity, n);
     const auto v = tmp.vec(Field::Velocity);
     const auto vh = state_.particles.vec(Field::Velocity);
-    const double half = state_.step == 0 ? 0.0 : 0.5 * state_.dt;
+    const double half = state_.step == 0 ? 0.0 : 0.5 * state_.dt_prev;
     const bool has_force = state_.particles.has(Field::Force) && evaluated_;
     for (Index i = 0; i < n; ++i) {
         Vec<D> vi = vh.get(i);

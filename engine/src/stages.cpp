@@ -195,7 +195,8 @@ void Kick<D>::run(StepContext<D>& ctx) {
     const auto f = std::as_const(s.particles).vec(Field::Force);
     const double* m = std::as_const(s.particles).scalar(Field::Mass);
     const auto v = s.particles.vec(Field::Velocity);
-    const double dt = s.step == 0 ? 0.5 * s.dt : s.dt;
+    // Leap-frog with a variable step: v^{n+1/2} = v^{n-1/2} + (dt^{n-1/2} + dt^{n+1/2}) / 2 a^n.
+    const double dt = s.step == 0 ? 0.5 * s.dt : 0.5 * (s.dt_prev + s.dt);
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         for (int a = 0; a < D; ++a)
             for (Index i = b; i < e; ++i) v.c[a][i] += dt * f.c[a][i] / m[i];

@@ -36,6 +36,10 @@ enum class Field : int {
     HessianSelf,        ///< Hhat_i(x_i) h, the self weight of the corrected Hessian times h
     IncDefGrad0,        ///< f0_i = sum_j x_j (x) g_j(x_i), the unstabilized incremental gradient
     Piola,              ///< P^r, first Piola stress relative to the reference configuration
+    // Quadratic-exact Hessian difference only (METHOD.md section 6.2):
+    QuadGrad,           ///< per pair: G2_j(x_i), the quadratic-exact gradient weight
+    QuadHessH,          ///< per pair: H2_j(x_i) h, the quadratic-exact Hessian weight times h
+    IncDefGrad2,        ///< f2_i = sum_j x_j (x) G2_j(x_i)
     Count
 };
 
@@ -70,6 +74,9 @@ inline const FieldInfo& field_info(Field f) {
         {"hessian_self_h", Shape::Vector, Location::Particle},
         {"incremental_deformation_gradient", Shape::Matrix, Location::Particle},
         {"piola_reference", Shape::Matrix, Location::Particle},
+        {"quadratic_gradient_weight", Shape::Vector, Location::Pair},
+        {"quadratic_hessian_weight_h", Shape::Vector, Location::Pair},
+        {"quadratic_incremental_deformation_gradient", Shape::Matrix, Location::Particle},
     }};
     return table[static_cast<std::size_t>(f)];
 }

@@ -16,13 +16,16 @@ struct NeighbourList {
     double radius = 0.0;
     std::vector<Index> offsets;
     std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> indices;
+    /// Optional (build_reverse_pairs): reverse[p] is the pair (j, i) of the pair p = (i, j).
+    std::vector<Index> reverse;
 
     Index pairs() const { return offsets.empty() ? 0 : offsets.back(); }
     Index begin(Index i) const { return offsets[static_cast<std::size_t>(i)]; }
     Index end(Index i) const { return offsets[static_cast<std::size_t>(i) + 1]; }
     double mean_neighbours() const { return particles ? double(pairs()) / double(particles) : 0.0; }
     std::size_t bytes() const {
-        return offsets.capacity() * sizeof(Index) + indices.capacity() * sizeof(NeighbourIndex);
+        return (offsets.capacity() + reverse.capacity()) * sizeof(Index) +
+               indices.capacity() * sizeof(NeighbourIndex);
     }
 };
 
@@ -52,6 +55,10 @@ private:
     std::vector<double> x0_;  ///< positions at the last candidate build, point-major
     std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_, grid_scratch_;
 };
+
+/// Fills nl.reverse: the lists are symmetric and sorted, so each reverse pair is found by a
+/// binary search in the neighbour's list.
+void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool);
 
 /// Brute-force O(n^2) reference of build_neighbours, for tests.
 template <int D>

@@ -12,6 +12,17 @@ enum class Formulation { Total, Updated, Stabilized };
 Formulation formulation_from_name(const std::string& name);
 const char* formulation_name(Formulation f);
 
+/// The Hessian-difference form of the stabilized gradient (METHOD.md section 6 and 6.2).
+enum class HessianForm { Paper, Quadratic };
+HessianForm hessian_from_name(const std::string& name);
+const char* hessian_name(HessianForm h);
+
+/// How the time step is chosen: the CFL formula alone, or also bounded by the highest
+/// frequency of the operator in use (power iteration at set-up and at every reference update).
+enum class TimeStepControl { Cfl, Operator };
+TimeStepControl time_step_control_from_name(const std::string& name);
+const char* time_step_control_name(TimeStepControl c);
+
 enum class MaterialModel { NeoHookean, CompressibleNeoHookean };
 MaterialModel material_from_name(const std::string& name);
 const char* material_name(MaterialModel m);
@@ -33,6 +44,13 @@ struct Settings {
     double cfl = 0.3;           ///< dt = cfl * dx / c unless dt is given
     std::optional<double> dt;   ///< fixed time step
     int update_every = 3;       ///< updated Lagrangian: steps between reference updates
+    /// Updated Lagrangian: also update when max_i |f_i - I| (Frobenius) exceeds this; 0 = off.
+    double update_strain = 0.0;
+    HessianForm hessian = HessianForm::Paper;  ///< stabilized: the Hessian-difference form
+    /// Operator: dt <= dt_safety * 2 / omega_max of the operator in use (METHOD.md 6.3).
+    TimeStepControl dt_control = TimeStepControl::Operator;
+    double dt_safety = 0.5;     ///< fraction of the leap-frog limit 2 / omega_max
+    int power_iterations = 3;   ///< per reference update (warm started; 30 at set-up)
     double eta = 1.5;           ///< stabilization strength
     double h_scale = 1.0;       ///< stabilization vector h = h_scale * dx * (1, ..., 1)
     MaterialSettings material;

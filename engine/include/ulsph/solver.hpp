@@ -6,6 +6,7 @@
 #include "ulsph/pipeline.hpp"
 #include "ulsph/stages.hpp"
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <vector>
@@ -84,6 +85,26 @@ public:
     /// Makes the current configuration the reference now (updated Lagrangian only).
     void update_reference();
 
+    // Reference updates and the time step (METHOD.md sections 5 and 6.3).
+    /// Reference updates done so far.
+    std::int64_t reference_updates() const { return updates_; }
+    /// Sum over the updates so far of the change of total energy (synchronised velocities) that
+    /// replacing the reference causes at fixed positions and velocities: E(new) - E(old).
+    double update_energy() const { return update_energy_; }
+    /// max_i |f_i - I| (Frobenius) after the last evaluation, when formulation.update_strain is set.
+    double max_incremental_strain() const { return max_incremental_strain_; }
+    /// The CFL step cfl dx / c, and the leap-frog limit 2 / omega_max of the operator in use at
+    /// the last bound (infinity before any, or with dt_control = cfl).
+    double cfl_time_step() const { return dt_cfl_; }
+    double stable_time_step() const { return dt_stable_; }
+    /// Smallest dt / (CFL step) taken so far, and the smallest leap-frog limit seen.
+    double dt_factor_min() const { return dt_factor_min_; }
+    double stable_time_step_min() const { return dt_stable_min_; }
+    /// Largest eigenvalue omega^2 of M^-1 K, K the stiffness of the operator in use at the
+    /// evaluated state, by `iterations` power iterations on finite differences of the force
+    /// (warm started from the previous call). Leaves the state as evaluated.
+    double max_eigenvalue(int iterations);
+
     std::size_t bytes() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
     const Contact<D>* contact() const { return contact_; }
@@ -101,8 +122,21 @@ private:
     Contact<D>* contact_ = nullptr;
     std::vector<Index> internal_of_original_;
     std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
+    /// Bounds the highest frequency and sets dt (METHOD.md 6.3); see Settings::dt_control.
+    void control_time_step(int iterations);
+    void measure_incremental_strain();
+
     std::int64_t last_update_step_ = 0;
     bool evaluated_ = false;
+    std::int64_t updates_ = 0;
+    double update_energy_ = 0.0;
+    bool strain_due_ = false;
+    double max_incremental_strain_ = 0.0;
+    double dt_cfl_ = 0.0;
+    double dt_stable_ = 0.0;
+    double dt_stable_min_ = 0.0;
+    double dt_factor_min_ = 1.0;
+    std::array<std::vector<double>, D> power_;  ///< power-iteration vector, per component
 };
 
 }  // namespace ulsph

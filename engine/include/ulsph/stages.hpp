@@ -220,6 +220,67 @@ private:
     AlignedBuffer gamma_;   ///< pass-2 gather cache [Lambda', P, Gamma = V P Ah, x^r] per particle
 };
 
+/// Quadratic-exact Hessian-difference weights (METHOD.md section 6.2), at every reference update:
+/// kernel-weighted least squares on p(d) = [d, d (x) d / 2 (unique entries)], omega_j = V_j W(|d_j|),
+/// a_j(x_i) = omega_j M_i^-1 p(d_j), split into the gradient weight G2_j (first D entries) and the
+/// Hessian weight H2_j, stored contracted with h. Both are exact on quadratic fields, surfaces
+/// included. Also writes l_i = L_i h and the reverse pair index the force's gather needs. Fails on
+/// a singular or ill-conditioned M_i, naming the particle.
+template <int D>
+class QuadraticCorrection final : public Stage<D> {
+public:
+    std::string name() const override { return "quadratic_hessian_correction"; }
+    Access access() const override {
+        return {{Field::RefPosition, Field::RefVolume, Field::Correction, Field::Neighbours},
+                {Field::QuadGrad, Field::QuadHessH, Field::CorrectedH}};
+    }
+    void run(StepContext<D>& ctx) override;
+    static constexpr int basis = D + D * (D + 1) / 2;
+    /// Smallest accepted ratio of the extreme eigenvalues of the (h-scaled) moment matrix M_i.
+    static constexpr double min_condition_ratio = 1e-10;
+};
+
+/// Stabilized deformation gradient with the quadratic-exact Hessian difference (METHOD.md 6.2):
+///   pass 1: f0_k = sum_j x_j (x) g_j(x_k), f2_k = sum_j x_j (x) G2_j(x_k);
+///   pass 2: f_i = f0_i + eta [ sum_j x_j (x) (H2_j(x_i) h) - sum_k f2_k (g_k(x_i) . h) ];
+/// F = f F^r.
+template <int D>
+class QuadraticStabilizedDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "quadratic_stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::Correction, Field::CorrectedH,
+                 Field::QuadGrad, Field::QuadHessH, Field::RefDefGrad, Field::Neighbours},
+                {Field::IncDefGrad0, Field::IncDefGrad2, Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    AlignedBuffer pack_;  ///< pass-1 gather cache
+};
+
+/// Stabilized internal force of the quadratic form by virtual work, T_j = sum_i V_i P_i s_j(x_i)
+/// with s_j(x_i) = g_j(x_i) + eta [H2_j(x_i) h - sum_k G2_j(x_k) (g_k(x_i) . h)] (METHOD.md 6.2):
+///   Q pass: Q_k = sum_i V_i (g_k(x_i) . h) P_i (self term included);
+///   pass 2: -T_j = V_j [sum_l w_jl Lambda_l dX_jl + Lambda_j beta_j]
+///                  - eta sum_l ([V_l P_l H2h_j(x_l) - Q_l G2_j(x_l)] - [V_j P_j H2h_l(x_j) - Q_j G2_l(x_j)]),
+/// the bracket antisymmetric in (j, l) (momentum exact); the weights at x_l come through the
+/// reverse pair index. Writes only particle j.
+template <int D>
+class QuadraticStabilizedForce final : public Stage<D> {
+public:
+    std::string name() const override { return "quadratic_stabilized_internal_force"; }
+    Access access() const override {
+        return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
+                 Field::CorrectedH, Field::GradSum, Field::QuadGrad, Field::QuadHessH, Field::Neighbours},
+                {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::vector<double> q_;  ///< Q_k per particle, D x D row-major
+};
+
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.
 template <int D>
 class Kick final : public Stage<D> {

@@ -21,8 +21,14 @@ struct State {
     NeighbourList neighbours;
     std::vector<Index> original_id;   ///< original_id[internal] = index in the body as given
     double time = 0.0;
-    double dt = 0.0;
+    double dt = 0.0;        ///< the step from t^n to t^{n+1}
+    double dt_prev = 0.0;   ///< the previous step (the kick spans (dt_prev + dt) / 2)
     std::int64_t step = 0;
+    /// The clock since the last change of dt: t^k = time_base + (k - step_base) dt, so that a
+    /// constant step gives exactly k dt.
+    double time_base = 0.0;
+    std::int64_t step_base = 0;
+    double time_at(std::int64_t k) const { return time_base + static_cast<double>(k - step_base) * dt; }
 };
 
 /// What a stage needs from the solver besides the state.
