@@ -12,9 +12,10 @@ using namespace ulsph;
 namespace {
 
 template <int D>
-Settings stabilized_settings(double dx, double eta = 1.5) {
+Settings stabilized_settings(double dx, double eta = 1.5, HessianForm form = HessianForm::Paper) {
     Settings s = test::settings(dx, Formulation::Stabilized);
     s.eta = eta;
+    s.hessian = form;
     return s;
 }
 
@@ -133,8 +134,9 @@ namespace {
 
 /// max |sum_j s_j| dx and max |sum_j x_j (x) s_j - I| over every `stride`-th particle.
 template <int D>
-std::pair<double, double> patch_residuals(const Body<D>& body, double dx, Index stride) {
-    Solver<D> solver(body, stabilized_settings<D>(dx), 1);
+std::pair<double, double> patch_residuals(const Body<D>& body, double dx, Index stride,
+                                          HessianForm form = HessianForm::Paper) {
+    Solver<D> solver(body, stabilized_settings<D>(dx, 1.5, form), 1);
     const auto& st = solver.state();
     const auto X = st.particles.vec(Xr);
     double w0 = 0.0, w1 = 0.0;
@@ -153,14 +155,17 @@ std::pair<double, double> patch_residuals(const Body<D>& body, double dx, Index 
 
 }  // namespace
 
-TEST_CASE("stabilized weights keep the patch test: sum s_j = 0 and sum x_j (x) s_j = I") {
+TEST_CASE("stabilized weights keep the patch test: sum s_j = 0 and sum x_j (x) s_j = I (paper and quadratic)") {
     const double dx = 0.01;
-    const auto [a2, b2] = patch_residuals<2>(test::block<2>({12, 10}, dx, 0.2), dx, 1);
-    CHECK(a2 < 1e-12);
-    CHECK(b2 < 1e-12);
-    const auto [a3, b3] = patch_residuals<3>(test::block<3>({6, 6, 6}, dx, 0.2), dx, 7);
-    CHECK(a3 < 1e-12);
-    CHECK(b3 < 1e-12);
+    for (HessianForm form : {HessianForm::Paper, HessianForm::Quadratic}) {
+        CAPTURE(hessian_name(form));
+        const auto [a2, b2] = patch_residuals<2>(test::block<2>({12, 10}, dx, 0.2), dx, 1, form);
+        CHECK(a2 < 1e-12);
+        CHECK(b2 < 1e-12);
+        const auto [a3, b3] = patch_residuals<3>(test::block<3>({6, 6, 6}, dx, 0.2), dx, 7, form);
+        CHECK(a3 < 1e-12);
+        CHECK(b3 < 1e-12);
+    }
 }
 
 TEST_CASE("a zig-zag field has zero corrected gradient and a clearly non-zero stabilized one") {
@@ -193,10 +198,10 @@ namespace {
 
 /// Explicit F and forces from the stored-nothing stages against sums over s_j.
 template <int D>
-void two_pass_equals_explicit(std::array<int, D> n) {
+void two_pass_equals_explicit(std::array<int, D> n, HessianForm form) {
     const double dx = 0.01;
     auto body = test::block<D>(n, dx, 0.2);
-    Solver<D> solver(body, stabilized_settings<D>(dx), 2);
+    Solver<D> solver(body, stabilized_settings<D>(dx, 1.5, form), 2);
     std::mt19937 rng(9);
     std::uniform_real_distribution<double> u(-0.02 * dx, 0.02 * dx);
     // A smooth deformation plus particle noise, then evaluate with the initial reference.
@@ -225,14 +230,16 @@ void two_pass_equals_explicit(std::array<int, D> n) {
     for (Index i = 0; i < st.n; ++i) scale = std::max(scale, T[static_cast<std::size_t>(i)].norm());
     for (Index i = 0; i < st.n; ++i)
         worst_T = std::max(worst_T, (st.particles.vec(Field::Force).get(i) + T[static_cast<std::size_t>(i)]).norm() / scale);
-    MESSAGE("two-pass vs explicit: F " << worst_F << ", force (relative to the largest) " << worst_T);
+    MESSAGE(std::string(hessian_name(form)) << " two-pass vs explicit: F " << worst_F << ", force (relative to the largest) " << worst_T);
     CHECK(worst_F < 1e-12);
     CHECK(worst_T < 1e-12);
 }
 
 }  // namespace
 
-TEST_CASE("the two-pass stabilized F and forces equal the explicit sums over s_j (2-D and 3-D)") {
-    two_pass_equals_explicit<2>({9, 8});
-    two_pass_equals_explicit<3>({6, 5, 5});
+TEST_CASE("the two-pass stabilized F and forces equal the explicit sums over s_j (2-D and 3-D, both forms)") {
+    for (HessianForm form : {HessianForm::Paper, HessianForm::Quadratic}) {
+        two_pass_equals_explicit<2>({9, 8}, form);
+        two_pass_equals_explicit<3>({6, 5, 5}, form);
+    }
 }

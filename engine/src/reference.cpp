@@ -78,6 +78,50 @@ Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, I
 }
 
 template <int D>
+QuadraticWeights<D> quadratic_weights(const State<D>& s, const Settings& settings, Index i, Field position,
+                                      Field volume) {
+    const auto& nl = s.neighbours;
+    const auto x = s.particles.vec(position);
+    const double* V = s.particles.scalar(volume);
+    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    constexpr int m = D + D * (D + 1) / 2;
+    auto basis = [m](const Vec<D>& d) {
+        Eigen::VectorXd p(m);
+        int k = D;
+        for (int a = 0; a < D; ++a) p[a] = d[a];
+        for (int a = 0; a < D; ++a)
+            for (int b = a; b < D; ++b) p[k++] = a == b ? 0.5 * d[a] * d[a] : d[a] * d[b];
+        return p;
+    };
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(m, m);
+    for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+        const Index j = nl.indices[static_cast<std::size_t>(p)];
+        const Vec<D> d = x.get(j) - x.get(i);
+        M += V[j] * kernel.value(d.norm()) * basis(d) * basis(d).transpose();
+    }
+    const Eigen::FullPivLU<Eigen::MatrixXd> lu(M);
+    QuadraticWeights<D> out;
+    out.gradient.self = Vec<D>::Zero();
+    out.hessian.self = Mat<D>::Zero();
+    for (Index p = nl.begin(i); p < nl.end(i); ++p) {
+        const Index j = nl.indices[static_cast<std::size_t>(p)];
+        const Vec<D> d = x.get(j) - x.get(i);
+        const Eigen::VectorXd a = lu.solve(basis(d)) * (V[j] * kernel.value(d.norm()));
+        Vec<D> g;
+        Mat<D> H;
+        int k = D;
+        for (int u = 0; u < D; ++u) g[u] = a[u];
+        for (int u = 0; u < D; ++u)
+            for (int v = u; v < D; ++v) H(u, v) = H(v, u) = a[k++];
+        out.gradient.neighbours.push_back(g);
+        out.hessian.neighbours.push_back(H);
+        out.gradient.self -= g;
+        out.hessian.self -= H;
+    }
+    return out;
+}
+
+template <int D>
 std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& settings, Index i, Field position,
                                            Field volume) {
     const auto& nl = s.neighbours;
@@ -97,7 +141,17 @@ std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& se
         return m;
     };
     const auto gi = g_of(i);
-    const auto Hi = corrected_hessian<D>(s, settings, i, position, volume);
+    const bool quad = settings.hessian == HessianForm::Quadratic;
+    auto G2_of = [&](Index a) {  // j -> G2_j(x_a), self included
+        std::map<Index, Vec<D>> m;
+        const auto w = quadratic_weights<D>(s, settings, a, position, volume).gradient;
+        m[a] = w.self;
+        const auto r = ring(a);
+        for (std::size_t n = 1; n < r.size(); ++n) m[r[n]] = w.neighbours[n - 1];
+        return m;
+    };
+    const auto Hi = quad ? quadratic_weights<D>(s, settings, i, position, volume).hessian
+                         : corrected_hessian<D>(s, settings, i, position, volume);
     std::map<Index, Vec<D>> out;
     auto add = [&](Index j, const Vec<D>& v) {  // Eigen vectors are not zero-initialised
         auto [it, fresh] = out.try_emplace(j, Vec<D>::Zero());
@@ -109,7 +163,7 @@ std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& se
     for (std::size_t n = 1; n < ri.size(); ++n) add(ri[n], eta * (Hi.neighbours[n - 1] * h));
     for (const auto& [k, gk] : gi) {
         const double c = gk.dot(h);
-        for (const auto& [j, gjk] : g_of(k)) add(j, -eta * c * gjk);
+        for (const auto& [j, gjk] : quad ? G2_of(k) : g_of(k)) add(j, -eta * c * gjk);
     }
     return out;
 }
@@ -117,6 +171,7 @@ std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& se
 #define ULSPH_INSTANTIATE(D)                                                                                   \
     template Weights<Vec<D>> corrected_gradient<D>(const State<D>&, const Settings&, Index, Field, Field);     \
     template Weights<Mat<D>> corrected_hessian<D>(const State<D>&, const Settings&, Index, Field, Field);      \
+    template QuadraticWeights<D> quadratic_weights<D>(const State<D>&, const Settings&, Index, Field, Field); \
     template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)

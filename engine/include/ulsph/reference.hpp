@@ -25,8 +25,19 @@ Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, 
 template <int D>
 Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, Index i, Field position, Field volume);
 
+/// The quadratic-exact weights of METHOD.md section 6.2 at x_i: gradient G2_k(x_i) and Hessian
+/// H2_k(x_i), self = -sum_k, from a full least-squares solve on the unscaled basis.
+template <int D>
+struct QuadraticWeights {
+    Weights<Vec<D>> gradient;
+    Weights<Mat<D>> hessian;
+};
+template <int D>
+QuadraticWeights<D> quadratic_weights(const State<D>& s, const Settings& settings, Index i, Field position, Field volume);
+
 /// Stabilized weights s_j(x_i) = g_j(x_i) + eta [Hhat_j(x_i) h - sum_k g_j(x_k) (g_k(x_i).h)]
-/// for every j of the two-ring of i (i itself included), h = h_scale dx (1, ..., 1).
+/// for every j of the two-ring of i (i itself included), h = h_scale dx (1, ..., 1); with
+/// settings.hessian = Quadratic, H2 and G2 take the places of Hhat and the inner g (section 6.2).
 template <int D>
 std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& settings, Index i, Field position,
                                            Field volume);
