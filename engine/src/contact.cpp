@@ -33,7 +33,7 @@ double RigidShape<D>::distance(const Vec<D>& x, double t, Vec<D>& n) const {
     // rounded bottom corners: the signed distance of a rounded rectangle reaching far upward.
     const double tall = 1e3 * (half_width + corner_radius + 1.0);
     Vec<D> p = x - o;
-    p[1] -= tall;  // centre of the tall rectangle
+    p[1] = up * p[1] - tall;  // centre of the tall rectangle, in the punch's own orientation
     double q[2] = {std::abs(p[0]) - (half_width - corner_radius), std::abs(p[1]) - (tall - corner_radius)};
     const double s[2] = {p[0] < 0 ? -1.0 : 1.0, p[1] < 0 ? -1.0 : 1.0};
     n = Vec<D>::Zero();
@@ -41,11 +41,11 @@ double RigidShape<D>::distance(const Vec<D>& x, double t, Vec<D>& n) const {
         const double m0 = std::max(q[0], 0.0), m1 = std::max(q[1], 0.0);
         const double len = std::hypot(m0, m1);
         n[0] = s[0] * m0 / len;
-        n[1] = s[1] * m1 / len;
+        n[1] = up * s[1] * m1 / len;
         return len - corner_radius;
     }
     const int k = q[0] > q[1] ? 0 : 1;
-    n[k] = s[k];
+    n[k] = s[k] * (k == 1 ? up : 1.0);
     return q[k] - corner_radius;
 }
 
@@ -59,6 +59,7 @@ void RigidShape<D>::validate() const {
         if (!(half_width > 0.0) || !(corner_radius >= 0.0) || corner_radius > half_width)
             throw std::invalid_argument("shape '" + name + "': needs half_width > 0 and 0 <= corner_radius <= half_width");
     }
+    if (kind == Kind::Punch && up != 1.0 && up != -1.0) throw std::invalid_argument("shape '" + name + "': up must be +1 or -1");
     if (!(stroke > 0.0)) throw std::invalid_argument("shape '" + name + "': the stroke must be positive");
 }
 

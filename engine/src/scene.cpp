@@ -184,7 +184,9 @@ const std::vector<SceneKindInfo>& scene_kinds() {
           {"half_width", 0.005, true, "half-width of the rigid punch, m"},
           {"corner_radius", 0.0005, true, "radius of the punch's rounded corners, m"},
           {"speed", 1.0, true, "punch speed (downwards), m/s"},
-          {"stroke", 0.005, true, "punch travel, m"}}},
+          {"stroke", 0.005, true, "punch travel, m"},
+          {"symmetry_planes", 2, false, "2: the quarter with symmetry planes x = 0 and y = 0; 1: the half x >= -width "
+                                        "(plane y = 0 only); 0: the whole block with a second punch from below"}}},
         {"oscillating_plate", 2, "plate",
          {{"length", 0.2, true, "free length L, m"},
           {"thickness", 0.02, true, "thickness H, m"},
@@ -243,6 +245,10 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     s.cfl = r.number("discretization", "cfl", 0.3);
     if (s.cfl > 1.0) r.fail("discretization.cfl", "expected a Courant number in (0, 1], got " + std::to_string(s.cfl));
     s.dt = r.number_opt("discretization", "dt", true);
+    c.jitter = r.number("discretization", "jitter", 0.0, false);
+    if (!(c.jitter >= 0.0 && c.jitter < 0.5))
+        r.fail("discretization.jitter", "expected a fraction of the spacing in [0, 0.5), got " + std::to_string(c.jitter));
+    c.seed = r.integer("discretization", "seed", 1, 0, 2147483647);
     s.dt_control = time_step_control_from_name(
         r.choice("discretization", "dt_control", std::string("operator"), {"operator", "cfl"}));
     s.dt_safety = r.number("discretization", "dt_safety", 0.5);

@@ -6,6 +6,7 @@
 #include <limits>
 #include <memory>
 #include <numbers>
+#include <random>
 
 namespace ulsph {
 
@@ -121,19 +122,25 @@ SceneSetup<2> punch(const SceneConfig& c) {
     if (nx < 4 || ny < 4) too_coarse(c, "the punch block");
     if (c.param("corner_radius") > c.param("half_width"))
         throw SceneError(c.file.string() + ": key 'punch.corner_radius': must not exceed punch.half_width");
+    const double planes = c.param("symmetry_planes");
+    if (planes != 0.0 && planes != 1.0 && planes != 2.0)
+        throw SceneError(c.file.string() + ": key 'punch.symmetry_planes': expected 0, 1 or 2, got " + std::to_string(planes));
+    const bool mirror_x = planes < 2.0, mirror_y = planes < 1.0;
     SceneSetup<2> s;
     auto& b = s.body;
     Body<2>::Symmetry sx{{}, Vec<2>(1.0, 0.0)}, sy{{}, Vec<2>(0.0, 1.0)};
-    // Lattice points i dx: the first column and row lie on the symmetry planes.
-    for (int j = 0; j <= ny; ++j)
-        for (int i = 0; i <= nx; ++i) {
+    // Lattice points i dx: in the quarter, the first column and row lie on the symmetry planes;
+    // a mirrored model reflects the lattice across them instead.
+    for (int j = mirror_y ? -ny : 0; j <= ny; ++j)
+        for (int i = mirror_x ? -nx : 0; i <= nx; ++i) {
             b.position.emplace_back(i * dx, j * dx);
             b.volume.push_back(dx * dx);
             const Index k = static_cast<Index>(b.position.size()) - 1;
-            if (i == 0) sx.particles.push_back(k);
-            if (j == 0) sy.particles.push_back(k);
+            if (i == 0 && !mirror_x) sx.particles.push_back(k);
+            if (j == 0 && !mirror_y) sy.particles.push_back(k);
         }
-    b.symmetry = {sx, sy};
+    if (!mirror_x) b.symmetry.push_back(sx);
+    if (!mirror_y) b.symmetry.push_back(sy);
     RigidShape<2> tool;
     tool.name = "punch";
     tool.kind = RigidShape<2>::Kind::Punch;
@@ -143,9 +150,18 @@ SceneSetup<2> punch(const SceneConfig& c) {
     tool.half_width = c.param("half_width");
     tool.corner_radius = c.param("corner_radius");
     b.shapes.push_back(tool);
+    if (mirror_y) {  // the mirror image of the punch presses from below
+        RigidShape<2> below = tool;
+        below.name = "punch_below";
+        below.origin = Vec<2>(0.0, -ny * dx);
+        below.velocity = -tool.velocity;
+        below.up = -1.0;
+        b.shapes.push_back(below);
+    }
     // By symmetry no material crosses the planes x = 0 and y = 0: besides the normal-velocity
     // constraint on the particles lying on them, the planes are fixed frictionless walls for all.
     for (int a = 0; a < 2; ++a) {
+        if (a == 0 ? mirror_x : mirror_y) continue;
         RigidShape<2> plane;
         plane.name = a == 0 ? "symmetry_x" : "symmetry_y";
         plane.normal = a == 0 ? Vec<2>(1.0, 0.0) : Vec<2>(0.0, 1.0);
@@ -252,12 +268,8 @@ SceneSetup<3> bending_cylinder(const SceneConfig& c) {
     return s;
 }
 
-}  // namespace
-
 template <int D>
-SceneSetup<D> build_scene(const SceneConfig& config) {
-    if (config.dimension != D)
-        throw SceneError(config.file.string() + ": scene '" + config.kind + "' is " + std::to_string(config.dimension) + "-D");
+SceneSetup<D> build_kind(const SceneConfig& config) {
     if constexpr (D == 3) {
         if (config.kind == "bending_cylinder") return bending_cylinder(config);
     } else {
@@ -267,6 +279,25 @@ SceneSetup<D> build_scene(const SceneConfig& config) {
     }
     throw SceneError(config.file.string() + ": key 'scene.kind': no " + std::to_string(D) + "-D builder for \"" +
                      config.kind + "\"");
+}
+
+}  // namespace
+
+template <int D>
+SceneSetup<D> build_scene(const SceneConfig& config) {
+    if (config.dimension != D)
+        throw SceneError(config.file.string() + ": scene '" + config.kind + "' is " + std::to_string(config.dimension) + "-D");
+    SceneSetup<D> s = build_kind<D>(config);
+    if (config.jitter > 0.0) {
+        // Round-off-level perturbations for ensembles (METHOD_STUDY.md): probes and constraints
+        // were chosen on the lattice and keep their particles.
+        std::mt19937_64 rng(static_cast<std::uint64_t>(config.seed));
+        const double a = config.jitter * config.settings.spacing;
+        std::uniform_real_distribution<double> u(-a, a);
+        for (auto& x : s.body.position)
+            for (int k = 0; k < D; ++k) x[k] += u(rng);
+    }
+    return s;
 }
 
 template SceneSetup<2> build_scene<2>(const SceneConfig&);

@@ -21,6 +21,7 @@ struct RigidShape {
     double stroke = std::numeric_limits<double>::infinity();  ///< travel before it stops
     double half_width = 0.0;     ///< punch: half-width of its flat bottom plus corners (along x)
     double corner_radius = 0.0;  ///< punch: radius of its two bottom corners
+    double up = 1.0;             ///< punch: +1 reaches towards +y from its flat face, -1 towards -y
 
     double stop_time() const;
     Vec<D> position(double t) const;      ///< where `origin` is at time t

@@ -52,6 +52,10 @@ struct SceneConfig {
     double output_every = 0.0;  ///< output.every: simulated seconds between frames
     bool write_frames = true;   ///< output.frames: write VTU frames and the .pvd index
     std::map<std::string, double> params;  ///< the kind's parameters, by key
+    /// discretization.jitter: every initial position moved by a uniform random offset of up to
+    /// +-jitter dx per axis (seed discretization.seed), for ensembles of perturbed runs.
+    double jitter = 0.0;
+    std::int64_t seed = 1;
     double param(const std::string& key) const;
 };
 
