@@ -12,6 +12,7 @@ periodic box is given (the support 2h must then be below half of each box side).
   H2[i, j]    = H2_j(x_i)      quadratic-exact MLS Hessian weight, symmetric 2 x 2:
                                sum_j psi_j H2_j(x_i) = Hessian of psi for every quadratic psi
   S[i, j]     = s_j(x_i)       stabilized gradient weight
+  Phi[i, j]   = phi_j(x_i)     linear-MLS filter (interpolation) weight, self included
   D[i, j]     = D_j(x_i)       bracket weight: D psi(x_i) = sum_j psi_j D_j(x_i)
                                = [Hessian estimate - grad(grad psi)] h
 
@@ -135,6 +136,19 @@ def quadratic_mls(d, V, h, kern="cubic"):
     return G2, H2
 
 
+def linear_filter(d, V, h, kern="cubic"):
+    """Phi[i, j] = phi_j(x_i): linear-MLS (linearly corrected Shepard) interpolation weights at the
+    particles themselves, self included: phi_j = omega_j [1, 0, 0] M^-1 [1, d_j], omega_j = V_j W(|d_j|),
+    M = sum_j omega_j p p^T, p = [1, d]. Then sum_j phi_j = 1 and sum_j phi_j d_j = 0 (affine fields
+    reproduced exactly); on a regular lattice it is the plain Shepard sum omega_j / sum omega."""
+    dist, W, W1, W2, nb, pos, safe, e = _kernel_fields(d, h, kern)
+    om = np.where(nb, V[None, :] * W, 0.0)
+    p = np.concatenate([np.ones(d.shape[:2] + (1,)), d], axis=-1)
+    M = np.einsum("ij,ija,ijb->iab", om, p, p)
+    c = _check_inv(M, "linear filter")[:, 0, :]          # first row of M^-1
+    return om * np.einsum("ia,ija->ij", c, p)
+
+
 def bracket(G, Hest, Ginner, hvec):
     """D[i, j] = Hest_j(x_i) h - sum_k Ginner_j(x_k) (g_k(x_i) . h)  (N x N x 2)."""
     gh = G @ hvec                                        # gh[i, k] = g_k(x_i) . h
@@ -222,6 +236,9 @@ def selftest(verbose=True):
                 report(f"{form}: |sum_j s_j|", np.abs(Sj.sum(1)).max(), 1e-10)
                 report(f"{form}: |sum_j x_j (x) s_j - I|",
                        np.abs(np.einsum("ija,jb->iba", Sj, Xj) - np.eye(2)).max(), 1e-10)
+            Ph = linear_filter(separations(Xj), V, hx, kern)
+            report("filter: |sum_j phi_j - 1|", np.abs(Ph.sum(1) - 1).max(), 1e-12)
+            report("filter: affine fields reproduced", np.abs(Ph @ (Xj - Xj.mean(0)) - (Xj - Xj.mean(0))).max(), 1e-10)
             Dq = bracket(Wj["G"], *Wj["quad"], hvec)
             report("quad: D on quadratics", max(np.abs(np.einsum("ija,j->ia", Dq, f)).max() for f, _ in quads), 1e-9)
     # periodic: translation invariance and sum_i g_j(x_i) = 0
