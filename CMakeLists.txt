@@ -37,6 +37,7 @@ add_library(ulsph_engine
   engine/src/correction.cpp
   engine/src/stabilized.cpp
   engine/src/quadratic.cpp
+  engine/src/filtered_reference.cpp
   engine/src/reference.cpp
   engine/src/contact.cpp
   engine/src/solver.cpp

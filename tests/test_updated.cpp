@@ -50,19 +50,24 @@ TEST_CASE("a reference update with no motion changes neither the stress nor the 
         solver.evaluate();
         const auto after = snapshot<3>(solver);
         const double d = max_rel_diff(before, after);
-        MESSAGE(formulation_name(f) << ": relative change " << d);
+        MESSAGE(std::string(formulation_name(f)) << ": relative change " << d);
         CHECK(d < 1e-12);
         CHECK(solver.energies().strain > 0.0);
     }
 }
 
 TEST_CASE("updating every step under an affine motion reproduces the total Lagrangian F exactly") {
-    for (Formulation f : {Formulation::Updated, Formulation::Stabilized}) {
+    for (auto [f, ref] : {std::pair{Formulation::Updated, ReferenceKind::Current},
+                          std::pair{Formulation::Stabilized, ReferenceKind::Current},
+                          std::pair{Formulation::Updated, ReferenceKind::Filtered},
+                          std::pair{Formulation::Stabilized, ReferenceKind::Filtered}}) {
         CAPTURE(formulation_name(f));
+        CAPTURE(reference_name(ref));
         const double dx = 0.01;
         const auto body = test::block<3>({7, 6, 6}, dx, 0.2);
         Settings s = test::settings(dx, f);
         s.update_every = 1;
+        s.reference = ref;
         Solver<3> solver(body, s, 2);
         Mat<3> B;
         B << 0.02, 0.01, -0.015, 0.005, -0.01, 0.02, 0.01, 0.0, 0.03;
@@ -75,7 +80,8 @@ TEST_CASE("updating every step under an affine motion reproduces the total Lagra
                 worst = std::max(worst, (solver.deformation_gradient(i) - A).cwiseAbs().maxCoeff());
             solver.update_reference();
         }
-        MESSAGE(formulation_name(f) << ": worst |F - A| over 30 updates " << worst);
+        MESSAGE(std::string(formulation_name(f)) << " (" << std::string(reference_name(ref))
+                                                 << " reference): worst |F - A| over 30 updates " << worst);
         CHECK(worst < 1e-12);
     }
 }
@@ -144,4 +150,56 @@ TEST_CASE("an updated Lagrangian reference that loses its neighbours is reported
         CHECK(f.particle() == 0);
         CHECK(std::string(f.what()).find("reference configuration") != std::string::npos);
     }
+}
+
+TEST_CASE("filtered reference: F and the stress are continuous across an update, momentum is conserved") {
+    const double dx = 0.01;
+    auto body = test::block<3>({7, 6, 6}, dx, 0.2);
+    std::mt19937 rng(8);
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    const Vec<3> centre(0.03, 0.025, 0.025), omega(2.0, -3.0, 4.0);
+    for (auto& x : body.position) x -= centre;
+    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
+    Settings s = test::settings(dx, Formulation::Stabilized);
+    s.reference = ReferenceKind::Filtered;
+    Solver<3> solver(body, s, 2);
+    auto momenta = [&](Vec<3>& P, Vec<3>& L, double& scale_p, double& scale_l) {
+        const auto& st = solver.state();
+        const auto x = st.particles.vec(Field::Position);
+        const auto v = st.particles.vec(Field::Velocity);
+        const double* m = st.particles.scalar(Field::Mass);
+        P = L = Vec<3>::Zero();
+        scale_p = scale_l = 0.0;
+        for (Index i = 0; i < st.n; ++i) {
+            P += m[i] * v.get(i);
+            L += m[i] * x.get(i).cross(v.get(i));
+            scale_p += m[i] * v.get(i).norm();
+            scale_l += m[i] * x.get(i).norm() * v.get(i).norm();
+        }
+    };
+    Vec<3> P0, L0, P1, L1;
+    double ps, ls, ps1, ls1;
+    momenta(P0, L0, ps, ls);
+    for (int k = 0; k < 40; ++k) solver.step();
+    solver.evaluate();
+    // The reference now differs from the positions: an update must leave F (so the stress) as it is.
+    std::vector<Mat<3>> before;
+    double moved = 0.0;
+    for (Index i = 0; i < solver.size(); ++i) {
+        before.push_back(solver.deformation_gradient(i));
+        moved = std::max(moved, (solver.position(i) - solver.state().particles.vec(Field::RefPosition).get(i)).norm());
+    }
+    solver.update_reference();
+    solver.evaluate();
+    double jump = 0.0;
+    for (Index i = 0; i < solver.size(); ++i)
+        jump = std::max(jump, (solver.deformation_gradient(i) - before[static_cast<std::size_t>(i)]).cwiseAbs().maxCoeff());
+    momenta(P1, L1, ps1, ls1);
+    const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
+    MESSAGE("filtered: |x - x^r| up to " << moved / dx << " dx before the update; |F jump| " << jump
+                                        << "; momentum change linear " << dP << ", angular " << dL);
+    CHECK(moved > 1e-4 * dx);
+    CHECK(jump < 1e-12);
+    CHECK(dP < 1e-13);
+    CHECK(dL < 1e-13);
 }

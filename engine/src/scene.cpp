@@ -255,6 +255,10 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     if (s.dt_safety > 1.0)
         r.fail("discretization.dt_safety", "expected a fraction of the stability limit in (0, 1], got " +
                                                std::to_string(s.dt_safety));
+    s.dt_min_factor = r.number("discretization", "dt_min_factor", 0.05, false);
+    if (!(s.dt_min_factor >= 0.0 && s.dt_min_factor < 1.0))
+        r.fail("discretization.dt_min_factor", "expected a fraction of the CFL step in [0, 1), got " +
+                                                   std::to_string(s.dt_min_factor));
     s.power_iterations = static_cast<int>(r.integer("discretization", "power_iterations", 3, 1, 1000));
 
     s.material.model = material_from_name(
@@ -273,6 +277,7 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     if (s.update_strain < 0.0)
         r.fail("formulation.update_strain", "expected a non-negative strain (0 = off), got " + std::to_string(s.update_strain));
     s.hessian = hessian_from_name(r.choice("formulation", "hessian", std::string("paper"), {"paper", "quadratic"}));
+    s.reference = reference_from_name(r.choice("formulation", "reference", std::string("current"), {"current", "filtered"}));
 
     c.output_every = r.number("output", "every", c.end_time / 100.0);
     c.write_frames = r.boolean("output", "frames", true);

@@ -27,6 +27,13 @@ HessianForm hessian_from_name(const std::string& name) {
 }
 const char* hessian_name(HessianForm h) { return h == HessianForm::Paper ? "paper" : "quadratic"; }
 
+ReferenceKind reference_from_name(const std::string& name) {
+    if (name == "current") return ReferenceKind::Current;
+    if (name == "filtered") return ReferenceKind::Filtered;
+    throw std::invalid_argument("unknown reference kind '" + name + "'");
+}
+const char* reference_name(ReferenceKind r) { return r == ReferenceKind::Current ? "current" : "filtered"; }
+
 TimeStepControl time_step_control_from_name(const std::string& name) {
     if (name == "cfl") return TimeStepControl::Cfl;
     if (name == "operator") return TimeStepControl::Operator;
@@ -70,6 +77,8 @@ void Settings::validate() const {
         throw std::invalid_argument("formulation.update_strain must be non-negative (0 = off)");
     if (!(dt_safety > 0.0 && dt_safety <= 1.0))
         throw std::invalid_argument("discretization.dt_safety must be in (0, 1]");
+    if (!(dt_min_factor >= 0.0 && dt_min_factor < 1.0))
+        throw std::invalid_argument("discretization.dt_min_factor must be in [0, 1)");
     if (power_iterations < 1) throw std::invalid_argument("discretization.power_iterations must be at least 1");
 }
 

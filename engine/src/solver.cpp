@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -115,16 +116,22 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Setup, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Setup);
-        if (quad)
-            p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Update);
-        else if (stab)
-            p.template emplace<StabilizedDeformationGradient<D>>(Phase::Update);
+        // The formulation's F stage: the Update phase needs F with the old reference first.
+        auto gradient = [&]() -> std::unique_ptr<Stage<D>> {
+            if (quad) return std::make_unique<QuadraticStabilizedDeformationGradient<D>>();
+            if (stab) return std::make_unique<StabilizedDeformationGradient<D>>();
+            return std::make_unique<DeformationGradient<D>>(Field::RefPosition);
+        };
+        const bool filtered = settings_.reference == ReferenceKind::Filtered;
+        p.add(Phase::Update, gradient());
+        if (filtered)
+            p.template emplace<FilteredReferenceUpdate<D>>(Phase::Update);
         else
-            p.template emplace<DeformationGradient<D>>(Phase::Update, Field::RefPosition);
-        p.template emplace<ReferenceUpdate<D>>(Phase::Update);
+            p.template emplace<ReferenceUpdate<D>>(Phase::Update);
         p.template emplace<NeighbourSearch<D>>(Phase::Update, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Update);
+        if (filtered) p.template emplace<ReferenceRebase<D>>(Phase::Update, gradient());
         if (quad) {
             p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Evaluate);
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
@@ -227,6 +234,21 @@ void Solver<D>::control_time_step(int iterations) {
     dt_stable_min_ = std::min(dt_stable_min_, dt_stable_);
     if (settings_.dt) return;  // a fixed step is the user's choice; the bound is only reported
     const double dt = std::min(dt_cfl_, settings_.dt_safety * dt_stable_);
+    if (dt < settings_.dt_min_factor * dt_cfl_) {
+        // The highest mode lives where the power-iteration vector is largest.
+        Index where = 0;
+        double best = -1.0;
+        for (Index i = 0; i < state_.n; ++i) {
+            double a = 0.0;
+            for (int k = 0; k < D; ++k) a += power_[k][static_cast<std::size_t>(i)] * power_[k][static_cast<std::size_t>(i)];
+            if (a > best) best = a, where = i;
+        }
+        std::ostringstream why;
+        why << "the operator's highest frequency (omega = " << std::sqrt(lambda) << " 1/s, largest here) asks for dt = "
+            << dt << " s, " << dt / dt_cfl_ << " of the CFL step, below discretization.dt_min_factor = "
+            << settings_.dt_min_factor << ": the reference configuration has degenerated";
+        throw make_failure(state_, where, why.str());
+    }
     if (dt != state_.dt) {
         state_.time_base = state_.time;
         state_.step_base = state_.step;

@@ -103,6 +103,8 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     const auto Fr = updated_ ? std::as_const(s.particles).mat(Field::RefDefGrad) : MatView<D, const double>{};
     const auto Lambda = s.particles.mat(Field::StressCorrection);
     const auto Pout = store_piola_ ? s.particles.mat(Field::Piola) : MatView<D>{};
+    const double* V0 = updated_ ? std::as_const(s.particles).scalar(Field::Volume) : nullptr;
+    const double* Vr = updated_ ? std::as_const(s.particles).scalar(Field::RefVolume) : nullptr;
     std::visit(
         [&](const auto& law) {
             const Index bad = ctx.pool.template reduce<Index>(
@@ -119,10 +121,7 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
                             continue;
                         }
                         Mat<D> P = law.template piola<D>(Fi, J, Fi.inverse());
-                        if (updated_) {
-                            const Mat<D> Fri = Fr.get(i);
-                            P = (P * Fri.transpose() / Fri.determinant()).eval();
-                        }
+                        if (updated_) P = (P * Fr.get(i).transpose() * (V0[i] / Vr[i])).eval();
                         Lambda.set(i, P * L.get(i));
                         if (store_piola_) Pout.set(i, P);
                     }

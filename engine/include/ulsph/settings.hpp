@@ -23,6 +23,12 @@ enum class TimeStepControl { Cfl, Operator };
 TimeStepControl time_step_control_from_name(const std::string& name);
 const char* time_step_control_name(TimeStepControl c);
 
+/// What a reference update takes as the new reference positions: the current ones (METHOD.md
+/// section 5), or their linear-MLS filter on the old reference, with F^r rebased (METHOD_STUDY.md).
+enum class ReferenceKind { Current, Filtered };
+ReferenceKind reference_from_name(const std::string& name);
+const char* reference_name(ReferenceKind r);
+
 enum class MaterialModel { NeoHookean, CompressibleNeoHookean };
 MaterialModel material_from_name(const std::string& name);
 const char* material_name(MaterialModel m);
@@ -47,9 +53,14 @@ struct Settings {
     /// Updated Lagrangian: also update when max_i |f_i - I| (Frobenius) exceeds this; 0 = off.
     double update_strain = 0.0;
     HessianForm hessian = HessianForm::Paper;  ///< stabilized: the Hessian-difference form
+    ReferenceKind reference = ReferenceKind::Current;  ///< updated Lagrangian: the new reference
     /// Operator: dt <= dt_safety * 2 / omega_max of the operator in use (METHOD.md 6.3).
     TimeStepControl dt_control = TimeStepControl::Operator;
     double dt_safety = 0.5;     ///< fraction of the leap-frog limit 2 / omega_max
+    /// The run stops when the operator's bound asks for dt below this fraction of the CFL step:
+    /// the reference has degenerated somewhere (its highest mode is named), and the run would
+    /// otherwise crawl on for hours.
+    double dt_min_factor = 0.05;
     int power_iterations = 3;   ///< per reference update (warm started; 30 at set-up)
     double eta = 1.5;           ///< stabilization strength
     double h_scale = 1.0;       ///< stabilization vector h = h_scale * dx * (1, ..., 1)

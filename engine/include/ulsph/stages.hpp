@@ -10,6 +10,7 @@
 #include "ulsph/kernels/smoothing.hpp"
 #include "ulsph/pipeline.hpp"
 
+#include <memory>
 #include <variant>
 
 namespace ulsph {
@@ -106,8 +107,9 @@ template <int D>
 void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F, MatView<D> out, AlignedBuffer& pack);
 
 /// First Piola stress and its corrected factor Lambda_i = P(F_i) L_i (METHOD.md section 7).
-/// Updated Lagrangian: the stress relative to the reference, P^r = det(f) sigma f^-T
-/// = P(F) F^rT / det F^r (section 5). Stops the run at J <= 0 or a non-finite F, naming the
+/// Updated Lagrangian: the stress relative to the reference, P^r = (V^0 / V^r) P(F) F^rT
+/// (= det(f) sigma f^-T = P F^rT / det F^r when V^r = det(F^r) V^0, section 5), so that
+/// V^r P^r = V^0 P F^rT and the force is the exact gradient of sum V^0 Psi(F) for any V^r. Stops the run at J <= 0 or a non-finite F, naming the
 /// particle.
 template <int D>
 class StressUpdate final : public Stage<D> {
@@ -118,7 +120,7 @@ public:
     std::string name() const override { return "stress"; }
     Access access() const override {
         Access a{{Field::DefGrad, Field::Correction}, {Field::StressCorrection}};
-        if (updated_) a.reads.push_back(Field::RefDefGrad);
+        if (updated_) a.reads.insert(a.reads.end(), {Field::RefDefGrad, Field::Volume, Field::RefVolume});
         if (store_piola_) a.writes.push_back(Field::Piola);
         return a;
     }
@@ -173,6 +175,47 @@ public:
         return {{Field::Position, Field::DefGrad, Field::Volume}, {Field::RefPosition, Field::RefDefGrad, Field::RefVolume}};
     }
     void run(StepContext<D>& ctx) override;
+};
+
+/// The filtered reference update (METHOD_STUDY.md): the new reference positions are the linear-MLS
+/// filter of the current ones on the old reference, x~_i = sum_j phi_j(x^r_i) x_j with
+/// phi_j = V_j W_ij (a_i + b_i . d_j), sum_j phi_j = 1, sum_j phi_j d_j = 0 (self included,
+/// d_j = x^r_j - x^r_i): affine motion is kept exactly, zig-zag and checkerboard content stays
+/// displacement instead of becoming reference geometry. F^r <- F and V^r <- det(F) V^0 here;
+/// ReferenceRebase then makes F^r consistent with the filtered positions.
+template <int D>
+class FilteredReferenceUpdate final : public Stage<D> {
+public:
+    std::string name() const override { return "filtered_reference_update"; }
+    Access access() const override {
+        return {{Field::Position, Field::DefGrad, Field::Volume, Field::RefPosition, Field::RefVolume, Field::Neighbours},
+                {Field::RefPosition, Field::RefDefGrad, Field::RefVolume}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::array<std::vector<double>, D> filtered_;
+};
+
+/// After a filtered update and the corrections on it: f_u = the incremental gradient of the current
+/// positions relative to the new reference (computed by `gradient`, the formulation's F stage, with
+/// F^r = I), then F^r <- f_u^-1 F, so that F = f F^r is continuous across the update. Stops the
+/// run if det f_u <= 0, naming the particle.
+template <int D>
+class ReferenceRebase final : public Stage<D> {
+public:
+    explicit ReferenceRebase(std::unique_ptr<Stage<D>> gradient) : gradient_(std::move(gradient)) {}
+    std::string name() const override { return "reference_rebase"; }
+    Access access() const override {
+        Access a = gradient_->access();
+        a.writes.push_back(Field::RefDefGrad);
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::unique_ptr<Stage<D>> gradient_;
+    std::vector<double> F_;  ///< F before the update, D*D per particle
 };
 
 /// Stabilized deformation gradient (METHOD.md section 6, paper eq. 17-20), two one-ring passes:
