@@ -63,3 +63,8 @@ if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
 else()
   message(WARNING "../shared/reference/stabilization_2d.py not found: the numpy cross-check is not registered")
 endif()
+add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py on the 12 x 12 grid"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_quadratic_2d.py $<TARGET_FILE:dump_weights_2d>
+    ${PROJECT_SOURCE_DIR}/tools)
+add_test(NAME "tools: sph_weights.py reproduces stabilization_2d.py and its own identities"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/sph_weights.py --selftest)

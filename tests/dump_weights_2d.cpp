@@ -4,15 +4,21 @@
 //   H i j Hxx Hxy Hyx Hyy             corrected Hessian weight Hhat_j(x_i) (scalar reference)
 //   Hh i j hx hy                      Hhat_j(x_i) h from the engine's factored data (stages)
 //   s i j sx sy                       stabilized weight s_j(x_i)
-// Self weights are printed with j = i.
+// Self weights are printed with j = i. With the argument "quadratic" (formulation.hessian =
+// quadratic, METHOD.md 6.2) it prints instead, from the stages' data, for neighbours only:
+//   G2 i j gx gy                      quadratic gradient weight G2_j(x_i)
+//   H2h i j hx hy                     quadratic Hessian weight H2_j(x_i) h
+// and s i j sx sy from the scalar reference of the quadratic stabilized weights.
 #include "ulsph/reference.hpp"
 #include "ulsph/solver.hpp"
 
 #include <cstdio>
+#include <string>
 
 using namespace ulsph;
 
-int main() {
+int main(int argc, char** argv) {
+    const bool quadratic = argc > 1 && std::string(argv[1]) == "quadratic";
     const int n = 12;
     Body<2> body;
     // The reference numbers X[i*n + j] = (i, j).
@@ -27,11 +33,27 @@ int main() {
     s.formulation = Formulation::Stabilized;
     s.eta = 1.0;
     s.h_scale = 1.0;
+    if (quadratic) s.hessian = HessianForm::Quadratic;
     Solver<2> solver(body, s, 1);
     const auto& st = solver.state();
     const auto X = st.particles.vec(Field::RefPosition);
     const double* V = st.particles.scalar(Field::RefVolume);
     const Vec<2> h = Vec<2>::Constant(1.0);
+    if (quadratic) {
+        const auto G2 = st.pairs.vec(Field::QuadGrad), H2h = st.pairs.vec(Field::QuadHessH);
+        for (Index i = 0; i < st.n; ++i) {
+            const Index oi = st.original_id[static_cast<std::size_t>(i)];
+            for (Index p = st.neighbours.begin(i); p < st.neighbours.end(i); ++p) {
+                const Index oj = st.original_id[static_cast<std::size_t>(st.neighbours.indices[static_cast<std::size_t>(p)])];
+                std::printf("G2 %lld %lld %.17g %.17g\n", (long long)oi, (long long)oj, G2.get(p)[0], G2.get(p)[1]);
+                std::printf("H2h %lld %lld %.17g %.17g\n", (long long)oi, (long long)oj, H2h.get(p)[0], H2h.get(p)[1]);
+            }
+            for (const auto& [j, sj] : reference::stabilized_weights<2>(st, s, i, Field::RefPosition, Field::RefVolume))
+                std::printf("s %lld %lld %.17g %.17g\n", (long long)oi,
+                            (long long)st.original_id[static_cast<std::size_t>(j)], sj[0], sj[1]);
+        }
+        return 0;
+    }
     for (Index i = 0; i < st.n; ++i) {
         const Index oi = st.original_id[static_cast<std::size_t>(i)];
         const auto g = corrected_weights<2>(st, i);
