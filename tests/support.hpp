@@ -47,4 +47,41 @@ void deform(State<D>& s, Map&& phi) {
     for (Index i = 0; i < s.n; ++i) x.set(i, phi(X.get(i)));
 }
 
+/// A jittered 3-D block centred on the origin, spinning at omega with a random velocity on top
+/// (seeded): a body whose momenta are all non-zero.
+inline Body<3> spinning_block(std::array<int, 3> n, double dx, unsigned seed) {
+    auto body = block<3>(n, dx, 0.2);
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    const Vec<3> centre = 0.5 * dx * Vec<3>(n[0] - 1, n[1] - 1, n[2] - 1), omega(2.0, -3.0, 4.0);
+    for (auto& x : body.position) x -= centre;
+    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
+    return body;
+}
+
+/// Linear and angular momentum of a solver's particles, with the scales sum m |v| and
+/// sum m |x| |v| that make their changes relative.
+struct Momenta {
+    Vec<3> linear = Vec<3>::Zero(), angular = Vec<3>::Zero();
+    double linear_scale = 0.0, angular_scale = 0.0;
+};
+inline Momenta momenta(const Solver<3>& solver) {
+    const auto& st = solver.state();
+    const auto x = st.particles.vec(Field::Position);
+    const auto v = st.particles.vec(Field::Velocity);
+    const double* m = st.particles.scalar(Field::Mass);
+    Momenta out;
+    for (Index i = 0; i < st.n; ++i) {
+        out.linear += m[i] * v.get(i);
+        out.angular += m[i] * x.get(i).cross(v.get(i));
+        out.linear_scale += m[i] * v.get(i).norm();
+        out.angular_scale += m[i] * x.get(i).norm() * v.get(i).norm();
+    }
+    return out;
+}
+/// Relative changes (linear, angular) from a to b.
+inline std::pair<double, double> momentum_change(const Momenta& a, const Momenta& b) {
+    return {(b.linear - a.linear).norm() / a.linear_scale, (b.angular - a.angular).norm() / a.angular_scale};
+}
+
 }  // namespace ulsph::test

@@ -203,33 +203,10 @@ TEST_CASE("forces are minus the derivative of the discrete strain energy (every 
 
 TEST_CASE("quadratic form: linear and angular momentum are conserved through updates") {
     const double dx = 0.01;
-    auto body = test::block<3>({7, 6, 6}, dx, 0.2);
-    std::mt19937 rng(4);
-    std::uniform_real_distribution<double> u(-0.5, 0.5);
-    const Vec<3> centre(0.03, 0.025, 0.025), omega(2.0, -3.0, 4.0);
-    for (auto& x : body.position) x -= centre;
-    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
-    Solver<3> solver(body, quadratic_settings(dx), 2);
-    auto momenta = [&](Vec<3>& P, Vec<3>& L, double& scale_p, double& scale_l) {
-        const auto& st = solver.state();
-        const auto x = st.particles.vec(Field::Position);
-        const auto v = st.particles.vec(Field::Velocity);
-        const double* m = st.particles.scalar(Field::Mass);
-        P = L = Vec<3>::Zero();
-        scale_p = scale_l = 0.0;
-        for (Index i = 0; i < st.n; ++i) {
-            P += m[i] * v.get(i);
-            L += m[i] * x.get(i).cross(v.get(i));
-            scale_p += m[i] * v.get(i).norm();
-            scale_l += m[i] * x.get(i).norm() * v.get(i).norm();
-        }
-    };
-    Vec<3> P0, L0, P1, L1;
-    double ps, ls, ps1, ls1;
-    momenta(P0, L0, ps, ls);
+    Solver<3> solver(test::spinning_block({7, 6, 6}, dx, 4), quadratic_settings(dx), 2);
+    const auto before = test::momenta(solver);
     for (int k = 0; k < 60; ++k) solver.step();
-    momenta(P1, L1, ps1, ls1);
-    const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
+    const auto [dP, dL] = test::momentum_change(before, test::momenta(solver));
     MESSAGE("quadratic, 60 steps, " << solver.reference_updates() << " updates: linear " << dP << ", angular " << dL);
     CHECK(solver.reference_updates() == 19);
     CHECK(dP < 1e-13);

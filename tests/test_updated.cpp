@@ -88,33 +88,10 @@ TEST_CASE("updating every step under an affine motion reproduces the total Lagra
 
 TEST_CASE("linear and angular momentum are conserved with the stabilization on") {
     const double dx = 0.01;
-    auto body = test::block<3>({8, 7, 6}, dx, 0.2);
-    std::mt19937 rng(4);
-    std::uniform_real_distribution<double> u(-0.5, 0.5);
-    const Vec<3> centre(0.035, 0.03, 0.025), omega(2.0, -3.0, 4.0);
-    for (auto& x : body.position) x -= centre;
-    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
-    Solver<3> solver(body, test::settings(dx, Formulation::Stabilized), 2);
-    auto momenta = [&](Vec<3>& P, Vec<3>& L, double& ps, double& ls) {
-        const auto& st = solver.state();
-        const auto x = st.particles.vec(Field::Position);
-        const auto v = st.particles.vec(Field::Velocity);
-        const double* m = st.particles.scalar(Field::Mass);
-        P = L = Vec<3>::Zero();
-        ps = ls = 0.0;
-        for (Index i = 0; i < st.n; ++i) {
-            P += m[i] * v.get(i);
-            L += m[i] * x.get(i).cross(v.get(i));
-            ps += m[i] * v.get(i).norm();
-            ls += m[i] * x.get(i).norm() * v.get(i).norm();
-        }
-    };
-    Vec<3> P0, L0, P1, L1;
-    double ps, ls, dummy1, dummy2;
-    momenta(P0, L0, ps, ls);
+    Solver<3> solver(test::spinning_block({8, 7, 6}, dx, 4), test::settings(dx, Formulation::Stabilized), 2);
+    const auto before = test::momenta(solver);
     for (int k = 0; k < 100; ++k) solver.step();
-    momenta(P1, L1, dummy1, dummy2);
-    const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
+    const auto [dP, dL] = test::momentum_change(before, test::momenta(solver));
     MESSAGE("stabilized, 100 steps, 33 updates: linear " << dP << ", angular " << dL);
     CHECK(dP < 1e-13);
     CHECK(dL < 1e-13);
@@ -154,32 +131,10 @@ TEST_CASE("an updated Lagrangian reference that loses its neighbours is reported
 
 TEST_CASE("filtered reference: F and the stress are continuous across an update, momentum is conserved") {
     const double dx = 0.01;
-    auto body = test::block<3>({7, 6, 6}, dx, 0.2);
-    std::mt19937 rng(8);
-    std::uniform_real_distribution<double> u(-0.5, 0.5);
-    const Vec<3> centre(0.03, 0.025, 0.025), omega(2.0, -3.0, 4.0);
-    for (auto& x : body.position) x -= centre;
-    for (const auto& x : body.position) body.velocity.push_back(omega.cross(x) + Vec<3>(u(rng), u(rng), u(rng)));
     Settings s = test::settings(dx, Formulation::Stabilized);
     s.reference = ReferenceKind::Filtered;
-    Solver<3> solver(body, s, 2);
-    auto momenta = [&](Vec<3>& P, Vec<3>& L, double& scale_p, double& scale_l) {
-        const auto& st = solver.state();
-        const auto x = st.particles.vec(Field::Position);
-        const auto v = st.particles.vec(Field::Velocity);
-        const double* m = st.particles.scalar(Field::Mass);
-        P = L = Vec<3>::Zero();
-        scale_p = scale_l = 0.0;
-        for (Index i = 0; i < st.n; ++i) {
-            P += m[i] * v.get(i);
-            L += m[i] * x.get(i).cross(v.get(i));
-            scale_p += m[i] * v.get(i).norm();
-            scale_l += m[i] * x.get(i).norm() * v.get(i).norm();
-        }
-    };
-    Vec<3> P0, L0, P1, L1;
-    double ps, ls, ps1, ls1;
-    momenta(P0, L0, ps, ls);
+    Solver<3> solver(test::spinning_block({7, 6, 6}, dx, 8), s, 2);
+    const auto start = test::momenta(solver);
     for (int k = 0; k < 40; ++k) solver.step();
     solver.evaluate();
     // The reference now differs from the positions: an update must leave F (so the stress) as it is.
@@ -194,8 +149,7 @@ TEST_CASE("filtered reference: F and the stress are continuous across an update,
     double jump = 0.0;
     for (Index i = 0; i < solver.size(); ++i)
         jump = std::max(jump, (solver.deformation_gradient(i) - before[static_cast<std::size_t>(i)]).cwiseAbs().maxCoeff());
-    momenta(P1, L1, ps1, ls1);
-    const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
+    const auto [dP, dL] = test::momentum_change(start, test::momenta(solver));
     MESSAGE("filtered: |x - x^r| up to " << moved / dx << " dx before the update; |F jump| " << jump
                                         << "; momentum change linear " << dP << ", angular " << dL);
     CHECK(moved > 1e-4 * dx);
