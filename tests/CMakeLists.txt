@@ -4,7 +4,7 @@ include(doctest)
 add_library(ulsph_test_main OBJECT test_main.cpp)
 target_link_libraries(ulsph_test_main PUBLIC doctest::doctest)
 
-set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact)
+set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact material diagnostics probes)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::engine ulsph_test_main ulsph_warnings)

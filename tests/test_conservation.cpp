@@ -48,14 +48,14 @@ TEST_CASE("linear and angular momentum of a free body are conserved to round-off
     const double dP = (m1.linear - m0.linear).norm() / m0.linear_scale;
     const double dL = (m1.angular - m0.angular).norm() / m0.angular_scale;
     MESSAGE("relative momentum change after 100 steps: linear " << dP << ", angular " << dL);
-    CHECK(dP < 1e-13);
-    CHECK(dL < 1e-13);
+    CHECK(dP < 1e-14);
+    CHECK(dL < 1e-14);
     // The body did deform: the test is not trivially satisfied by a rigid motion.
     solver.evaluate();
     CHECK(solver.energies().strain > 1e-6 * solver.energies().kinetic);
 }
 
-TEST_CASE("total energy of a free elastic vibration drifts below 1% over one period") {
+TEST_CASE("total energy of a free elastic vibration drifts below 0.15% over one period") {
     const double dx = 0.01;
     const int nx = 16;
     auto body = test::block<3>({nx, 4, 4}, dx);
@@ -80,6 +80,6 @@ TEST_CASE("total energy of a free elastic vibration drifts below 1% over one per
         max_strain = std::max(max_strain, e.strain);
     }
     MESSAGE("steps " << solver.steps() << ", worst relative energy error " << worst);
-    CHECK(worst < 0.01);
+    CHECK(worst < 1.5e-3);  // observed 8.5e-4: the leap-frog error at cfl 0.3
     CHECK(max_strain > 0.3 * e0);  // energy really went into strain and back
 }

@@ -54,20 +54,24 @@ TEST_CASE("contact keeps particles out of a wall, keeps the tangential velocity 
     body.shapes.push_back(wall_at(0.0));
     Solver<2> solver(body, test::settings(dx), 2);
     REQUIRE(solver.contact() != nullptr);
-    double deepest = 0.0, max_vx = -1e9;
+    double deepest = 0.0;
     for (int k = 0; k < 600; ++k) {
         solver.step();
-        const auto& st = solver.state();
-        for (Index i = 0; i < st.n; ++i) deepest = std::min(deepest, solver.position(i)[0]);
-        for (Index i = 0; i < st.n; ++i) max_vx = std::max(max_vx, st.particles.vec(Field::Velocity).get(i)[0]);
+        for (Index i = 0; i < solver.size(); ++i) deepest = std::min(deepest, solver.position(i)[0]);
     }
     CHECK(deepest >= 0.0);  // nobody is left inside the wall after any step
     // The block bounced: it is moving away from the wall again (released, not glued).
+    solver.evaluate();
     const auto v = solver.synchronized_velocity();
-    double mean_vx = 0.0;
-    for (const auto& vi : v) mean_vx += vi[0] / double(v.size());
+    double mean_vx = 0.0, mean_vy = 0.0;
+    for (const auto& vi : v) {
+        mean_vx += vi[0] / double(v.size());
+        mean_vy += vi[1] / double(v.size());
+    }
     CHECK(mean_vx > 0.5);
-    CHECK(max_vx > 0.0);
+    // Frictionless: the wall pushes along x only and internal forces sum to zero, so the
+    // tangential momentum is exactly the initial one.
+    CHECK(std::abs(mean_vy - 0.7) < 1e-13);
 }
 
 TEST_CASE("one contact pass: back onto the surface, the shape's normal velocity, the tangential kept, free to leave") {

@@ -95,7 +95,15 @@ TEST_CASE("a NaN position is reported with the particle, never propagated") {
         solver.evaluate();
         FAIL("expected a SimulationFailure");
     } catch (const SimulationFailure& f) {
-        // The lowest-numbered particle whose F sees the NaN is named; it is a neighbour of 100.
+        // The NaN reaches F of the victim and of its neighbours; the lowest internal index among
+        // them is reported, by its body index.
+        const auto& nl = solver.state().neighbours;
+        Index first = victim;
+        for (Index p = nl.begin(victim); p < nl.end(victim); ++p)
+            first = std::min(first, static_cast<Index>(nl.indices[static_cast<std::size_t>(p)]));
+        const Index expected = solver.state().original_id[static_cast<std::size_t>(first)];
+        CHECK(f.particle() == expected);
+        CHECK(std::string(f.what()).find("particle " + std::to_string(expected) + " at") != std::string::npos);
         CHECK(f.step() == 1);
         CHECK(std::string(f.what()).find("not finite") != std::string::npos);
         CHECK(std::string(f.what()).find("step 1, t = ") != std::string::npos);

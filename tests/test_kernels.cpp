@@ -72,8 +72,26 @@ TEST_CASE("kernels vanish at and beyond the support 2h") {
         CHECK(k.value(2.0) == 0.0);
         CHECK(k.value(2.5) == 0.0);
         CHECK(std::abs(k.value(1.999999)) < 1e-15);
-        CHECK(k.value(0.0) > k.value(0.5));
     }
+}
+
+TEST_CASE("kernel values at chosen radii equal the closed forms (h = 1)") {
+    const double pi = std::numbers::pi;
+    // Cubic spline, sigma_3 = 1 / pi, sigma_2 = 10 / (7 pi): 1 - 3/2 q^2 + 3/4 q^3, then (2 - q)^3 / 4.
+    const Kernel<3> c3(KernelKind::CubicSpline, 1.0);
+    CHECK(c3.value(0.0) == doctest::Approx(1.0 / pi).epsilon(1e-15));
+    CHECK(c3.value(0.5) == doctest::Approx(0.71875 / pi).epsilon(1e-15));
+    CHECK(c3.value(1.5) == doctest::Approx(0.03125 / pi).epsilon(1e-15));
+    const Kernel<2> c2(KernelKind::CubicSpline, 2.0);  // q = r / 2, sigma / h^2
+    CHECK(c2.value(1.0) == doctest::Approx(10.0 / (7.0 * pi) / 4.0 * 0.71875).epsilon(1e-15));
+    // Wendland C2, sigma_3 = 21 / (16 pi), sigma_2 = 7 / (4 pi): (1 - q/2)^4 (2 q + 1).
+    const Kernel<3> w3(KernelKind::WendlandC2, 1.0);
+    CHECK(w3.value(0.0) == doctest::Approx(21.0 / (16.0 * pi)).epsilon(1e-15));
+    CHECK(w3.value(1.0) == doctest::Approx(21.0 / (16.0 * pi) * 0.1875).epsilon(1e-15));
+    const Kernel<2> w2(KernelKind::WendlandC2, 1.0);
+    CHECK(w2.value(1.5) == doctest::Approx(7.0 / (4.0 * pi) * std::pow(0.25, 4) * 4.0).epsilon(1e-15));
+    // W'(r): cubic spline -3 q + 9/4 q^2 inside q < 1.
+    CHECK(c3.radial(0.5).d1 == doctest::Approx((-1.5 + 0.5625) / pi).epsilon(1e-15));
 }
 
 TEST_CASE("kernel gradient and Hessian match finite differences") {

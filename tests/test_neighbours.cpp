@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <numbers>
 #include <random>
 
 using namespace ulsph;
@@ -20,8 +21,10 @@ FieldStore<D> points(const std::vector<Vec<D>>& p) {
     return s;
 }
 
+/// Builds the lists with the cell list and with brute force, checks they are equal and
+/// symmetric, and returns them.
 template <int D>
-void compare(const std::vector<Vec<D>>& p, double radius, int threads) {
+NeighbourList compare(const std::vector<Vec<D>>& p, double radius, int threads) {
     const FieldStore<D> s = points<D>(p);
     const Index n = static_cast<Index>(p.size());
     ThreadPool pool(threads);
@@ -37,7 +40,20 @@ void compare(const std::vector<Vec<D>>& p, double radius, int threads) {
             const auto b = fast.indices.begin() + fast.begin(j), e = fast.indices.begin() + fast.end(j);
             CHECK(std::binary_search(b, e, static_cast<NeighbourIndex>(i)));
         }
-    CHECK(fast.pairs() > 0);
+    return fast;
+}
+
+Index max_neighbours(const NeighbourList& nl) {
+    Index m = 0;
+    for (Index i = 0; i < nl.particles; ++i) m = std::max(m, nl.end(i) - nl.begin(i));
+    return m;
+}
+
+/// Mean neighbour count of n uniform random points in a unit box, away from its faces:
+/// (n - 1) times the volume of the ball of the given radius.
+double bulk_mean(int n, double radius, int D) {
+    const double ball = D == 2 ? std::numbers::pi * radius * radius : 4.0 / 3.0 * std::numbers::pi * std::pow(radius, 3);
+    return (n - 1) * ball;
 }
 
 template <int D>
@@ -54,8 +70,13 @@ std::vector<Vec<D>> random_points(int n, double size, unsigned seed) {
 
 TEST_CASE("neighbour lists equal brute force on random sets") {
     for (int threads : {1, 2}) {
-        compare<2>(random_points<2>(1500, 1.0, 1), 0.06, threads);
-        compare<3>(random_points<3>(2000, 1.0, 2), 0.13, threads);
+        // Faces lower the mean below the bulk value, by about 2 D radius / size.
+        const double m2 = compare<2>(random_points<2>(1500, 1.0, 1), 0.06, threads).mean_neighbours();
+        CHECK(m2 < bulk_mean(1500, 0.06, 2));
+        CHECK(m2 > (1.0 - 4 * 0.06) * bulk_mean(1500, 0.06, 2));
+        const double m3 = compare<3>(random_points<3>(2000, 1.0, 2), 0.13, threads).mean_neighbours();
+        CHECK(m3 < bulk_mean(2000, 0.13, 3));
+        CHECK(m3 > (1.0 - 6 * 0.13) * bulk_mean(2000, 0.13, 3));
         // A very anisotropic set (a thin rod) exercises the grid size limit.
         auto rod = random_points<3>(800, 1.0, 3);
         for (auto& x : rod) x[0] *= 100.0;
@@ -64,11 +85,16 @@ TEST_CASE("neighbour lists equal brute force on random sets") {
 }
 
 TEST_CASE("neighbour lists equal brute force on lattices, with points on cell boundaries") {
+    // Interior counts: lattice offsets k != 0 with |k| < radius / spacing.
     const auto b2 = test::block<2>({30, 20}, 0.1);
-    compare<2>(b2.position, 0.26, 2);
-    compare<2>(b2.position, 0.2, 2);  // exactly two spacings: neighbours at distance 0.2 excluded
+    CHECK(max_neighbours(compare<2>(b2.position, 0.26, 2)) == 20);
+    // Exactly two spacings: the offsets (2, 0) and (0, 2) sit on the radius, and rounding of
+    // k * 0.1 puts some of them inside; both searches must agree on which.
+    const Index at_radius = max_neighbours(compare<2>(b2.position, 0.2, 2));
+    CHECK(at_radius >= 8);
+    CHECK(at_radius <= 12);
     const auto b3 = test::block<3>({12, 10, 9}, 0.1);
-    compare<3>(b3.position, 0.26, 2);
+    CHECK(max_neighbours(compare<3>(b3.position, 0.26, 2)) == 80);
     compare<3>(test::block<3>({10, 10, 10}, 0.1, 0.3).position, 0.26, 1);
 }
 

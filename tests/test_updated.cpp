@@ -110,8 +110,8 @@ TEST_CASE("linear and angular momentum are conserved with the stabilization on")
     momenta(P1, L1, dummy1, dummy2);
     const double dP = (P1 - P0).norm() / ps, dL = (L1 - L0).norm() / ls;
     MESSAGE("stabilized, 100 steps, 33 updates: linear " << dP << ", angular " << dL);
-    CHECK(dP < 1e-13);
-    CHECK(dL < 1e-13);
+    CHECK(dP < 1e-14);
+    CHECK(dL < 1e-14);
 }
 
 TEST_CASE("updated and stabilized runs are bitwise identical with 1 and 2 threads") {

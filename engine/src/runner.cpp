@@ -24,38 +24,6 @@ std::string format_duration(double s) {
     return o.str();
 }
 
-template <int D>
-FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
-    FrameData f;
-    const Index n = sv.size();
-    f.points = n;
-    f.position.resize(static_cast<std::size_t>(3 * n), 0.0);
-    f.id.resize(static_cast<std::size_t>(n));
-    FrameData::Array disp{"displacement", 3, std::vector<double>(static_cast<std::size_t>(3 * n), 0.0)};
-    FrameData::Array vel{"velocity", 3, std::vector<double>(static_cast<std::size_t>(3 * n), 0.0)};
-    FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array mode{"mode_indicator", 1, std::move(mode_indicator)};
-    const auto v = sv.synchronized_velocity();
-    for (Index i = 0; i < n; ++i) {
-        const std::size_t k = static_cast<std::size_t>(i);
-        const Vec<D> x = sv.position(i), X = sv.initial_position(i);
-        for (int a = 0; a < D; ++a) {
-            f.position[3 * k + a] = x[a];
-            disp.values[3 * k + a] = x[a] - X[a];
-            vel.values[3 * k + a] = v[k][a];
-        }
-        f.id[k] = sv.state().original_id[k];
-        J.values[k] = sv.deformation_gradient(i).determinant();
-        const Eigen::Matrix3d s = sv.cauchy_stress(i);
-        vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
-        szz.values[k] = s(2, 2);
-    }
-    f.arrays = {std::move(disp), std::move(vel), std::move(J), std::move(vm), std::move(szz), std::move(mode)};
-    return f;
-}
-
 class Progress {
 public:
     Progress(ProgressMode mode, std::ostream& out, double end_time, Index particles)
@@ -240,6 +208,41 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
 }
 
 }  // namespace
+
+template <int D>
+FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
+    FrameData f;
+    const Index n = sv.size();
+    f.points = n;
+    f.position.resize(static_cast<std::size_t>(3 * n), 0.0);
+    f.id.resize(static_cast<std::size_t>(n));
+    FrameData::Array disp{"displacement", 3, std::vector<double>(static_cast<std::size_t>(3 * n), 0.0)};
+    FrameData::Array vel{"velocity", 3, std::vector<double>(static_cast<std::size_t>(3 * n), 0.0)};
+    FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
+    FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
+    FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
+    FrameData::Array mode{"mode_indicator", 1, std::move(mode_indicator)};
+    const auto v = sv.synchronized_velocity();
+    for (Index i = 0; i < n; ++i) {
+        const std::size_t k = static_cast<std::size_t>(i);
+        const Vec<D> x = sv.position(i), X = sv.initial_position(i);
+        for (int a = 0; a < D; ++a) {
+            f.position[3 * k + a] = x[a];
+            disp.values[3 * k + a] = x[a] - X[a];
+            vel.values[3 * k + a] = v[k][a];
+        }
+        f.id[k] = sv.state().original_id[k];
+        J.values[k] = sv.deformation_gradient(i).determinant();
+        const Eigen::Matrix3d s = sv.cauchy_stress(i);
+        vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
+        szz.values[k] = s(2, 2);
+    }
+    f.arrays = {std::move(disp), std::move(vel), std::move(J), std::move(vm), std::move(szz), std::move(mode)};
+    return f;
+}
+
+template FrameData frame_of<2>(const Solver<2>&, std::vector<double>);
+template FrameData frame_of<3>(const Solver<3>&, std::vector<double>);
 
 RunSummary run_scene(const SceneConfig& config, const RunOptions& options) {
     if (config.dimension == 2) return run<2>(config, options);

@@ -2,7 +2,9 @@
 /// summary, and reports progress.
 #pragma once
 
+#include "ulsph/output.hpp"
 #include "ulsph/scene.hpp"
+#include "ulsph/solver.hpp"
 
 #include <filesystem>
 #include <iosfwd>
@@ -46,5 +48,11 @@ struct RunSummary {
 /// and a message naming the particle, the step and the time, and every output written so far
 /// stays valid. Output errors (cannot write) throw std::runtime_error.
 RunSummary run_scene(const SceneConfig& config, const RunOptions& options);
+
+/// The point data of one output frame, from an evaluated solver: position, displacement,
+/// synchronised velocity, J, von Mises stress, sigma_zz (plane strain: sigma_33), the given
+/// zero-energy-mode indicator (internal order) and the body index `id`.
+template <int D>
+FrameData frame_of(const Solver<D>& solver, std::vector<double> mode_indicator);
 
 }  // namespace ulsph
