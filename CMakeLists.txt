@@ -19,6 +19,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(xtl CONFIG REQUIRED)
 find_package(xsimd CONFIG REQUIRED)
 find_package(tomlplusplus REQUIRED)
+find_package(ZLIB REQUIRED)
 
 # Warnings for our own targets only; never leaks into a host project.
 add_library(ulsph_warnings INTERFACE)
@@ -40,6 +41,7 @@ add_library(ulsph_engine
   engine/src/contact.cpp
   engine/src/solver.cpp
   engine/src/scene.cpp
+  engine/src/plan.cpp
   engine/src/scenes.cpp
   engine/src/output.cpp
   engine/src/runner.cpp
@@ -54,7 +56,7 @@ target_include_directories(ulsph_engine PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_engine
   PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE xsimd tomlplusplus::tomlplusplus $<BUILD_INTERFACE:ulsph_warnings>)
+  PRIVATE xsimd tomlplusplus::tomlplusplus ZLIB::ZLIB $<BUILD_INTERFACE:ulsph_warnings>)
 # Hot code is compiled here, so the host's flags do not decide the engine's speed.
 target_compile_options(ulsph_engine PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>
   $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)

@@ -4,7 +4,7 @@ include(doctest)
 add_library(ulsph_test_main OBJECT test_main.cpp)
 target_link_libraries(ulsph_test_main PUBLIC doctest::doctest)
 
-set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact material diagnostics probes)
+set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact material diagnostics probes run)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::engine ulsph_test_main ulsph_warnings)
@@ -13,28 +13,75 @@ foreach(name IN LISTS ULSPH_TESTS)
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
 endforeach()
 
-# The command-line program's errors and exit codes.
+# The command-line program's errors and exit codes (README, "Exit codes"):
+# ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
+set(cylinder ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml)
+function(ulsph_cli_test name code regex)
+  string(REPLACE ";" "|" args "${ARGN}")
+  add_test(NAME "cli: ${name}"
+    COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=${code} "-DEXPECT_TEXT=${regex}"
+      "-DARGS=${args}" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+endfunction()
 if(TARGET ulsph)
-  add_test(NAME "cli: missing scene file is a clear error"
-    COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=2
-      "-DEXPECT_TEXT=no_such.toml: cannot read the scene file \\(no such file\\)"
-      -DARGS=run|no_such.toml -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-  add_test(NAME "cli: bad --set value names the key"
-    COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=2
-      "-DEXPECT_TEXT=key 'material.density' \\(from --set\\): expected a positive number, got the string"
-      "-DARGS=run|${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml|--set|material.density=heavy"
+  set(out ${CMAKE_CURRENT_BINARY_DIR})
+  ulsph_cli_test("missing scene file is a clear error" 2
+    "no_such.toml: cannot read the scene file \\(no such file\\)" run no_such.toml)
+  ulsph_cli_test("bad --set value names the key" 2
+    "key 'material.density' \\(from --set\\): expected a positive number, got the string"
+    run ${cylinder} --set material.density=heavy)
+  ulsph_cli_test("unstable run exits 3 naming particle, step, time and the time step as the cause" 3
+    "run failed: step [0-9]+, t = [0-9.e-]+ s: particle [0-9]+ at.*likely cause: the fixed time step discretization.dt = 0.004 s"
+    run ${cylinder} --set discretization.spacing=0.08 --set discretization.dt=0.004 --set output.frames=false
+    --out ${out}/cli_unstable)
+  ulsph_cli_test("a short cylinder run completes" 0 "completed: [0-9]+ particles.*bytes per particle-frame"
+    run ${cylinder} --set discretization.spacing=0.08 --set scene.end_time=0.05 --threads 2 --out ${out}/cli_short)
+  # Command-line parse errors are bad arguments (2); help and version are not errors.
+  ulsph_cli_test("no scene is a bad argument" 2 "scene is required" run)
+  ulsph_cli_test("an unknown option is a bad argument" 2 "--bogus" run ${cylinder} --bogus)
+  ulsph_cli_test("an unknown subcommand is a bad argument" 2 "A subcommand is required" bogus)
+  ulsph_cli_test("--threads 0 is a bad argument" 2 "--threads" run ${cylinder} --threads 0)
+  ulsph_cli_test("a fractional --threads is a bad argument" 2 "--threads" run ${cylinder} --threads 1.5)
+  ulsph_cli_test("an unreadable --max-memory is a bad argument" 2 "--max-memory" run ${cylinder} --max-memory lots)
+  ulsph_cli_test("--help exits 0" 0 "run a scene file" --help)
+  ulsph_cli_test("--version exits 0" 0 "[0-9]+[.][0-9]+[.][0-9]+" --version)
+  # Refusals before the run starts name the key or flag to change.
+  ulsph_cli_test("a run too large for the memory is refused with the estimate" 2
+    "key 'discretization.spacing': the run needs about [0-9.]+ TB \\(1.04e[+]09 particles.*80% of the available.*--max-memory"
+    run ${cylinder} --set discretization.spacing=0.001)
+  ulsph_cli_test("--max-memory lowers the limit" 2 "above the limit of 1.05 MB \\(set by --max-memory\\)"
+    run ${cylinder} --max-memory 1MB)
+  ulsph_cli_test("a run of thousands of hours is refused" 2
+    "key 'discretization.cfl': the run needs 2.32e[+]09 steps.*hours.*--max-hours" run ${cylinder} --set discretization.cfl=1e-6)
+  ulsph_cli_test("a fractional integer key is an error" 2
+    "key 'cylinder.fixed_layers' \\(from --set\\): expected an integer" run ${cylinder} --set cylinder.fixed_layers=1.5)
+  ulsph_cli_test("too few neighbours is an error naming h_over_dx" 2
+    "key 'discretization.h_over_dx': 0.7 gives 6 neighbours per interior particle" run ${cylinder} --set discretization.h_over_dx=0.7)
+  ulsph_cli_test("too many neighbours is an error naming h_over_dx" 2
+    "key 'discretization.h_over_dx': 1e[+]06 gives" run ${cylinder} --set discretization.h_over_dx=1e6)
+  ulsph_cli_test("every particle fixed is an error" 2 "key 'cylinder.fixed_layers': .*every particle would be fixed"
+    run ${cylinder} --set cylinder.fixed_layers=81)
+  ulsph_cli_test("a punch wider than its block is an error" 2 "key 'punch.half_width'"
+    run ${PROJECT_SOURCE_DIR}/scenes/punch.toml --set punch.half_width=0.04)
+  ulsph_cli_test("a clamp longer than the plate is an error" 2 "key 'plate.clamp_length'"
+    run ${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml --set plate.clamp_length=0.3)
+  ulsph_cli_test("an output folder that cannot be created exits 4" 4 "output error: cannot create the output folder"
+    run ${cylinder} --set discretization.spacing=0.08 --out /dev/null/ulsph)
+  # A completed but distorted run says so.
+  ulsph_cli_test("a distorted run warns on the terminal" 0 "completed.*warning: mode_indicator_max reached"
+    run ${cylinder} --set discretization.spacing=0.08 --set cylinder.velocity=18.8 --set scene.end_time=0.05
+    --set output.frames=false --out ${out}/cli_distorted)
+  # Out of memory has its own code. Not under AddressSanitizer, which reserves terabytes of
+  # address space and aborts instead of throwing.
+  add_test(NAME "cli: out of memory exits 5"
+    COMMAND ${CMAKE_COMMAND} -DPROGRAM=/bin/sh -DEXPECT_CODE=5 "-DEXPECT_TEXT=out of memory"
+      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.02 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-  add_test(NAME "cli: unstable run exits 3 naming particle, step and time"
-    COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=3
-      "-DEXPECT_TEXT=run failed: step [0-9]+, t = [0-9.e-]+ s: particle [0-9]+ at"
-      "-DARGS=run|${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml|--set|discretization.spacing=0.08|--set|discretization.dt=0.004|--set|output.frames=false|--out|${CMAKE_CURRENT_BINARY_DIR}/cli_unstable"
-      -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-  add_test(NAME "cli: a short cylinder run completes"
-    COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=0
-      "-DEXPECT_TEXT=completed: [0-9]+ particles"
-      "-DARGS=run|${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml|--set|discretization.spacing=0.08|--set|scene.end_time=0.05|--threads|2|--out|${CMAKE_CURRENT_BINARY_DIR}/cli_short"
-      -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+  set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
 endif()
+
+# TEST_CASE names must survive doctest_discover_tests (no ';').
+add_test(NAME "suite: every TEST_CASE name reaches ctest"
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
 
 # A consumer project builds against the installed package and runs a few steps.
 add_test(NAME "consumer: find_package(ulsph) from an installed tree"
@@ -43,13 +90,24 @@ add_test(NAME "consumer: find_package(ulsph) from an installed tree"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties("consumer: find_package(ulsph) from an installed tree" PROPERTIES TIMEOUT 600)
 
-# VTU frames decode and agree with history.csv (Debian's python3 with numpy, from tools/setup).
+# VTU frames decode and agree with history.csv, and VTK's own reader opens them (Debian's
+# python3 with numpy and python3-vtk9, from tools/setup).
 if(TARGET ulsph AND EXISTS /usr/bin/python3)
   add_test(NAME "frames: VTU frames decode and agree with history.csv"
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_frames.py ${CMAKE_CURRENT_BINARY_DIR}/cli_short)
-  set_tests_properties("frames: VTU frames decode and agree with history.csv" PROPERTIES
-    FIXTURES_REQUIRED short_run)
+  add_test(NAME "frames: VTK's XML reader opens every frame and reads the same arrays"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_frames_vtk.py ${CMAKE_CURRENT_BINARY_DIR}/cli_short)
+  set_tests_properties("frames: VTU frames decode and agree with history.csv"
+    "frames: VTK's XML reader opens every frame and reads the same arrays" PROPERTIES FIXTURES_REQUIRED short_run)
   set_tests_properties("cli: a short cylinder run completes" PROPERTIES FIXTURES_SETUP short_run)
+  add_test(NAME "cli: SIGINT and SIGTERM end a run cleanly with status interrupted"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_interrupt.py $<TARGET_FILE:ulsph> ${cylinder}
+      ${CMAKE_CURRENT_BINARY_DIR}/cli_interrupt)
+  # Resident memory under AddressSanitizer is not the engine's.
+  add_test(NAME "run: the memory estimate bounds the measured peak"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_memory_estimate.py $<TARGET_FILE:ulsph>
+      ${PROJECT_SOURCE_DIR}/scenes ${CMAKE_CURRENT_BINARY_DIR}/memory_estimate)
+  set_tests_properties("run: the memory estimate bounds the measured peak" PROPERTIES LABELS no_sanitize)
 endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.

@@ -98,7 +98,7 @@ TEST_CASE("Cauchy stress, strain energy and frame arrays of a homogeneous deform
     }
 }
 
-TEST_CASE("the CFL step is cfl dx / sqrt((kappa + 4 mu / 3) / rho) for both laws; a fixed dt replaces it") {
+TEST_CASE("the CFL step is cfl dx / sqrt((kappa + 4 mu / 3) / rho) for both laws, and a fixed dt replaces it") {
     Settings s;
     s.spacing = 0.04;
     s.cfl = 0.3;

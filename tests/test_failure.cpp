@@ -42,6 +42,12 @@ TEST_CASE("an unstable time step stops the run with a named particle, step and t
     CHECK(s.message.find("step " + std::to_string(s.steps)) != std::string::npos);
     CHECK(s.message.find("particle ") != std::string::npos);
     CHECK(s.message.find(" s: particle") != std::string::npos);
+    // The hint names the cause: the fixed dt is above the stability limit, not the kernel support.
+    CHECK(s.message.find("likely cause: the fixed time step discretization.dt = 0.004 s is 2.32 times dx / c, "
+                         "above the stability limit") != std::string::npos);
+    CHECK(s.message.find("h_over_dx") == std::string::npos);
+    REQUIRE(s.warnings.size() == 1);
+    CHECK(s.warnings[0].find("above the stability limit") != std::string::npos);
 
     // summary.json records the failure.
     const std::string summary = slurp(out / "summary.json");

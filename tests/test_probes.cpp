@@ -94,7 +94,7 @@ TEST_CASE("cylinder probes: tip_ux, max_ux and szz_base of a shear x += g z plus
     CHECK(s.probe("szz_base") == doctest::Approx(test::ni_shear(s.mu(), s.kappa(), g).sigma(1, 1)).epsilon(1e-9));
 }
 
-TEST_CASE("ring probes: max_uy, s_top and min_J of homogeneous deformations; the wall's position and reaction") {
+TEST_CASE("ring probes: max_uy, s_top and min_J of homogeneous deformations, the wall position") {
     SceneSolver<2> s("rubber_rings", {{"discretization.spacing", "0.002"}});
     CHECK(s.names() == std::vector<std::string>{"max_uy", "s_top", "min_J", "wall_fx", "wall_fy", "wall_x", "wall_y"});
     CHECK(s.probe("wall_x") == doctest::Approx(-s.config.param("outer_radius") - s.config.param("gap")).epsilon(1e-15));
@@ -119,7 +119,7 @@ TEST_CASE("ring wall reaction is the contact's momentum per unit time") {
     check_reaction<2>(s, "wall", 0, 400);
 }
 
-TEST_CASE("punch probes: position and depth follow the prescribed motion; the reaction is the momentum rate") {
+TEST_CASE("punch probes: position and depth follow the prescribed motion, the reaction is the momentum rate") {
     SceneSolver<2> s("punch", {{"discretization.spacing", "0.0005"}});
     CHECK(s.names() == std::vector<std::string>{"punch_fx", "punch_fy", "punch_x", "punch_y", "punch_depth", "min_J"});
     const double top = s.config.param("height"), speed = s.config.param("speed");
@@ -134,7 +134,7 @@ TEST_CASE("punch probes: position and depth follow the prescribed motion; the re
     CHECK(s.probe("min_J") == doctest::Approx(1.01 * 0.98).epsilon(1e-12));
 }
 
-TEST_CASE("plate probes: tip_uy of a rigid lift; the period of a sampled sine; the thin-plate period") {
+TEST_CASE("plate probes: tip_uy of a rigid lift, the period of a sampled sine, the thin-plate period") {
     SceneSolver<2> s("oscillating_plate", {{"discretization.spacing", "0.002"}});
     CHECK(s.names() == std::vector<std::string>{"tip_uy"});
     s.deform([&](const Vec<2>& X) { return Vec<2>(X[0], X[1] + 0.004 + 0.01 * X[0]); });

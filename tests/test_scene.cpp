@@ -102,6 +102,9 @@ TEST_CASE("wrong types and values say what was expected") {
     e = error_of(valid, {{"formulation.update_every", "2.5"}});
     CHECK(has(e, "formulation.update_every"));
     CHECK(has(e, "expected an integer"));
+    e = error_of(valid, {{"cylinder.fixed_layers", "1.5"}});  // a count: no rounding
+    CHECK(has(e, "key 'cylinder.fixed_layers' (from --set): expected an integer from 1 to 1000000, got the number 1.5"));
+    CHECK(parse_scene(valid, "ok.toml", {{"cylinder.fixed_layers", "3"}}).param("fixed_layers") == 3.0);
     e = error_of(valid, {{"output.frames", "3"}});
     CHECK(has(e, "expected true or false"));
     e = error_of(valid, {{"scene.dimension", "2"}});

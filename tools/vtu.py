@@ -1,17 +1,20 @@
-"""Reads the VTU frames and .pvd index that ulsph writes (inline base64 binary, UInt64 headers).
+"""Reads the VTU frames and .pvd index that ulsph writes: zlib-compressed appended raw binary
+(current), or inline base64 binary (frames of earlier versions); UInt64 headers.
 
     import vtu; frame = vtu.read("out/bending_cylinder/frames/bending_cylinder_00010.vtu")
     frame["points"], frame["displacement"], frame["time"]
 """
 import base64
+import struct
 import xml.etree.ElementTree as ET
+import zlib
 
 import numpy as np
 
 _TYPES = {"Float32": np.float32, "Float64": np.float64, "Int32": np.int32, "Int64": np.int64, "UInt8": np.uint8}
 
 
-def _decode(text, dtype):
+def _decode_inline(text, dtype):
     text = "".join(text.split())
     header = np.frombuffer(base64.b64decode(text[:12]), dtype=np.uint64)[0]
     data = base64.b64decode(text[12:])
@@ -20,22 +23,61 @@ def _decode(text, dtype):
     return np.frombuffer(data, dtype=dtype)
 
 
+def _decode_appended(blob, offset, dtype, compressed):
+    """One array of the raw appended section: a UInt64 byte count, or VTK's compression header
+    (blocks, block size, partial last block size, compressed sizes) and zlib blocks."""
+    if not compressed:
+        (n,) = struct.unpack_from("<Q", blob, offset)
+        start = offset + 8
+        return np.frombuffer(blob[start:start + n], dtype=dtype)
+    blocks, block, last = struct.unpack_from("<QQQ", blob, offset)
+    sizes = struct.unpack_from(f"<{blocks}Q", blob, offset + 24)
+    pos = offset + 24 + 8 * blocks
+    parts = []
+    for k, size in enumerate(sizes):
+        raw = zlib.decompress(blob[pos:pos + size])
+        expect = last if (k == blocks - 1 and last) else block
+        if len(raw) != expect:
+            raise ValueError(f"block {k} inflates to {len(raw)} bytes, header says {expect}")
+        parts.append(raw)
+        pos += size
+    return np.frombuffer(b"".join(parts), dtype=dtype)
+
+
 def read(path):
-    """Returns a dict: points (n x 3), time, and every point-data array (n or n x k)."""
-    root = ET.parse(path).getroot()
+    """Returns a dict: n, points (n x 3), time, and every point-data array (n or n x k)."""
+    raw = open(path, "rb").read()
+    marker = raw.find(b"<AppendedData")
+    blob = b""
+    if marker >= 0:
+        start = raw.index(b"_", marker) + 1  # the raw data begins after the underscore
+        end = raw.rfind(b"</AppendedData>")
+        blob = raw[start:end]
+        root = ET.fromstring(raw[:marker] + b"</VTKFile>")
+    else:
+        root = ET.fromstring(raw)
+    compressed = root.get("compressor") is not None
     piece = root.find("UnstructuredGrid/Piece")
     n = int(piece.get("NumberOfPoints"))
+
+    def values(arr):
+        dtype = _TYPES[arr.get("type")]
+        if arr.get("format") == "appended":
+            return _decode_appended(blob, int(arr.get("offset")), dtype, compressed)
+        return _decode_inline(arr.text, dtype)
+
     out = {"n": n}
-    tv = root.find("UnstructuredGrid/Piece/FieldData/DataArray[@Name='TimeValue']")
+    tv = root.find("UnstructuredGrid/FieldData/DataArray[@Name='TimeValue']")
+    if tv is None:  # frames of earlier versions kept it inside the Piece
+        tv = piece.find("FieldData/DataArray[@Name='TimeValue']")
     out["time"] = float(tv.text) if tv is not None else None
-    pts = piece.find("Points/DataArray")
-    out["points"] = _decode(pts.text, _TYPES[pts.get("type")]).reshape(n, 3)
+    out["points"] = values(piece.find("Points/DataArray")).reshape(n, 3)
     for arr in piece.find("PointData"):
         k = int(arr.get("NumberOfComponents", "1"))
-        values = _decode(arr.text, _TYPES[arr.get("type")])
-        out[arr.get("Name")] = values.reshape(n, k) if k > 1 else values
-        if len(values) != n * k:
-            raise ValueError(f"{path}: {arr.get('Name')} has {len(values)} values, expected {n * k}")
+        v = values(arr)
+        if len(v) != n * k:
+            raise ValueError(f"{path}: {arr.get('Name')} has {len(v)} values, expected {n * k}")
+        out[arr.get("Name")] = v.reshape(n, k) if k > 1 else v
     return out
 
 

@@ -1,15 +1,46 @@
 // ulsph: the command-line program. `ulsph run SCENE [--set section.key=value]... [--threads N]
-// [--out DIR]`. Exit codes: 0 completed, 2 bad scene or arguments, 3 the run failed
-// numerically (outputs so far are kept), 4 an output could not be written.
+// [--out DIR] [--max-memory SIZE] [--max-hours H]`. Exit codes (README, "Exit codes"):
+// 0 completed; 1 internal error; 2 bad scene, key or argument, or a run refused before it
+// starts; 3 the run went unstable (outputs so far are kept); 4 an output could not be written;
+// 5 out of memory; 128 + N interrupted by signal N (130 SIGINT, 143 SIGTERM), outputs complete.
 #include "ulsph/config.hpp"
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
 
 #include <CLI/CLI.hpp>
 
+#include <atomic>
+#include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <new>
 #include <unistd.h>
+
+namespace {
+
+std::atomic<int> stop_signal{0};  // lock-free: safe to store from a signal handler
+
+extern "C" void on_signal(int sig) { stop_signal.store(sig, std::memory_order_relaxed); }
+
+/// SIGINT and SIGTERM end the step loop cleanly; a second one kills (SA_RESETHAND).
+void install_signal_handlers() {
+    struct sigaction sa {};
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESETHAND;
+    sigaction(SIGINT, &sa, nullptr);
+    sigaction(SIGTERM, &sa, nullptr);
+}
+
+std::string file_list(const std::filesystem::path& dir) {
+    std::string s;
+    for (const char* f : {"summary.json", "history.csv"})
+        if (std::filesystem::exists(dir / f)) s += std::string(s.empty() ? "" : ", ") + f;
+    if (std::filesystem::exists(dir / "frames")) s += std::string(s.empty() ? "" : ", ") + "frames and .pvd";
+    return s;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
     CLI::App app{"ulsph: stabilized updated-Lagrangian corrected SPH for hyperelastic solids"};
@@ -21,6 +52,8 @@ int main(int argc, char** argv) {
     int threads = 0;
     std::string out;
     std::string progress = "auto";
+    std::uint64_t max_memory = 0;
+    double max_hours = ulsph::RunLimits{}.max_wall_hours;
     run->add_option("scene", scene, "scene file (TOML)")->required();
     run->add_option("--set", sets, "override a scalar scene key: --set section.key=value (repeatable)");
     run->add_option("--threads", threads, "worker threads (default: all hardware threads)")
@@ -28,7 +61,19 @@ int main(int argc, char** argv) {
     run->add_option("--out", out, "output folder (default out/<scene name>)");
     run->add_option("--progress", progress, "progress display: auto, line, update or off")
         ->check(CLI::IsMember({"auto", "line", "update", "off"}));
-    CLI11_PARSE(app, argc, argv);
+    run->add_option("--max-memory", max_memory,
+                    "refuse a run whose estimated memory exceeds this size, e.g. 4GB or 500MB (default: 80% of the "
+                    "available memory)")
+        ->transform(CLI::AsSizeValue(false));
+    run->add_option("--max-hours", max_hours, "refuse a run whose estimated wall time exceeds this (default 24)")
+        ->check(CLI::PositiveNumber);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        // --help and --version exit 0; every other parse error is a bad argument.
+        const int code = app.exit(e);
+        return code == 0 ? 0 : 2;
+    }
 
     try {
         std::vector<ulsph::Override> overrides;
@@ -37,6 +82,9 @@ int main(int argc, char** argv) {
         ulsph::RunOptions opt;
         opt.threads = threads;
         opt.out_dir = out;
+        opt.limits.max_memory_bytes = static_cast<double>(max_memory);
+        opt.limits.max_wall_hours = max_hours;
+        opt.stop = &stop_signal;
         if (progress == "auto")
             opt.progress = isatty(fileno(stderr)) ? ulsph::ProgressMode::Update : ulsph::ProgressMode::Lines;
         else
@@ -48,16 +96,31 @@ int main(int argc, char** argv) {
                   << (config.settings.formulation == ulsph::Formulation::Total     ? "total Lagrangian"
                       : config.settings.formulation == ulsph::Formulation::Updated ? "updated Lagrangian"
                                                                                     : "stabilized updated Lagrangian")
-                  << "), dx = " << config.settings.spacing << " m, to t = " << config.end_time << " s"
-                  << std::endl;
+                  << "), dx = " << config.settings.spacing << " m, to t = " << config.end_time << " s" << std::endl;
+        ulsph::RunLimits limits = opt.limits;
+        limits.threads = threads;
+        const ulsph::RunEstimate estimate = ulsph::plan_run(config, limits, opt.thresholds);
+        std::cout << estimate.describe() << std::endl;
+        for (const auto& w : estimate.warnings) std::fprintf(stderr, "ulsph: warning: %s\n", w.c_str());
+
+        install_signal_handlers();
         const ulsph::RunSummary s = ulsph::run_scene(config, opt);
         std::printf("%s: %lld particles (%.1f neighbours each), %lld steps of dt = %.4g s, %d thread%s\n",
                     s.status.c_str(), static_cast<long long>(s.particles), s.neighbors_mean,
                     static_cast<long long>(s.steps), s.dt, s.threads, s.threads == 1 ? "" : "s");
-        std::printf("wall %.2f s (stepping %.2f s), %.3g particle-steps/s, %.0f bytes/particle, %d frames\n",
-                    s.wall_seconds, s.step_seconds, s.particle_steps_per_second, s.bytes_per_particle, s.frames);
-        std::printf("outputs in %s (summary.json, history.csv%s)\n", s.out_dir.string().c_str(),
-                    s.frames ? ", frames and .pvd" : "");
+        if (s.steps > 0)
+            std::printf("wall %.2f s (stepping %.2f s), %.3g particle-steps/s, %.0f bytes/particle, %d frames "
+                        "(%.1f bytes per particle-frame)\n",
+                        s.wall_seconds, s.step_seconds, s.particle_steps_per_second, s.bytes_per_particle, s.frames,
+                        s.bytes_per_particle_frame);
+        std::printf("outputs in %s (%s)\n", s.out_dir.string().c_str(), file_list(s.out_dir).c_str());
+        std::fflush(stdout);
+        for (std::size_t k = estimate.warnings.size(); k < s.warnings.size(); ++k)
+            std::fprintf(stderr, "ulsph: warning: %s\n", s.warnings[k].c_str());
+        if (s.status == "interrupted") {
+            std::fprintf(stderr, "ulsph: %s\n", s.message.c_str());
+            return 128 + s.signal;
+        }
         if (!s.ok()) {
             std::fprintf(stderr, "ulsph: run failed: %s\n", s.message.c_str());
             return 3;
@@ -66,8 +129,17 @@ int main(int argc, char** argv) {
     } catch (const ulsph::SceneError& e) {
         std::fprintf(stderr, "ulsph: %s\n", e.what());
         return 2;
-    } catch (const std::exception& e) {
-        std::fprintf(stderr, "ulsph: error: %s\n", e.what());
+    } catch (const ulsph::OutputError& e) {
+        std::fprintf(stderr, "ulsph: output error: %s\n", e.what());
         return 4;
+    } catch (const std::filesystem::filesystem_error& e) {
+        std::fprintf(stderr, "ulsph: output error: %s\n", e.what());
+        return 4;
+    } catch (const std::bad_alloc&) {
+        std::fprintf(stderr, "ulsph: out of memory (lower the resolution: raise discretization.spacing)\n");
+        return 5;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "ulsph: internal error: %s\n", e.what());
+        return 1;
     }
 }

@@ -1,5 +1,8 @@
 #include "ulsph/output.hpp"
 
+#include <zlib.h>
+
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iomanip>
@@ -9,59 +12,108 @@
 namespace ulsph {
 namespace {
 
-std::string base64(const unsigned char* data, std::size_t n) {
-    static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    std::string out;
-    out.reserve((n + 2) / 3 * 4);
-    std::size_t i = 0;
-    for (; i + 2 < n; i += 3) {
-        const unsigned v = (unsigned(data[i]) << 16) | (unsigned(data[i + 1]) << 8) | data[i + 2];
-        out += table[(v >> 18) & 63];
-        out += table[(v >> 12) & 63];
-        out += table[(v >> 6) & 63];
-        out += table[v & 63];
-    }
-    if (i < n) {
-        unsigned v = unsigned(data[i]) << 16;
-        if (i + 1 < n) v |= unsigned(data[i + 1]) << 8;
-        out += table[(v >> 18) & 63];
-        out += table[(v >> 12) & 63];
-        out += i + 1 < n ? table[(v >> 6) & 63] : '=';
-        out += '=';
-    }
-    return out;
-}
+/// VTK's zlib-compressed binary layout (header_type UInt64): the number of blocks, the
+/// uncompressed block size, the size of a partial last block (0 if it is full), each block's
+/// compressed size, then the compressed blocks.
+class AppendedData {
+public:
+    static constexpr std::size_t block = 1 << 15;  // VTK's default block size
 
-/// VTK inline binary: base64 of a UInt64 byte count, then base64 of the data.
-template <class T>
-std::string vtk_binary(const std::vector<T>& values) {
-    const std::uint64_t bytes = values.size() * sizeof(T);
-    return base64(reinterpret_cast<const unsigned char*>(&bytes), sizeof(bytes)) +
-           base64(reinterpret_cast<const unsigned char*>(values.data()), bytes);
-}
+    /// Appends one array and returns its offset in the appended section.
+    template <class T>
+    std::size_t add(const std::vector<T>& values) {
+        const std::size_t offset = data_.size();
+        const auto* bytes = reinterpret_cast<const unsigned char*>(values.data());
+        const std::size_t n = values.size() * sizeof(T);
+        const std::size_t blocks = (n + block - 1) / block;
+        std::vector<std::uint64_t> header{blocks, block, n % block};
+        std::string compressed;
+        for (std::size_t b = 0; b < blocks; ++b) {
+            const std::size_t len = std::min(block, n - b * block);
+            uLongf out = compressBound(static_cast<uLong>(len));
+            std::string buf(out, '\0');
+            if (compress2(reinterpret_cast<Bytef*>(buf.data()), &out, bytes + b * block, static_cast<uLong>(len),
+                          Z_BEST_SPEED) != Z_OK)
+                throw OutputError("zlib could not compress a frame array");
+            header.push_back(out);
+            compressed.append(buf.data(), out);
+        }
+        data_.append(reinterpret_cast<const char*>(header.data()), header.size() * sizeof(std::uint64_t));
+        data_ += compressed;
+        return offset;
+    }
+    const std::string& data() const { return data_; }
+
+private:
+    std::string data_;
+};
 
 std::vector<float> to_float(const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); }
 
+/// Runs a filesystem operation, turning its error into an OutputError that names the path.
+template <class F>
+void on_disk(const std::filesystem::path& p, const char* what, F&& f) {
+    try {
+        f();
+    } catch (const std::filesystem::filesystem_error& e) {
+        throw OutputError(std::string("cannot ") + what + " " + p.string() + ": " + e.code().message());
+    }
+}
+
+/// Whether the first 4 kB of a file contain `needle`.
+bool head_contains(const std::filesystem::path& p, const std::string& needle) {
+    std::ifstream in(p, std::ios::binary);
+    std::string head(4096, '\0');
+    in.read(head.data(), static_cast<std::streamsize>(head.size()));
+    head.resize(static_cast<std::size_t>(in.gcount()));
+    return head.find(needle) != std::string::npos;
+}
+
 }  // namespace
+
+void prepare_output_folder(const std::filesystem::path& dir) {
+    namespace fs = std::filesystem;
+    on_disk(dir, "create the output folder", [&] { fs::create_directories(dir); });
+    on_disk(dir, "clean the output folder", [&] {
+        for (const char* name : {"summary.json", "history.csv", "summary.json.tmp"}) fs::remove(dir / name);
+        std::vector<fs::path> stale;
+        for (const auto& e : fs::directory_iterator(dir)) {
+            const fs::path p = e.path();
+            // A .pvd is ours if it is a collection of frames/ files.
+            if (e.is_regular_file() && (p.extension() == ".pvd" || p.string().ends_with(".pvd.tmp")) &&
+                head_contains(p, "<VTKFile type=\"Collection\"") && head_contains(p, "file=\"frames/"))
+                stale.push_back(p);
+        }
+        const fs::path frames = dir / "frames";
+        if (fs::is_directory(frames))
+            for (const auto& e : fs::directory_iterator(frames)) {
+                const std::string n = e.path().filename().string();
+                if (e.is_regular_file() && (n.ends_with(".vtu") || n.ends_with(".vtu.tmp"))) stale.push_back(e.path());
+            }
+        for (const auto& p : stale) fs::remove(p);
+        if (fs::is_directory(frames) && fs::is_empty(frames)) fs::remove(frames);
+    });
+}
 
 void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
     const std::filesystem::path tmp = file.string() + ".tmp";
     {
         std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-        if (!out) throw std::runtime_error("cannot write " + tmp.string());
+        if (!out) throw OutputError("cannot write " + tmp.string());
         out << text;
         out.flush();
-        if (!out) throw std::runtime_error("error while writing " + tmp.string());
+        if (!out) throw OutputError("error while writing " + tmp.string() + " (disk full?)");
     }
-    std::filesystem::rename(tmp, file);
+    on_disk(file, "rename a temporary file to", [&] { std::filesystem::rename(tmp, file); });
 }
 
 HistoryWriter::HistoryWriter(const std::filesystem::path& file, std::vector<std::string> columns)
-    : out_(file, std::ios::trunc), columns_(std::move(columns)) {
-    if (!out_) throw std::runtime_error("cannot write " + file.string());
+    : out_(file, std::ios::trunc), file_(file), columns_(std::move(columns)) {
+    if (!out_) throw OutputError("cannot write " + file.string());
     for (std::size_t k = 0; k < columns_.size(); ++k) out_ << (k ? "," : "") << columns_[k];
     out_ << '\n';
     out_.flush();
+    if (!out_) throw OutputError("error while writing " + file.string() + " (disk full?)");
 }
 
 void HistoryWriter::row(const std::vector<double>& values) {
@@ -72,42 +124,55 @@ void HistoryWriter::row(const std::vector<double>& values) {
     }
     out_ << '\n';
     out_.flush();  // a stopped run keeps every completed row
+    if (!out_) throw OutputError("error while writing " + file_.string() + " (disk full?)");
 }
 
 FrameWriter::FrameWriter(std::filesystem::path dir, std::string stem) : dir_(std::move(dir)), stem_(std::move(stem)) {
-    std::filesystem::create_directories(dir_ / "frames");
+    on_disk(dir_ / "frames", "create", [&] { std::filesystem::create_directories(dir_ / "frames"); });
 }
 
 void FrameWriter::write(double time, const FrameData& f) {
     char name[64];
     std::snprintf(name, sizeof(name), "%05d.vtu", frames());
     const std::string rel = "frames/" + stem_ + "_" + name;
-    std::ostringstream s;
     const Index n = f.points;
+    AppendedData data;
+    auto array = [](const char* type, const std::string& array_name, int components, std::size_t offset) {
+        std::ostringstream a;
+        a << "<DataArray type=\"" << type << "\"";
+        if (!array_name.empty()) a << " Name=\"" << array_name << "\"";
+        if (components > 1) a << " NumberOfComponents=\"" << components << "\"";
+        a << " format=\"appended\" offset=\"" << offset << "\"/>\n";
+        return a.str();
+    };
+    std::ostringstream s;
     s << "<?xml version=\"1.0\"?>\n"
-      << "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
-      << "<UnstructuredGrid>\n<Piece NumberOfPoints=\"" << n << "\" NumberOfCells=\"" << n << "\">\n";
+      << "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\""
+      << " compressor=\"vtkZLibDataCompressor\">\n"
+      << "<UnstructuredGrid>\n";
+    // The dataset's field data (VTK reads it here, not inside the Piece): the frame's time.
     s << "<FieldData><DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">"
       << std::setprecision(17) << time << "</DataArray></FieldData>\n";
+    s << "<Piece NumberOfPoints=\"" << n << "\" NumberOfCells=\"" << n << "\">\n";
     // Frames are for looking at: Float32 halves their size; history.csv keeps full precision.
-    s << "<Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"binary\">\n"
-      << vtk_binary(to_float(f.position)) << "\n</DataArray></Points>\n";
+    s << "<Points>\n" << array("Float32", "", 3, data.add(to_float(f.position))) << "</Points>\n";
     std::vector<std::int32_t> conn(static_cast<std::size_t>(n)), offs(static_cast<std::size_t>(n));
     std::vector<std::uint8_t> types(static_cast<std::size_t>(n), 1);  // VTK_VERTEX
     for (Index i = 0; i < n; ++i) {
         conn[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
         offs[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i + 1);
     }
-    s << "<Cells>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"binary\">\n" << vtk_binary(conn)
-      << "\n</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"binary\">\n" << vtk_binary(offs)
-      << "\n</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"binary\">\n" << vtk_binary(types)
-      << "\n</DataArray>\n</Cells>\n<PointData>\n";
-    s << "<DataArray type=\"Int64\" Name=\"id\" format=\"binary\">\n" << vtk_binary(f.id) << "\n</DataArray>\n";
-    for (const auto& a : f.arrays)
-        s << "<DataArray type=\"Float32\" Name=\"" << a.name << "\" NumberOfComponents=\"" << a.components
-          << "\" format=\"binary\">\n" << vtk_binary(to_float(a.values)) << "\n</DataArray>\n";
-    s << "</PointData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
-    write_file_atomically(dir_ / rel, s.str());
+    s << "<Cells>\n" << array("Int32", "connectivity", 1, data.add(conn)) << array("Int32", "offsets", 1, data.add(offs))
+      << array("UInt8", "types", 1, data.add(types)) << "</Cells>\n<PointData>\n";
+    s << array("Int64", "id", 1, data.add(f.id));
+    for (const auto& a : f.arrays) s << array("Float32", a.name, a.components, data.add(to_float(a.values)));
+    // Raw binary after the underscore: readers take the XML head up to <AppendedData>.
+    s << "</PointData>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_";
+    std::string text = s.str();
+    text += data.data();
+    text += "\n</AppendedData>\n</VTKFile>\n";
+    write_file_atomically(dir_ / rel, text);
+    bytes_ += static_cast<double>(text.size());
     entries_.emplace_back(time, rel);
     write_index();
 }

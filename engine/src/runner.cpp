@@ -4,8 +4,13 @@
 #include "ulsph/output.hpp"
 #include "ulsph/scenes.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <iostream>
 #include <sstream>
 
@@ -63,16 +68,8 @@ private:
     Clock::time_point t0_, last_;
 };
 
-template <int D>
-RunSummary run(const SceneConfig& c, const RunOptions& opt) {
-    const auto t_start = Clock::now();
-    RunSummary sum;
-    sum.out_dir = opt.out_dir.empty() ? std::filesystem::path("out") / c.name : opt.out_dir;
-    std::filesystem::create_directories(sum.out_dir);
-
-    SceneSetup<D> setup = build_scene<D>(c);
-    sum.particles = setup.body.size();
-
+/// The scene's settings, written at the start (status "running") and again at the end.
+JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
     JsonObject info;
     info.add("scene", c.name).add("kind", c.kind).add("scene_file", c.file.string()).add("dimension", c.dimension);
     info.add("formulation", formulation_name(c.settings.formulation))
@@ -89,6 +86,74 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         .add("bulk_modulus", c.settings.material.bulk_modulus)
         .add("end_time", c.end_time)
         .add("version", std::string(version));
+    JsonObject e;
+    e.add("particles", est.particles)
+        .add("neighbour_pairs", est.pairs)
+        .add("memory_bytes", est.bytes)
+        .add("memory_limit_bytes", est.memory_limit)
+        .add("steps", est.steps)
+        .add("courant", est.courant)
+        .add("wall_seconds", est.wall_seconds)
+        .add("frame_bytes", est.frame_bytes);
+    info.add_raw("estimate", e.str(2));
+    return info;
+}
+
+std::string json_strings(const std::vector<std::string>& v) {
+    std::string s = "[";
+    for (std::size_t k = 0; k < v.size(); ++k) s += (k ? ", " : "") + json_escape(v[k]);
+    return s + "]";
+}
+
+double peak_memory_bytes() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return 1024.0 * static_cast<double>(u.ru_maxrss);  // kB on Linux
+}
+
+/// What the stages say about a failure is what happened; when the time step is the likely cause,
+/// say so instead of their generic advice.
+std::string failure_message(const SceneConfig& c, const RunEstimate& est, const WarningThresholds& th,
+                            const std::string& what) {
+    if (!(c.settings.dt && est.courant > th.courant)) return what;
+    std::string m = what;
+    const std::string generic = " (raise discretization.h_over_dx, or update the reference less often)";
+    if (const auto p = m.find(generic); p != std::string::npos) m.erase(p, generic.size());
+    std::ostringstream s;
+    s.precision(3);
+    s << m << "; likely cause: the fixed time step discretization.dt = " << *c.settings.dt << " s is " << est.courant
+      << " times dx / c, above the stability limit (Courant number " << th.courant
+      << "): lower discretization.dt, or remove it to use discretization.cfl";
+    return s.str();
+}
+
+template <int D>
+RunSummary run(const SceneConfig& c, const RunOptions& opt) {
+    const auto t_start = Clock::now();
+    RunSummary sum;
+    sum.out_dir = opt.out_dir.empty() ? std::filesystem::path("out") / c.name : opt.out_dir;
+    RunLimits limits = opt.limits;
+    limits.threads = opt.threads;
+    // Refusals come first: nothing is allocated or written for a run that cannot go ahead.
+    sum.estimate = plan_run(c, limits, opt.thresholds);
+    sum.warnings = sum.estimate.warnings;
+    SceneSetup<D> setup = build_scene<D>(c);
+    try {
+        setup.body.validate();
+    } catch (const std::invalid_argument& e) {
+        throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
+    }
+    sum.particles = setup.body.size();
+    sum.threads = resolved_threads(opt.threads);
+
+    const JsonObject info = scene_info(c, sum.estimate);
+    prepare_output_folder(sum.out_dir);
+    {
+        JsonObject j = info;
+        j.add("particles", sum.particles).add("threads", sum.threads).add("pid", static_cast<std::int64_t>(getpid()));
+        j.add("status", "running").add("message", "started; this file is replaced when the run ends");
+        write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
+    }
 
     std::unique_ptr<Solver<D>> solver;
     std::unique_ptr<HistoryWriter> history;
@@ -98,6 +163,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     Progress progress(opt.progress, pout, c.end_time, sum.particles);
     std::int64_t total_steps = 0;
     HistoryTable table;
+    std::exception_ptr fatal;  // out of memory or an output error: summary first, then rethrown
     try {
         solver = std::make_unique<Solver<D>>(setup.body, c.settings, opt.threads);
         auto& sv = *solver;
@@ -114,14 +180,15 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         table.columns = cols;
         if (c.write_frames) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
-        total_steps = static_cast<std::int64_t>(std::ceil(c.end_time / sv.dt() - 1e-9));
+        total_steps = static_cast<std::int64_t>(sum.estimate.steps);
         double next_output = 0.0;
         double step_seconds = 0.0;
         for (std::int64_t n = 0;; ++n) {
             const auto t0 = Clock::now();
             sv.evaluate();
             step_seconds += seconds_since(t0);
-            const bool last = n == total_steps;
+            const int signal = opt.stop ? opt.stop->load(std::memory_order_relaxed) : 0;
+            const bool last = n == total_steps || signal != 0;
             if (last || sv.time() >= next_output - 1e-6 * sv.dt()) {
                 const Energies e = sv.energies();
                 std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
@@ -137,9 +204,14 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 history->row(row);
                 table.rows.push_back(row);
                 if (frames) frames->write(sv.time(), frame_of<D>(sv, mode));
-                while (next_output <= sv.time() + 1e-6 * sv.dt()) next_output += c.output_every;
+                // The next output time after this one, computed rather than stepped so that a
+                // tiny output.every cannot loop.
+                next_output = (std::floor((sv.time() + 1e-6 * sv.dt()) / c.output_every) + 1.0) * c.output_every;
             }
-            if (last) break;
+            if (last) {
+                if (signal != 0 && n != total_steps) sum.signal = signal;
+                break;
+            }
             const auto t1 = Clock::now();
             sv.step();
             step_seconds += seconds_since(t1);
@@ -147,14 +219,30 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         }
         progress.update(sv.steps(), sv.time(), true);
         sum.step_seconds = step_seconds;
-        sum.status = "completed";
-        sum.message = "completed " + std::to_string(sv.steps()) + " steps to t = " + json_number(sv.time()) + " s";
+        if (sum.signal) {
+            sum.status = "interrupted";
+            sum.message = "interrupted by signal " + std::to_string(sum.signal) + " (" + strsignal(sum.signal) +
+                          ") after " + std::to_string(sv.steps()) + " steps, at t = " + json_number(sv.time()) +
+                          " s; the outputs so far are complete";
+        } else {
+            sum.status = "completed";
+            sum.message = "completed " + std::to_string(sv.steps()) + " steps to t = " + json_number(sv.time()) + " s";
+            for (auto& w : run_warnings(table, !setup.body.shapes.empty(), opt.thresholds)) sum.warnings.push_back(w);
+        }
     } catch (const SimulationFailure& f) {
         sum.status = "failed";
-        sum.message = f.what();
+        sum.message = failure_message(c, sum.estimate, opt.thresholds, f.what());
         JsonObject fj;
         fj.add("particle", static_cast<std::int64_t>(f.particle())).add("step", f.step()).add("time", f.time());
         failure_json = fj.str(2);
+    } catch (const std::bad_alloc&) {
+        sum.status = "failed";
+        sum.message = "out of memory (estimated " + format_bytes(sum.estimate.bytes) + ")";
+        fatal = std::current_exception();
+    } catch (const OutputError& e) {
+        sum.status = "failed";
+        sum.message = std::string("output error: ") + e.what();
+        fatal = std::current_exception();
     }
     progress.finish();
     if (solver) {
@@ -165,6 +253,8 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         }
     }
     sum.frames = frames ? frames->frames() : 0;
+    sum.frame_bytes = frames ? frames->bytes() : 0.0;
+    sum.bytes_per_particle_frame = sum.frames ? sum.frame_bytes / (double(sum.particles) * sum.frames) : 0.0;
     sum.wall_seconds = seconds_since(t_start);
     sum.particle_steps_per_second =
         sum.step_seconds > 0 ? double(sum.particles) * double(sum.steps) / sum.step_seconds : 0.0;
@@ -181,7 +271,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         .add("step_seconds", sum.step_seconds)
         .add("particle_steps_per_second", sum.particle_steps_per_second)
         .add("bytes_per_particle", sum.bytes_per_particle)
-        .add("frames", sum.frames);
+        .add("peak_memory_bytes", peak_memory_bytes())
+        .add("frames", sum.frames)
+        .add("frame_bytes", sum.frame_bytes)
+        .add("bytes_per_particle_frame", sum.bytes_per_particle_frame);
     std::string stages = "[";
     std::string fields = "[";
     if (solver) {
@@ -200,14 +293,52 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     }
     j.add_raw("stages", stages + (stages.size() > 1 ? "\n  ]" : "]"));
     j.add_raw("fields", fields + "]");
-    if (setup.summarize) setup.summarize(table, j);
+    if (setup.summarize && !fatal) setup.summarize(table, j);
     j.add("status", sum.status).add("message", sum.message);
+    if (sum.signal) j.add("signal", sum.signal);
+    j.add_raw("warnings", json_strings(sum.warnings));
     if (!failure_json.empty()) j.add_raw("failure", failure_json);
+    if (fatal) {
+        try {
+            write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
+        } catch (...) {  // the original error is the one to report
+        }
+        std::rethrow_exception(fatal);
+    }
     write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
     return sum;
 }
 
 }  // namespace
+
+std::vector<std::string> run_warnings(const HistoryTable& h, bool has_shapes, const WarningThresholds& th) {
+    std::vector<std::string> w;
+    const auto t = h.column("time"), mode = h.column("mode_indicator_max"), E = h.column("total_energy");
+    std::ostringstream s;
+    s.precision(3);
+    if (!mode.empty()) {
+        const auto k = static_cast<std::size_t>(std::max_element(mode.begin(), mode.end()) - mode.begin());
+        if (mode[k] > th.mode_indicator) {
+            s << "mode_indicator_max reached " << mode[k] << " at t = " << t[k] << " s (threshold " << th.mode_indicator
+              << "): the particle arrangement is distorted (zero-energy modes or large distortion); "
+                 "see the mode_indicator field of the frames";
+            w.push_back(s.str());
+        }
+    }
+    if (!has_shapes && E.size() >= 2 && E[0] > 0.0) {
+        std::size_t k = 0;
+        for (std::size_t q = 1; q < E.size(); ++q)
+            if (std::abs(E[q] - E[0]) > std::abs(E[k] - E[0])) k = q;
+        const double drift = std::abs(E[k] - E[0]) / E[0];
+        if (drift > th.energy_drift) {
+            s.str("");
+            s << "the total energy changed by " << 100.0 * drift << "% of its initial value (largest at t = " << t[k]
+              << " s; threshold " << 100.0 * th.energy_drift << "%)";
+            w.push_back(s.str());
+        }
+    }
+    return w;
+}
 
 template <int D>
 FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {

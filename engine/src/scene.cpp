@@ -172,7 +172,7 @@ const std::vector<SceneKindInfo>& scene_kinds() {
          {{"radius", 0.32, true, "cylinder radius, m"},
           {"length", 3.24, true, "cylinder length along z, m"},
           {"velocity", 1.88, false, "initial velocity of the whole body in +x, m/s"},
-          {"fixed_layers", 1, true, "particle layers at the base held fixed from t = 0"}}},
+          {"fixed_layers", 1, true, "particle layers at the base held fixed from t = 0", true}}},
         {"rubber_ring", 2, "ring",
          {{"outer_radius", 0.04, true, "m"},
           {"inner_radius", 0.03, true, "m"},
@@ -261,7 +261,10 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
     c.write_frames = r.boolean("output", "frames", true);
 
     for (const auto& p : kind->params)
-        c.params[p.key] = r.number(kind->section, p.key, p.default_value, p.positive);
+        c.params[p.key] = p.integer ? static_cast<double>(r.integer(kind->section, p.key,
+                                                                    static_cast<std::int64_t>(p.default_value),
+                                                                    p.positive ? 1 : 0, 1000000))
+                                    : r.number(kind->section, p.key, p.default_value, p.positive);
 
     r.reject_unknown();
     try {

@@ -121,6 +121,13 @@ SceneSetup<2> punch(const SceneConfig& c) {
     if (nx < 4 || ny < 4) too_coarse(c, "the punch block");
     if (c.param("corner_radius") > c.param("half_width"))
         throw SceneError(c.file.string() + ": key 'punch.corner_radius': must not exceed punch.half_width");
+    if (c.param("half_width") >= W)
+        throw SceneError(c.file.string() + ": key 'punch.half_width': " + std::to_string(c.param("half_width")) +
+                         " m is not below punch.width = " + std::to_string(W) +
+                         " m: the punch would be as wide as the block (both are half-widths of the symmetric problem)");
+    if (c.param("stroke") >= H)
+        throw SceneError(c.file.string() + ": key 'punch.stroke': " + std::to_string(c.param("stroke")) +
+                         " m is not below punch.height = " + std::to_string(H) + " m: the punch would go through the block");
     SceneSetup<2> s;
     auto& b = s.body;
     Body<2>::Symmetry sx{{}, Vec<2>(1.0, 0.0)}, sy{{}, Vec<2>(0.0, 1.0)};
@@ -176,6 +183,11 @@ SceneSetup<2> oscillating_plate(const SceneConfig& c) {
     SceneSetup<2> s;
     auto& b = s.body;
     const int nc = static_cast<int>(std::lround(Lc / dx)), nl = static_cast<int>(std::lround(L / dx));
+    if (Lc > L)
+        throw SceneError(c.file.string() + ": key 'plate.clamp_length': " + std::to_string(Lc) +
+                         " m is longer than the plate's free length plate.length = " + std::to_string(L) + " m");
+    if (nc < 1) too_coarse(c, "a clamp of " + std::to_string(Lc) + " m (plate.clamp_length holds no particle)");
+    if (nl < 1) too_coarse(c, "a plate of free length " + std::to_string(L) + " m");
     for (int j = 0; j < ny; ++j)
         for (int i = -nc; i < nl; ++i) {
             const double x = (i + 0.5) * dx, y = (j + 0.5) * dx - 0.5 * H;
@@ -221,6 +233,10 @@ SceneSetup<3> bending_cylinder(const SceneConfig& c) {
         throw SceneError(c.file.string() + ": key 'discretization.spacing': " + std::to_string(dx) +
                          " m is too coarse for a cylinder of radius " + std::to_string(R) + " m and length " +
                          std::to_string(L) + " m");
+    if (fixed_layers >= nz)
+        throw SceneError(c.file.string() + ": key 'cylinder.fixed_layers': " + std::to_string(fixed_layers) +
+                         " fixed layers, but the cylinder has only " + std::to_string(nz) +
+                         " (cylinder.length / discretization.spacing): every particle would be fixed");
     SceneSetup<3> s;
     auto& b = s.body;
     // A cubic lattice: points i*dx in the cross-section (the axis is a lattice line) inside
@@ -252,10 +268,8 @@ SceneSetup<3> bending_cylinder(const SceneConfig& c) {
     return s;
 }
 
-}  // namespace
-
 template <int D>
-SceneSetup<D> build_scene(const SceneConfig& config) {
+SceneSetup<D> build_scene_of_kind(const SceneConfig& config) {
     if (config.dimension != D)
         throw SceneError(config.file.string() + ": scene '" + config.kind + "' is " + std::to_string(config.dimension) + "-D");
     if constexpr (D == 3) {
@@ -267,6 +281,17 @@ SceneSetup<D> build_scene(const SceneConfig& config) {
     }
     throw SceneError(config.file.string() + ": key 'scene.kind': no " + std::to_string(D) + "-D builder for \"" +
                      config.kind + "\"");
+}
+
+}  // namespace
+
+template <int D>
+SceneSetup<D> build_scene(const SceneConfig& config) {
+    SceneSetup<D> s = build_scene_of_kind<D>(config);
+    if (!s.body.fixed.empty() && s.body.fixed.size() >= s.body.position.size())
+        throw SceneError(config.file.string() + ": scene '" + config.kind + "': all " +
+                         std::to_string(s.body.position.size()) + " particles are fixed; nothing can move");
+    return s;
 }
 
 template SceneSetup<2> build_scene<2>(const SceneConfig&);

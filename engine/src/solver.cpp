@@ -1,5 +1,6 @@
 #include "ulsph/solver.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -29,6 +30,18 @@ void Body<D>::validate() const {
                 throw std::invalid_argument(std::string("body: ") + what + " lists particle " + std::to_string(k) +
                                             ", outside 0.." + std::to_string(n - 1));
     };
+    // Two particles at one position have r = 0 between them: no kernel gradient, a singular sum.
+    std::vector<std::size_t> order(n);
+    for (std::size_t i = 0; i < n; ++i) order[i] = i;
+    auto less = [&](std::size_t a, std::size_t b) {
+        return std::lexicographical_compare(position[a].data(), position[a].data() + D, position[b].data(),
+                                            position[b].data() + D);
+    };
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return less(a, b) || (!less(b, a) && a < b); });
+    for (std::size_t k = 1; k < n; ++k)
+        if (position[order[k]] == position[order[k - 1]])
+            throw std::invalid_argument("body: particles " + std::to_string(order[k - 1]) + " and " +
+                                        std::to_string(order[k]) + " are at the same position (duplicate particles)");
     check(fixed, "the fixed constraint");
     for (const auto& shape : shapes) shape.validate();
     for (const auto& s : symmetry) {

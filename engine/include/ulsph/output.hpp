@@ -1,17 +1,29 @@
-/// Output writers: history.csv, VTU frames with a ParaView .pvd index, summary.json. Every file
-/// is written so that what is on disk stays readable if the run stops: rows are flushed as they
-/// come, frames and the index are written to a temporary name and renamed into place.
+/// Output writers: history.csv, VTU frames (zlib-compressed appended binary) with a ParaView .pvd
+/// index, summary.json. Every file is written so that what is on disk stays readable if the run
+/// stops: rows are flushed as they come, frames and the index are written to a temporary name and
+/// renamed into place.
 #pragma once
 
 #include "ulsph/types.hpp"
 
 #include <filesystem>
 #include <fstream>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
 
 namespace ulsph {
+
+/// An output file or folder that cannot be written (the command line exits 4).
+class OutputError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+/// Creates the run's folder and removes what an earlier run left there: summary.json,
+/// history.csv, the frames/ VTU files, ulsph's .pvd indexes and temporaries. Other files are kept.
+void prepare_output_folder(const std::filesystem::path& dir);
 
 class HistoryWriter {
 public:
@@ -21,6 +33,7 @@ public:
 
 private:
     std::ofstream out_;
+    std::filesystem::path file_;
     std::vector<std::string> columns_;
 };
 
@@ -43,6 +56,8 @@ public:
     FrameWriter(std::filesystem::path dir, std::string stem);
     void write(double time, const FrameData& frame);
     int frames() const { return static_cast<int>(entries_.size()); }
+    /// Bytes of all frame files written so far.
+    double bytes() const { return bytes_; }
     std::filesystem::path index_file() const { return dir_ / (stem_ + ".pvd"); }
 
 private:
@@ -50,6 +65,7 @@ private:
     std::filesystem::path dir_;
     std::string stem_;
     std::vector<std::pair<double, std::string>> entries_;
+    double bytes_ = 0.0;
 };
 
 /// Minimal JSON building for summary.json.
@@ -72,6 +88,7 @@ std::string json_escape(const std::string& s);
 std::string json_number(double v);
 
 /// Writes text to file through a temporary name and a rename, so readers never see half a file.
+/// Throws OutputError.
 void write_file_atomically(const std::filesystem::path& file, const std::string& text);
 
 }  // namespace ulsph

@@ -3,9 +3,12 @@
 #pragma once
 
 #include "ulsph/output.hpp"
+#include "ulsph/plan.hpp"
 #include "ulsph/scene.hpp"
+#include "ulsph/scenes.hpp"
 #include "ulsph/solver.hpp"
 
+#include <atomic>
 #include <filesystem>
 #include <iosfwd>
 #include <string>
@@ -24,10 +27,15 @@ struct RunOptions {
     std::filesystem::path out_dir;     ///< empty: out/<scene name>
     ProgressMode progress = ProgressMode::Off;
     std::ostream* progress_stream = nullptr;  ///< default std::cerr
+    RunLimits limits;                 ///< memory and wall-time limits (threads is taken from above)
+    WarningThresholds thresholds;
+    /// Set (to a signal number) from elsewhere, e.g. a signal handler: the step loop ends
+    /// cleanly after the current step with a final history row and frame, status "interrupted".
+    const std::atomic<int>* stop = nullptr;
 };
 
 struct RunSummary {
-    std::string status;   ///< "completed" or "failed"
+    std::string status;   ///< "completed", "failed" or "interrupted"
     std::string message;  ///< the failure, or a one-line description of the run
     std::filesystem::path out_dir;
     std::int64_t particles = 0;
@@ -41,13 +49,27 @@ struct RunSummary {
     double bytes_per_particle = 0.0;
     int threads = 0;
     int frames = 0;
+    double frame_bytes = 0.0;               ///< bytes of all frame files
+    double bytes_per_particle_frame = 0.0;  ///< frame_bytes / (particles * frames)
+    int signal = 0;                         ///< the signal that interrupted the run, or 0
+    RunEstimate estimate;                   ///< what plan_run predicted
+    std::vector<std::string> warnings;      ///< said before the start (estimate) and at the end
     bool ok() const { return status == "completed"; }
 };
 
-/// Runs the scene. A numerical failure is not thrown: it ends the run with status "failed"
-/// and a message naming the particle, the step and the time, and every output written so far
-/// stays valid. Output errors (cannot write) throw std::runtime_error.
+/// Runs the scene. Before anything is allocated or written, plan_run checks the estimate and
+/// the scene builds its body: a refusal or a bad geometry throws SceneError. The output folder
+/// is then cleaned of an earlier run's files and summary.json says "running" until the end.
+/// A numerical failure is not thrown: it ends the run with status "failed" and a message naming
+/// the particle, the step and the time, and every output written so far stays valid. Running out
+/// of memory (std::bad_alloc) and output errors (OutputError) write a "failed" summary if they
+/// can, then propagate.
 RunSummary run_scene(const SceneConfig& config, const RunOptions& options);
+
+/// The end-of-run warnings for a completed history: mode_indicator_max above its threshold,
+/// and for scenes without rigid shapes a total-energy drift above its threshold.
+std::vector<std::string> run_warnings(const HistoryTable& history, bool has_shapes,
+                                      const WarningThresholds& thresholds = {});
 
 /// The point data of one output frame, from an evaluated solver: position, displacement,
 /// synchronised velocity, J, von Mises stress, sigma_zz (plane strain: sigma_33), the given

@@ -37,6 +37,7 @@ struct SceneKindInfo {
         double default_value;
         bool positive;  ///< must be > 0 (otherwise any finite number)
         std::string help;
+        bool integer = false;  ///< a count: fractions are an error
     };
     std::vector<Param> params;
 };

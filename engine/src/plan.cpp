@@ -1,0 +1,264 @@
+#include "ulsph/plan.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <thread>
+
+namespace ulsph {
+namespace {
+
+/// Volume of the unit ball in D dimensions.
+double unit_ball(int D) { return D == 2 ? std::numbers::pi : 4.0 / 3.0 * std::numbers::pi; }
+
+std::string num(double v, int precision = 3) {
+    std::ostringstream s;
+    s.precision(precision);
+    s << v;
+    return s.str();
+}
+
+/// Particles along the longest axis and in total, as the scene's builder lays them out
+/// (scenes.cpp), computed in floating point so that absurd spacings cannot overflow.
+struct Count {
+    double axis = 0.0;
+    double particles = 0.0;
+};
+
+/// Lattice points i dx, j dx (|i|, |j| <= n) strictly inside radius R, counted column by column.
+double disc_points(double R, double dx) {
+    const double n = std::ceil(R / dx);
+    if (n > 1e6) return std::numbers::pi * R * R / (dx * dx);
+    const double R2 = R * R * (1.0 - 1e-12);
+    double count = 0.0;
+    for (double i = -n; i <= n; i += 1.0) {
+        const double rem = R2 - i * dx * i * dx;
+        if (rem <= 0.0) continue;
+        count += 2.0 * (std::ceil(std::sqrt(rem) / dx) - 1.0) + 1.0;
+    }
+    return count;
+}
+
+Count count_particles(const SceneConfig& c) {
+    const double dx = c.settings.spacing;
+    const auto n = [dx](double length) { return std::round(length / dx); };
+    Count k;
+    if (c.kind == "bending_cylinder") {
+        const double R = c.param("radius"), L = c.param("length");
+        k.axis = std::max(std::ceil(R / dx), n(L));
+        k.particles = disc_points(R, dx) * n(L);
+    } else if (c.kind == "rubber_ring") {
+        const double Ro = c.param("outer_radius"), Ri = c.param("inner_radius");
+        k.axis = std::ceil(Ro / dx);
+        k.particles = Ri < Ro ? std::numbers::pi * (Ro * Ro - Ri * Ri) / (dx * dx) : 0.0;
+    } else if (c.kind == "punch") {
+        const double nx = n(c.param("width")), ny = n(c.param("height"));
+        k.axis = std::max(nx, ny);
+        k.particles = (nx + 1.0) * (ny + 1.0);
+    } else if (c.kind == "oscillating_plate") {
+        const double nl = n(c.param("length")), nc = n(c.param("clamp_length")), ny = n(c.param("thickness"));
+        k.axis = nl + nc;
+        k.particles = ny * (nl + nc);
+    } else {
+        throw std::logic_error("plan_run: no particle count for scene kind '" + c.kind + "'");
+    }
+    return k;
+}
+
+/// Peak resident memory per particle and per neighbour pair (bytes), measured with
+/// /usr/bin/time -f %M on the cylinder (3-D, dx = 0.03 and 0.04 m, h_over_dx 1.0 to 1.6) and
+/// the punch (2-D, dx = 0.1 mm, h_over_dx 1.0 and 2.0), frames on, and rounded up. The
+/// updated and stabilized forms keep Verlet candidates, a copy of the initial lists and
+/// per-pair scratch, hence their larger per-pair cost.
+struct MemoryModel {
+    double base = 16e6;
+    double per_particle = 0.0;
+    double per_pair = 0.0;
+};
+
+MemoryModel memory_model(int D, Formulation f) {
+    MemoryModel m;
+    const bool total = f == Formulation::Total;
+    m.per_pair = total ? 48.0 : 180.0;
+    if (D == 3) m.per_particle = total ? 1500.0 : f == Formulation::Updated ? 3400.0 : 4200.0;
+    else m.per_particle = total ? 600.0 : 1300.0;
+    return m;
+}
+
+/// Particle-steps per second per thread with 69 neighbours per particle (the default
+/// cylinder), from docs/data/formulations.json (2 threads: TL 2.47 M, UL 1.04 to 1.53 M,
+/// stabilized 0.47 to 0.67 M), rounded down; the cost of a step scales with the neighbours.
+double throughput_per_thread(Formulation f, double neighbours) {
+    const double rate = f == Formulation::Total ? 1.0e6 : f == Formulation::Updated ? 0.5e6 : 0.2e6;
+    return rate * 69.0 / std::max(neighbours, 1.0);
+}
+
+/// Bytes of one frame per particle on disk (compressed appended VTU), rounded up from the
+/// cylinder's measured value (summary.json "bytes_per_particle_frame").
+constexpr double frame_bytes_per_particle = 60.0;
+
+double read_number(const std::string& file) {
+    std::ifstream in(file);
+    std::string s;
+    if (!(in >> s) || s == "max") return 0.0;
+    try {
+        return std::stod(s);
+    } catch (const std::exception&) {
+        return 0.0;
+    }
+}
+
+std::string where(const SceneConfig& c, const std::string& key) { return c.file.string() + ": key '" + key + "'"; }
+
+}  // namespace
+
+double lattice_neighbours(int D, double h_over_dx) {
+    const double r = 2.0 * h_over_dx;  // support radius in spacings
+    if (!(r > 0.0)) return 0.0;
+    if (r > 40.0) return unit_ball(D) * std::pow(r, D) - 1.0;
+    const int m = static_cast<int>(std::ceil(r));
+    const double r2 = r * r;
+    double count = 0.0;
+    for (int i = -m; i <= m; ++i)
+        for (int j = -m; j <= m; ++j) {
+            if (D == 2) {
+                count += (i * i + j * j < r2) ? 1.0 : 0.0;
+                continue;
+            }
+            for (int k = -m; k <= m; ++k) count += (i * i + j * j + k * k < r2) ? 1.0 : 0.0;
+        }
+    return count - 1.0;
+}
+
+std::pair<double, double> neighbour_range(int D) {
+    return D == 2 ? std::pair<double, double>{8.0, 300.0} : std::pair<double, double>{26.0, 1500.0};
+}
+
+double available_memory_bytes() {
+    double avail = 0.0;
+    std::ifstream in("/proc/meminfo");
+    std::string key;
+    double value;
+    std::string unit;
+    while (in >> key >> value) {
+        std::getline(in, unit);
+        if (key == "MemAvailable:") {
+            avail = value * 1024.0;
+            break;
+        }
+    }
+    // A cgroup (v2, then v1) may allow less than the machine has.
+    double limit = read_number("/sys/fs/cgroup/memory.max");
+    double used = read_number("/sys/fs/cgroup/memory.current");
+    if (!(limit > 0.0)) {
+        limit = read_number("/sys/fs/cgroup/memory/memory.limit_in_bytes");
+        used = read_number("/sys/fs/cgroup/memory/memory.usage_in_bytes");
+    }
+    if (limit > 0.0 && limit < 1e18) {
+        const double room = std::max(0.0, limit - used);
+        avail = avail > 0.0 ? std::min(avail, room) : room;
+    }
+    return avail;
+}
+
+int resolved_threads(int threads) {
+    if (threads > 0) return threads;
+    const int hw = static_cast<int>(std::thread::hardware_concurrency());
+    return hw > 0 ? hw : 1;
+}
+
+std::string format_bytes(double b) {
+    const char* units[] = {"bytes", "kB", "MB", "GB", "TB", "PB"};
+    int u = 0;
+    while (b >= 1000.0 && u < 5) {
+        b /= 1000.0;
+        ++u;
+    }
+    return num(b, u == 0 ? 6 : 3) + " " + units[u];
+}
+
+std::string RunEstimate::describe() const {
+    std::ostringstream s;
+    s << "estimate: " << num(particles) << " particles, " << num(pairs) << " neighbour pairs, memory "
+      << format_bytes(bytes) << " (limit " << format_bytes(memory_limit) << ", " << memory_limit_source << "), "
+      << num(steps) << " steps of dt = " << num(dt, 4) << " s, about ";
+    const double w = wall_seconds;
+    if (w < 120.0) s << num(std::ceil(w), 3) << " s";
+    else if (w < 7200.0) s << num(std::round(w / 60.0), 3) << " min";
+    else s << num(w / 3600.0, 3) << " h";
+    s << " on " << threads << " thread" << (threads == 1 ? "" : "s");
+    return s.str();
+}
+
+RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const WarningThresholds& thresholds) {
+    const Settings& s = c.settings;
+    const int D = c.dimension;
+    RunEstimate e;
+    e.threads = resolved_threads(limits.threads);
+
+    // Neighbours: the corrected gradient needs the full first shell; beyond the upper bound a
+    // step costs hundreds of pair operations per particle for no gain in accuracy.
+    e.neighbours = lattice_neighbours(D, s.h_over_dx);
+    const auto [lo, hi] = neighbour_range(D);
+    if (e.neighbours < lo || e.neighbours > hi) {
+        const double h_lo = std::sqrt(double(D)) / 2.0;
+        const double h_hi = 0.5 * std::pow((hi + 1.0) / unit_ball(D), 1.0 / D);
+        throw SceneError(where(c, "discretization.h_over_dx") + ": " + num(s.h_over_dx) + " gives " +
+                         num(e.neighbours) + " neighbours per interior particle in " + std::to_string(D) +
+                         "-D; expected " + num(lo) + " to " + num(hi) + " (h_over_dx above " + num(h_lo) +
+                         " and up to about " + num(h_hi) + "; the default is 1.3)");
+    }
+
+    const Count k = count_particles(c);
+    e.particles = k.particles;
+    if (k.axis > 2147483647.0 || e.particles > 2147483647.0)
+        throw SceneError(where(c, "discretization.spacing") + ": " + num(s.spacing) + " m gives " +
+                         num(std::max(k.axis, e.particles)) +
+                         " particles, more than the 2^31 - 1 that 32-bit neighbour indices address; raise it");
+    e.pairs = e.particles * e.neighbours;
+    const MemoryModel m = memory_model(D, s.formulation);
+    e.bytes = m.base + e.particles * m.per_particle + e.pairs * m.per_pair;
+    if (limits.max_memory_bytes > 0.0) {
+        e.memory_limit = limits.max_memory_bytes;
+        e.memory_limit_source = "set by --max-memory";
+    } else {
+        const double avail = available_memory_bytes();
+        e.memory_limit = 0.8 * avail;
+        e.memory_limit_source = avail > 0.0 ? "80% of the available " + format_bytes(avail)
+                                            : "available memory unknown: pass --max-memory";
+    }
+    if (e.bytes > e.memory_limit)
+        throw SceneError(where(c, "discretization.spacing") + ": the run needs about " + format_bytes(e.bytes) +
+                         " (" + num(e.particles) + " particles, " + num(e.pairs) + " neighbour pairs), above the limit of " +
+                         format_bytes(e.memory_limit) + " (" + e.memory_limit_source + "); raise discretization.spacing (now " +
+                         num(s.spacing) + " m) or pass --max-memory with a larger size");
+
+    e.dt = s.time_step();
+    e.courant = e.dt * s.material.wave_speed() / s.spacing;
+    e.steps = std::ceil(c.end_time / e.dt - 1e-9);
+    const std::string step_key = s.dt ? "discretization.dt" : "discretization.cfl";
+    e.wall_seconds = e.particles * e.steps / (throughput_per_thread(s.formulation, e.neighbours) * e.threads);
+    const double hours = e.wall_seconds / 3600.0;
+    if (!(e.steps < 1e12) || hours > limits.max_wall_hours)
+        throw SceneError(where(c, step_key) + ": the run needs " + num(e.steps) + " steps of dt = " + num(e.dt) +
+                         " s to scene.end_time = " + num(c.end_time) + " s for " + num(e.particles) +
+                         " particles: about " + num(hours) + " hours on " + std::to_string(e.threads) +
+                         " threads, above the limit of " + num(limits.max_wall_hours) + " h; raise " + step_key +
+                         " or discretization.spacing, shorten scene.end_time, or pass --max-hours");
+    if (hours > thresholds.long_run_hours)
+        e.warnings.push_back("estimated wall time about " + num(hours) + " h (" + num(e.steps) + " steps x " +
+                             num(e.particles) + " particles on " + std::to_string(e.threads) + " threads)");
+    if (s.dt && e.courant > thresholds.courant)
+        e.warnings.push_back("discretization.dt = " + num(*s.dt) + " s is " + num(e.courant) +
+                             " times dx / c = " + num(s.spacing / s.material.wave_speed()) +
+                             " s, above the stability limit (Courant number " + num(thresholds.courant) +
+                             "): the run will likely go unstable");
+    e.outputs = std::min(e.steps, std::floor(c.end_time / c.output_every)) + 2.0;
+    e.frame_bytes = c.write_frames ? e.outputs * e.particles * frame_bytes_per_particle : 0.0;
+    return e;
+}
+
+}  // namespace ulsph
