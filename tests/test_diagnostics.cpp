@@ -212,3 +212,41 @@ TEST_CASE("the mode indicator is zero on an affine field and equals its closed f
     CHECK(worst < 1e-12);
     CHECK(smallest > 0.1);
 }
+
+TEST_CASE("leap-frog from rest: a half kick at step 0, full kicks after, drift with the half-step velocity") {
+    const double dx = 0.01;
+    const auto body = test::block<3>({6, 5, 5}, dx);
+    Solver<3> solver(body, test::settings(dx), 1);
+    test::deform<3>(solver.mutable_state(), [](const Vec<3>& X) { return Vec<3>(1.02 * X[0], X[1], X[2]); });
+    solver.evaluate();
+    const auto& st = solver.state();
+    const double dt = solver.dt();
+    const double* m = st.particles.scalar(Field::Mass);
+    auto vec = [&](Field f) {
+        std::vector<Vec<3>> v;
+        for (Index i = 0; i < st.n; ++i) v.push_back(st.particles.vec(f).get(i));
+        return v;
+    };
+    const auto f0 = vec(Field::Force), x0 = vec(Field::Position);
+    solver.step();
+    const auto v_half = vec(Field::Velocity), x1 = vec(Field::Position);
+    solver.evaluate();
+    const auto f1 = vec(Field::Force);
+    const auto v1 = solver.synchronized_velocity();  // v^1 = v^1/2 + dt/2 F^1 / m
+    solver.step();
+    const auto v_3half = vec(Field::Velocity);
+    double scale = 0.0, e_half = 0.0, e_x = 0.0, e_sync = 0.0, e_full = 0.0;
+    for (Index i = 0; i < st.n; ++i) {
+        const std::size_t k = static_cast<std::size_t>(i);
+        scale = std::max(scale, (0.5 * dt * f0[k] / m[i]).norm());
+        e_half = std::max(e_half, (v_half[k] - 0.5 * dt * f0[k] / m[i]).norm());
+        e_x = std::max(e_x, (x1[k] - x0[k] - dt * v_half[k]).norm());
+        e_sync = std::max(e_sync, (v1[k] - v_half[k] - 0.5 * dt * f1[k] / m[i]).norm());
+        e_full = std::max(e_full, (v_3half[k] - v_half[k] - dt * f1[k] / m[i]).norm());
+    }
+    REQUIRE(scale > 0.0);
+    CHECK(e_half < 1e-15 * scale);
+    CHECK(e_x < 2e-17);  // about two ulps of the positions (0.05 m)
+    CHECK(e_sync < 1e-14 * scale);
+    CHECK(e_full < 1e-14 * scale);
+}

@@ -50,6 +50,23 @@ void check(const Law& law, const Mat<D>& F, const Expected& e) {
     CHECK(std::abs(law.template energy<D>(F) - e.psi) < 1e-12 * mu);
 }
 
+using ClosedForm = Expected (*)(double mu, double kappa, double amount);
+
+/// Uniaxial stretch F = diag(l, 1, 1), dilation F = l I (in plane strain F33 stays 1) and simple
+/// shear of one law in D dimensions, each against its closed form.
+template <int D, class Law>
+void check_states(const Law& law, ClosedForm uniaxial, ClosedForm dilation, ClosedForm simple_shear) {
+    for (double l : {0.7, 1.0, 1.3}) {
+        CAPTURE(l);
+        check<D>(law, diag<D>(l, 1.0), uniaxial(mu, kappa, l));
+        check<D>(law, Mat<D>(Mat<D>::Identity() * l), dilation(mu, kappa, l));
+    }
+    for (double g : {-0.4, 0.25, 1.0}) {
+        CAPTURE(g);
+        check<D>(law, shear<D>(g), simple_shear(mu, kappa, g));
+    }
+}
+
 /// Central differences of psi against P on a general F, relative to the largest |P_ab|.
 template <int D, class Law>
 double energy_derivative_error(const Law& law, const Mat<D>& F) {
@@ -70,55 +87,19 @@ double energy_derivative_error(const Law& law, const Mat<D>& F) {
 }  // namespace
 
 TEST_CASE("nearly incompressible neo-Hookean: P, sigma and psi equal the closed forms in 3-D") {
-    const NearlyIncompressibleNeoHookean law{mu, kappa};
-    for (double l : {0.7, 1.0, 1.3}) {
-        CAPTURE(l);
-        check<3>(law, diag<3>(l, 1.0), cf::ni_uniaxial(mu, kappa, l));
-        check<3>(law, Mat<3>(Mat<3>::Identity() * l), cf::ni_dilation_3d(mu, kappa, l));
-    }
-    for (double g : {-0.4, 0.25, 1.0}) {
-        CAPTURE(g);
-        check<3>(law, shear<3>(g), cf::ni_shear(mu, kappa, g));
-    }
+    check_states<3>(NearlyIncompressibleNeoHookean{mu, kappa}, cf::ni_uniaxial, cf::ni_dilation_3d, cf::ni_shear);
 }
 
 TEST_CASE("nearly incompressible neo-Hookean: P, sigma, sigma_33 and psi equal the closed forms in plane strain") {
-    const NearlyIncompressibleNeoHookean law{mu, kappa};
-    for (double l : {0.7, 1.0, 1.3}) {
-        CAPTURE(l);
-        check<2>(law, diag<2>(l, 1.0), cf::ni_uniaxial(mu, kappa, l));
-        check<2>(law, diag<2>(l, l), cf::ni_dilation_plane(mu, kappa, l));
-    }
-    for (double g : {-0.4, 0.25, 1.0}) {
-        CAPTURE(g);
-        check<2>(law, shear<2>(g), cf::ni_shear(mu, kappa, g));
-    }
+    check_states<2>(NearlyIncompressibleNeoHookean{mu, kappa}, cf::ni_uniaxial, cf::ni_dilation_plane, cf::ni_shear);
 }
 
 TEST_CASE("compressible neo-Hookean: P, sigma and psi equal the closed forms in 3-D") {
-    const CompressibleNeoHookean law{mu, lam};
-    for (double l : {0.7, 1.0, 1.3}) {
-        CAPTURE(l);
-        check<3>(law, diag<3>(l, 1.0), cf::cn_uniaxial(mu, kappa, l));
-        check<3>(law, Mat<3>(Mat<3>::Identity() * l), cf::cn_dilation_3d(mu, kappa, l));
-    }
-    for (double g : {-0.4, 0.25, 1.0}) {
-        CAPTURE(g);
-        check<3>(law, shear<3>(g), cf::cn_shear(mu, kappa, g));
-    }
+    check_states<3>(CompressibleNeoHookean{mu, lam}, cf::cn_uniaxial, cf::cn_dilation_3d, cf::cn_shear);
 }
 
 TEST_CASE("compressible neo-Hookean: P, sigma, sigma_33 and psi equal the closed forms in plane strain") {
-    const CompressibleNeoHookean law{mu, lam};
-    for (double l : {0.7, 1.0, 1.3}) {
-        CAPTURE(l);
-        check<2>(law, diag<2>(l, 1.0), cf::cn_uniaxial(mu, kappa, l));
-        check<2>(law, diag<2>(l, l), cf::cn_dilation_plane(mu, kappa, l));
-    }
-    for (double g : {-0.4, 0.25, 1.0}) {
-        CAPTURE(g);
-        check<2>(law, shear<2>(g), cf::cn_shear(mu, kappa, g));
-    }
+    check_states<2>(CompressibleNeoHookean{mu, lam}, cf::cn_uniaxial, cf::cn_dilation_plane, cf::cn_shear);
 }
 
 TEST_CASE("both laws: the energy's derivative is P, and sigma = P F^T / J, on random deformations") {

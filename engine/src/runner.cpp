@@ -143,8 +143,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     } catch (const std::invalid_argument& e) {
         throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
     }
+    // Known before the solver exists, so that a set-up failure reports them truthfully.
     sum.particles = setup.body.size();
     sum.threads = resolved_threads(opt.threads);
+    sum.dt = c.settings.time_step();
 
     const JsonObject info = scene_info(c, sum.estimate);
     prepare_output_folder(sum.out_dir);
