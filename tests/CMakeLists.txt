@@ -79,6 +79,49 @@ if(TARGET ulsph)
   set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
 endif()
 
+# Scene-parser fuzzing: a seeded random-mutation driver in every build (so also under the
+# sanitizer build), and libFuzzer with ASan and UBSan when clang has it.
+add_executable(fuzz_scene_driver fuzz_driver.cpp fuzz_scene.cpp)
+target_link_libraries(fuzz_scene_driver PRIVATE ulsph::engine ulsph_warnings)
+target_compile_definitions(fuzz_scene_driver PRIVATE ULSPH_FUZZ_WITH_ENGINE)
+add_test(NAME "fuzz: 20000 seeded mutations of the shipped scenes load, plan and build without a crash"
+  COMMAND fuzz_scene_driver ${PROJECT_SOURCE_DIR}/scenes 20000 1)
+set(ULSPH_FUZZ_CLANG /usr/bin/clang++ CACHE FILEPATH "clang++ with libFuzzer for the scene fuzz target (empty: none)")
+set(ULSPH_FUZZ_SECONDS 20 CACHE STRING "seconds the libFuzzer test runs")
+set(have_libfuzzer OFF)
+if(ULSPH_FUZZ_CLANG AND EXISTS ${ULSPH_FUZZ_CLANG})
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_probe.cpp
+    "extern \"C\" int LLVMFuzzerTestOneInput(const unsigned char*, unsigned long) { return 0; }\n")
+  execute_process(COMMAND ${ULSPH_FUZZ_CLANG} -fsanitize=fuzzer ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_probe.cpp
+      -o ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_probe RESULT_VARIABLE rc OUTPUT_QUIET ERROR_QUIET)
+  if(rc EQUAL 0)
+    set(have_libfuzzer ON)
+  endif()
+endif()
+if(have_libfuzzer)
+  get_target_property(eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+  set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_scene.cpp ${PROJECT_SOURCE_DIR}/engine/src/scene.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/settings.cpp ${PROJECT_SOURCE_DIR}/engine/src/plan.cpp)
+  file(GLOB fuzz_headers ${PROJECT_SOURCE_DIR}/engine/include/ulsph/*.hpp ${PROJECT_SOURCE_DIR}/kernels/include/ulsph/kernels/*.hpp)
+  set(fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_scene_libfuzzer)
+  add_custom_command(OUTPUT ${fuzz_binary}
+    COMMAND ${ULSPH_FUZZ_CLANG} -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+      -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -I${PROJECT_SOURCE_DIR}/engine/include
+      -I${PROJECT_SOURCE_DIR}/kernels/include -I${eigen_include} ${fuzz_sources} -ltomlplusplus -o ${fuzz_binary}
+    DEPENDS ${fuzz_sources} ${fuzz_headers}
+    COMMENT "Building the libFuzzer scene target with ${ULSPH_FUZZ_CLANG}")
+  add_custom_target(fuzz_scene_libfuzzer ALL DEPENDS ${fuzz_binary})
+  add_test(NAME "fuzz: libFuzzer with ASan and UBSan on the scene loader finds no crash"
+    COMMAND ${CMAKE_COMMAND} -DFUZZER=${fuzz_binary} -DSEEDS=${PROJECT_SOURCE_DIR}/scenes
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus -DSECONDS=${ULSPH_FUZZ_SECONDS}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/run_libfuzzer.cmake)
+  # The fuzzer is its own ASan/UBSan build: the sanitizer suite need not run it again.
+  set_tests_properties("fuzz: libFuzzer with ASan and UBSan on the scene loader finds no crash" PROPERTIES
+    LABELS fuzz TIMEOUT 300)
+else()
+  message(STATUS "clang++ with libFuzzer not found: the seeded mutation driver is the only scene fuzzer")
+endif()
+
 # TEST_CASE names must survive doctest_discover_tests (no ';').
 add_test(NAME "suite: every TEST_CASE name reaches ctest"
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
@@ -87,6 +130,7 @@ add_test(NAME "suite: every TEST_CASE name reaches ctest"
 add_test(NAME "consumer: find_package(ulsph) from an installed tree"
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -DCONFIG=$<CONFIG>
+    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties("consumer: find_package(ulsph) from an installed tree" PROPERTIES TIMEOUT 600)
 
