@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -171,6 +172,7 @@ int resolved_threads(int threads) {
 }
 
 std::string format_bytes(double b) {
+    if (!std::isfinite(b)) return "unlimited";
     const char* units[] = {"bytes", "kB", "MB", "GB", "TB", "PB"};
     int u = 0;
     while (b >= 1000.0 && u < 5) {
@@ -226,9 +228,9 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
         e.memory_limit_source = "set by --max-memory";
     } else {
         const double avail = available_memory_bytes();
-        e.memory_limit = 0.8 * avail;
+        e.memory_limit = avail > 0.0 ? 0.8 * avail : std::numeric_limits<double>::infinity();
         e.memory_limit_source = avail > 0.0 ? "80% of the available " + format_bytes(avail)
-                                            : "available memory unknown: pass --max-memory";
+                                            : "available memory unknown, so no limit without --max-memory";
     }
     if (e.bytes > e.memory_limit)
         throw SceneError(where(c, "discretization.spacing") + ": the run needs about " + format_bytes(e.bytes) +
