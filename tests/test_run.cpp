@@ -132,7 +132,9 @@ TEST_CASE("plan_run warns about a fixed dt above the stability limit and a long 
     CHECK(e.courant == doctest::Approx(0.004 * 46.3263756 / 0.08).epsilon(1e-6));
     e = plan_run(scene("bending_cylinder", {{"discretization.spacing", "0.08"}, {"discretization.dt", "0.0015"}}));
     CHECK(e.warnings.empty());
-    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.003"}}));
+    RunLimits one_thread;  // the estimate divides by the threads: fix them
+    one_thread.threads = 1;
+    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.003"}}), one_thread);
     REQUIRE(e.warnings.size() == 1);
     CHECK(has(e.warnings[0], "estimated wall time about"));
 }
