@@ -93,8 +93,8 @@ TEST_CASE("linear and angular momentum are conserved with the stabilization on")
     for (int k = 0; k < 100; ++k) solver.step();
     const auto [dP, dL] = test::momentum_change(before, test::momenta(solver));
     MESSAGE("stabilized, 100 steps, 33 updates: linear " << dP << ", angular " << dL);
-    CHECK(dP < 1e-13);
-    CHECK(dL < 1e-13);
+    CHECK(dP < 1e-14);
+    CHECK(dL < 1e-14);
 }
 
 TEST_CASE("updated and stabilized runs are bitwise identical with 1 and 2 threads") {
