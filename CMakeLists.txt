@@ -28,6 +28,17 @@ target_compile_options(ulsph_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-ma
 
 configure_file(cmake/config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp @ONLY)
 
+# Hot code is compiled in the libraries, so the host's flags do not decide the engine's speed.
+function(ulsph_library_options target)
+  set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_features(${target} PUBLIC cxx_std_20)
+  target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:ulsph_warnings>)
+  target_compile_options(${target} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>
+    $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+endfunction()
+
+# ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
+# Threads only (xsimd is header-only and used inside correction.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -39,46 +50,56 @@ add_library(ulsph_engine
   engine/src/stabilized.cpp
   engine/src/quadratic.cpp
   engine/src/filtered_reference.cpp
-  engine/src/reference.cpp
   engine/src/contact.cpp
   engine/src/solver.cpp
-  engine/src/scene.cpp
-  engine/src/plan.cpp
-  engine/src/scenes.cpp
-  engine/src/output.cpp
-  engine/src/runner.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
-set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph POSITION_INDEPENDENT_CODE ON)
-target_compile_features(ulsph_engine PUBLIC cxx_std_20)
+set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)
+ulsph_library_options(ulsph_engine)
 target_include_directories(ulsph_engine PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/engine/include>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/kernels/include>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(ulsph_engine
-  PUBLIC Eigen3::Eigen Threads::Threads
-  PRIVATE xsimd tomlplusplus::tomlplusplus ZLIB::ZLIB $<BUILD_INTERFACE:ulsph_warnings>)
-# Hot code is compiled here, so the host's flags do not decide the engine's speed.
-target_compile_options(ulsph_engine PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>
-  $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+target_link_libraries(ulsph_engine PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:xsimd>)
+
+# ulsph::io: scene files, the runner, the writers (history, VTU frames, summary.json).
+add_library(ulsph_io
+  io/src/scene.cpp
+  io/src/plan.cpp
+  io/src/scenes.cpp
+  io/src/output.cpp
+  io/src/runner.cpp
+)
+add_library(ulsph::io ALIAS ulsph_io)
+set_target_properties(ulsph_io PROPERTIES EXPORT_NAME io OUTPUT_NAME ulsph_io)
+ulsph_library_options(ulsph_io)
+target_include_directories(ulsph_io PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/io/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ulsph_io PUBLIC ulsph::engine PRIVATE tomlplusplus::tomlplusplus ZLIB::ZLIB)
 
 if(ULSPH_BUILD_APP)
   find_package(CLI11 CONFIG REQUIRED)
-  add_executable(ulsph engine/app/main.cpp)
-  target_link_libraries(ulsph PRIVATE ulsph::engine CLI11::CLI11 ulsph_warnings)
+  add_executable(ulsph app/main.cpp)
+  target_link_libraries(ulsph PRIVATE ulsph::io CLI11::CLI11 ulsph_warnings)
   install(TARGETS ulsph RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
-# --- installation and the exported package ---
-install(TARGETS ulsph_engine EXPORT ulsphTargets
-  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY engine/include/ulsph kernels/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ulsph)
+# --- installation and the exported package: find_package(ulsph) gives ulsph::engine and ulsph::io ---
 set(ULSPH_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/ulsph)
-install(EXPORT ulsphTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+install(TARGETS ulsph_engine EXPORT ulsphEngineTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS ulsph_io EXPORT ulsphIoTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# radial_simd.hpp needs xsimd and is the engine's own business: not installed.
+install(DIRECTORY engine/include/ulsph kernels/include/ulsph io/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+  PATTERN radial_simd.hpp EXCLUDE)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ulsph)
+install(EXPORT ulsphEngineTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+install(EXPORT ulsphIoTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
 configure_package_config_file(cmake/ulsphConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake
   INSTALL_DESTINATION ${ULSPH_CMAKE_DIR})
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake COMPATIBILITY SameMinorVersion)

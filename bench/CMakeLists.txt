@@ -2,10 +2,10 @@ find_package(benchmark REQUIRED)
 
 # Google Benchmark microbenchmarks of the stages on the bending cylinder.
 add_executable(bench_stages bench_stages.cpp)
-target_link_libraries(bench_stages PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
+target_link_libraries(bench_stages PRIVATE ulsph::io benchmark::benchmark ulsph_warnings)
 target_compile_definitions(bench_stages PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # End-to-end particle-steps/s on the cylinder, 1 and 2 threads.
 add_executable(bench_throughput bench_throughput.cpp)
-target_link_libraries(bench_throughput PRIVATE ulsph::engine ulsph_warnings)
+target_link_libraries(bench_throughput PRIVATE ulsph::io ulsph_warnings)
 target_compile_definitions(bench_throughput PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -4,10 +4,15 @@ include(doctest)
 add_library(ulsph_test_main OBJECT test_main.cpp)
 target_link_libraries(ulsph_test_main PUBLIC doctest::doctest)
 
+# The scalar, pair-by-pair reference of the corrections (tests and cross-checks only; not installed).
+add_library(ulsph_reference STATIC reference/reference.cpp)
+target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
+target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
 set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
-  target_link_libraries(test_${name} PRIVATE ulsph::engine ulsph_test_main ulsph_warnings)
+  target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
   target_include_directories(test_${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(test_${name} PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
@@ -82,7 +87,7 @@ endif()
 # Scene-parser fuzzing: a seeded random-mutation driver in every build (so also under the
 # sanitizer build), and libFuzzer with ASan and UBSan when clang has it.
 add_executable(fuzz_scene_driver fuzz_driver.cpp fuzz_scene.cpp)
-target_link_libraries(fuzz_scene_driver PRIVATE ulsph::engine ulsph_warnings)
+target_link_libraries(fuzz_scene_driver PRIVATE ulsph::io ulsph_warnings)
 target_compile_definitions(fuzz_scene_driver PRIVATE ULSPH_FUZZ_WITH_ENGINE)
 add_test(NAME "fuzz: 20000 seeded mutations of the shipped scenes load, plan and build without a crash"
   COMMAND fuzz_scene_driver ${PROJECT_SOURCE_DIR}/scenes 20000 1)
@@ -100,14 +105,15 @@ if(ULSPH_FUZZ_CLANG AND EXISTS ${ULSPH_FUZZ_CLANG})
 endif()
 if(have_libfuzzer)
   get_target_property(eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
-  set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_scene.cpp ${PROJECT_SOURCE_DIR}/engine/src/scene.cpp
-    ${PROJECT_SOURCE_DIR}/engine/src/settings.cpp ${PROJECT_SOURCE_DIR}/engine/src/plan.cpp)
-  file(GLOB fuzz_headers ${PROJECT_SOURCE_DIR}/engine/include/ulsph/*.hpp ${PROJECT_SOURCE_DIR}/kernels/include/ulsph/kernels/*.hpp)
+  set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_scene.cpp ${PROJECT_SOURCE_DIR}/io/src/scene.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/settings.cpp ${PROJECT_SOURCE_DIR}/io/src/plan.cpp)
+  file(GLOB fuzz_headers ${PROJECT_SOURCE_DIR}/engine/include/ulsph/*.hpp ${PROJECT_SOURCE_DIR}/io/include/ulsph/*.hpp
+    ${PROJECT_SOURCE_DIR}/kernels/include/ulsph/kernels/*.hpp)
   set(fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_scene_libfuzzer)
   add_custom_command(OUTPUT ${fuzz_binary}
     COMMAND ${ULSPH_FUZZ_CLANG} -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
       -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -I${PROJECT_SOURCE_DIR}/engine/include
-      -I${PROJECT_SOURCE_DIR}/kernels/include -I${eigen_include} ${fuzz_sources} -ltomlplusplus -o ${fuzz_binary}
+      -I${PROJECT_SOURCE_DIR}/io/include -I${PROJECT_SOURCE_DIR}/kernels/include -I${eigen_include} ${fuzz_sources} -ltomlplusplus -o ${fuzz_binary}
     DEPENDS ${fuzz_sources} ${fuzz_headers}
     COMMENT "Building the libFuzzer scene target with ${ULSPH_FUZZ_CLANG}")
   add_custom_target(fuzz_scene_libfuzzer ALL DEPENDS ${fuzz_binary})
@@ -156,7 +162,7 @@ endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
 add_executable(dump_weights_2d dump_weights_2d.cpp)
-target_link_libraries(dump_weights_2d PRIVATE ulsph::engine ulsph_warnings)
+target_link_libraries(dump_weights_2d PRIVATE ulsph_reference ulsph_warnings)
 set(ULSPH_SHARED_REFERENCE ${PROJECT_SOURCE_DIR}/../shared/reference/stabilization_2d.py)
 if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
   add_test(NAME "reference: C++ weights match stabilization_2d.py on its 12 x 12 grid"

@@ -9,7 +9,7 @@
 //   G2 i j gx gy                      quadratic gradient weight G2_j(x_i)
 //   H2h i j hx hy                     quadratic Hessian weight H2_j(x_i) h
 // and s i j sx sy from the scalar reference of the quadratic stabilized weights.
-#include "ulsph/reference.hpp"
+#include "reference/reference.hpp"
 #include "ulsph/solver.hpp"
 
 #include <cstdio>

@@ -2,7 +2,7 @@
 // formulation as the derivative of the discrete energy.
 #include "support.hpp"
 
-#include "ulsph/reference.hpp"
+#include "reference/reference.hpp"
 
 #include <doctest/doctest.h>
 

@@ -1,7 +1,7 @@
 // The corrected Hessian and the Hessian-difference stabilization (METHOD.md section 6).
 #include "support.hpp"
 
-#include "ulsph/reference.hpp"
+#include "reference/reference.hpp"
 
 #include <doctest/doctest.h>
 

@@ -1,4 +1,4 @@
-#include "ulsph/reference.hpp"
+#include "reference.hpp"
 
 #include "ulsph/kernels/smoothing.hpp"
 
