@@ -10,18 +10,24 @@
 namespace ulsph {
 namespace {
 
-std::string describe(const toml::node& n) {
-    std::ostringstream s;
+/// A scalar TOML value as the engine's settings take it; none for arrays, tables and dates.
+std::optional<SettingValue> scalar_value(const toml::node& n) {
     switch (n.type()) {
-    case toml::node_type::string: s << "the string \"" << n.value<std::string>().value_or("") << "\""; break;
-    case toml::node_type::integer: s << "the integer " << n.value<std::int64_t>().value_or(0); break;
-    case toml::node_type::floating_point: s << "the number " << n.value<double>().value_or(0.0); break;
-    case toml::node_type::boolean: s << "the boolean " << (n.value<bool>().value_or(false) ? "true" : "false"); break;
-    case toml::node_type::array: s << "an array"; break;
-    case toml::node_type::table: s << "a table"; break;
-    default: s << "a date or time"; break;
+    case toml::node_type::string: return SettingValue(n.value<std::string>().value_or(""));
+    case toml::node_type::integer: return SettingValue(n.value<std::int64_t>().value_or(0));
+    case toml::node_type::floating_point: return SettingValue(n.value<double>().value_or(0.0));
+    case toml::node_type::boolean: return SettingValue(n.value<bool>().value_or(false));
+    default: return std::nullopt;
     }
-    return s.str();
+}
+
+std::string describe(const toml::node& n) {
+    if (const auto v = scalar_value(n)) return describe_value(*v);
+    switch (n.type()) {
+    case toml::node_type::array: return "an array";
+    case toml::node_type::table: return "a table";
+    default: return "a date or time";
+    }
 }
 
 /// Reads typed keys from the scene table, records which keys were read, and reports every
@@ -95,6 +101,26 @@ public:
         std::string list;
         for (const auto& o : options) list += (list.empty() ? "\"" : ", \"") + o + "\"";
         fail(section + "." + key, "expected one of " + list + ", got \"" + v + "\"");
+    }
+
+    /// The engine's settings keys ([discretization], [material], [formulation]), through
+    /// Settings::set: the same checks and messages as a host setting them in code.
+    void settings(Settings& s) {
+        for (const auto& info : setting_keys()) {
+            const auto dot = info.key.find('.');
+            const toml::node* n = find(info.key.substr(0, dot), info.key.substr(dot + 1));
+            if (!n) {
+                if (info.required) fail(info.key, "is required (expected " + info.expected + ")");
+                continue;
+            }
+            const auto v = scalar_value(*n);
+            if (!v) fail(info.key, "expected " + info.expected + ", got " + describe(*n));
+            try {
+                s.set(info.key, *v);
+            } catch (const SettingError& e) {
+                fail(info.key, e.problem());
+            }
+        }
     }
 
     /// Every key in the file must have been read by now.
@@ -202,17 +228,33 @@ double SceneConfig::param(const std::string& key) const {
     return it->second;
 }
 
-SceneConfig parse_scene(const std::string& text, const std::filesystem::path& file,
-                        const std::vector<Override>& overrides) {
-    toml::table root;
+namespace {
+
+toml::table parse_toml(const std::string& text, const std::filesystem::path& file) {
     try {
-        root = toml::parse(text, file.string());
+        return toml::parse(text, file.string());
     } catch (const toml::parse_error& e) {
         const auto& b = e.source().begin;
         std::ostringstream msg;
         msg << file.string() << ":" << b.line << ":" << b.column << ": TOML syntax error: " << e.description();
         throw SceneError(msg.str());
     }
+}
+
+/// The laws' combined limits, with the file in front as every scene message has it.
+void validate_settings(const Settings& s, const std::filesystem::path& file) {
+    try {
+        s.validate();
+    } catch (const SettingError& e) {
+        throw SceneError(file.string() + ": " + e.what());
+    }
+}
+
+}  // namespace
+
+SceneConfig parse_scene(const std::string& text, const std::filesystem::path& file,
+                        const std::vector<Override>& overrides) {
+    toml::table root = parse_toml(text, file);
     std::set<std::string> overridden;
     for (const auto& o : overrides) {
         apply_override(root, o, file);
@@ -237,47 +279,11 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
                                       "-D, got " + std::to_string(c.dimension));
     c.end_time = r.number("scene", "end_time", std::nullopt);
 
-    Settings& s = c.settings;
-    s.spacing = r.number("discretization", "spacing", std::nullopt);
-    s.kernel = kernels::kernel_from_name(
-        r.choice("discretization", "kernel", std::string("cubic_spline"), {"cubic_spline", "wendland_c2"}));
-    s.h_over_dx = r.number("discretization", "h_over_dx", 1.3);
-    s.cfl = r.number("discretization", "cfl", 0.3);
-    if (s.cfl > 1.0) r.fail("discretization.cfl", "expected a Courant number in (0, 1], got " + std::to_string(s.cfl));
-    s.dt = r.number_opt("discretization", "dt", true);
+    r.settings(c.settings);
     c.jitter = r.number("discretization", "jitter", 0.0, false);
     if (!(c.jitter >= 0.0 && c.jitter < 0.5))
         r.fail("discretization.jitter", "expected a fraction of the spacing in [0, 0.5), got " + std::to_string(c.jitter));
     c.seed = r.integer("discretization", "seed", 1, 0, 2147483647);
-    s.dt_control = time_step_control_from_name(
-        r.choice("discretization", "dt_control", std::string("operator"), {"operator", "cfl"}));
-    s.dt_safety = r.number("discretization", "dt_safety", 0.5);
-    if (s.dt_safety > 1.0)
-        r.fail("discretization.dt_safety", "expected a fraction of the stability limit in (0, 1], got " +
-                                               std::to_string(s.dt_safety));
-    s.dt_min_factor = r.number("discretization", "dt_min_factor", 0.05, false);
-    if (!(s.dt_min_factor >= 0.0 && s.dt_min_factor < 1.0))
-        r.fail("discretization.dt_min_factor", "expected a fraction of the CFL step in [0, 1), got " +
-                                                   std::to_string(s.dt_min_factor));
-    s.power_iterations = static_cast<int>(r.integer("discretization", "power_iterations", 3, 1, 1000));
-
-    s.material.model = material_from_name(
-        r.choice("material", "model", std::string("neo_hookean"), {"neo_hookean", "compressible_neo_hookean"}));
-    s.material.density = r.number("material", "density", 1000.0);
-    s.material.shear_modulus = r.number("material", "shear_modulus", std::nullopt);
-    s.material.bulk_modulus = r.number("material", "bulk_modulus", std::nullopt);
-
-    s.formulation = formulation_from_name(
-        r.choice("formulation", "kind", std::string("total"), {"total", "updated", "stabilized"}));
-    s.update_every = static_cast<int>(r.integer("formulation", "update_every", 3, 1, 1000000));
-    s.eta = r.number("formulation", "eta", 1.5, false);
-    if (s.eta < 0.0) r.fail("formulation.eta", "expected a non-negative number, got " + std::to_string(s.eta));
-    s.h_scale = r.number("formulation", "h_scale", 1.0);
-    s.update_strain = r.number("formulation", "update_strain", 0.0, false);
-    if (s.update_strain < 0.0)
-        r.fail("formulation.update_strain", "expected a non-negative strain (0 = off), got " + std::to_string(s.update_strain));
-    s.hessian = hessian_from_name(r.choice("formulation", "hessian", std::string("paper"), {"paper", "quadratic"}));
-    s.reference = reference_from_name(r.choice("formulation", "reference", std::string("current"), {"current", "filtered"}));
 
     c.output_every = r.number("output", "every", c.end_time / 100.0);
     c.write_frames = r.boolean("output", "frames", true);
@@ -289,12 +295,18 @@ SceneConfig parse_scene(const std::string& text, const std::filesystem::path& fi
                                     : r.number(kind->section, p.key, p.default_value, p.positive);
 
     r.reject_unknown();
-    try {
-        s.validate();
-    } catch (const std::invalid_argument& e) {
-        throw SceneError(file.string() + ": " + e.what());
-    }
+    validate_settings(c.settings, file);
     return c;
+}
+
+Settings parse_settings(const std::string& text, const std::filesystem::path& origin) {
+    toml::table root = parse_toml(text, origin);
+    Reader r(root, origin, {});
+    Settings s;
+    r.settings(s);
+    r.reject_unknown();
+    validate_settings(s, origin);
+    return s;
 }
 
 SceneConfig load_scene(const std::filesystem::path& file, const std::vector<Override>& overrides) {

@@ -3,8 +3,12 @@
 
 #include "ulsph/kernels/smoothing.hpp"
 
+#include <cstdint>
 #include <optional>
+#include <stdexcept>
 #include <string>
+#include <variant>
+#include <vector>
 
 namespace ulsph {
 
@@ -32,6 +36,33 @@ const char* reference_name(ReferenceKind r);
 enum class MaterialModel { NeoHookean, CompressibleNeoHookean };
 MaterialModel material_from_name(const std::string& name);
 const char* material_name(MaterialModel m);
+
+/// A value for a setting, as a scene file's TOML value or a host's code gives it.
+using SettingValue = std::variant<bool, std::int64_t, double, std::string>;
+/// How messages name a value: "the number 0.5", "the integer 3", "the string \"x\"", "the boolean true".
+std::string describe_value(const SettingValue& value);
+
+/// A setting that is unknown, missing or wrong. what() is "key 'section.key': problem", which a
+/// scene file's message follows with its file name in front.
+class SettingError : public std::invalid_argument {
+public:
+    SettingError(const std::string& key, const std::string& problem);
+    const std::string& key() const noexcept { return key_; }
+    /// What is wrong and what was expected, without the key.
+    const std::string& problem() const noexcept { return problem_; }
+
+private:
+    std::string key_, problem_;
+};
+
+/// A key of Settings as the scene files' [discretization], [material] and [formulation] sections name it.
+struct SettingInfo {
+    std::string key;       ///< "section.key"
+    std::string expected;  ///< what a value must be, e.g. "a positive number"
+    bool required;         ///< a scene file must give it (the spacing and the two moduli)
+};
+/// Every key Settings::set accepts, in the scene files' order.
+const std::vector<SettingInfo>& setting_keys();
 
 struct MaterialSettings {
     MaterialModel model = MaterialModel::NeoHookean;
@@ -72,7 +103,17 @@ struct Settings {
     double support_radius() const { return 2.0 * smoothing_length(); }
     /// The time step the solver takes: the fixed dt, or the CFL step.
     double time_step() const;
-    /// Throws std::invalid_argument naming the offending setting.
+    /// Sets "section.key" (the scene files' names, e.g. "formulation.kind") with the scene files'
+    /// checks; throws SettingError with their message for an unknown key or a wrong value.
+    void set(const std::string& key, const SettingValue& value);
+    void set(const std::string& key, double value) { set(key, SettingValue(value)); }
+    void set(const std::string& key, int value) { set(key, SettingValue(std::int64_t{value})); }
+    void set(const std::string& key, std::int64_t value) { set(key, SettingValue(value)); }
+    void set(const std::string& key, bool value) { set(key, SettingValue(value)); }
+    void set(const std::string& key, const char* value) { set(key, SettingValue(std::string(value))); }
+    void set(const std::string& key, const std::string& value) { set(key, SettingValue(value)); }
+    /// Checks every setting as set() and a scene file do, and the laws' combined limits; throws
+    /// SettingError naming the first wrong key.
     void validate() const;
 };
 

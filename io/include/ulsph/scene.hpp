@@ -60,6 +60,10 @@ struct SceneConfig {
     double param(const std::string& key) const;
 };
 
+/// Reads the [discretization], [material] and [formulation] sections of a TOML text (an embedding
+/// host's options) with the scene files' checks and messages, `origin` standing for the file name
+/// in them. Any other section or key is an error. Throws SceneError.
+Settings parse_settings(const std::string& text, const std::filesystem::path& origin = "options");
 /// Reads and validates a scene file. Throws SceneError.
 SceneConfig load_scene(const std::filesystem::path& file, const std::vector<Override>& overrides = {});
 /// Same, from TOML text (file is used in messages only).
