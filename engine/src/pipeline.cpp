@@ -23,12 +23,22 @@ SimulationFailure make_failure(const State<D>& s, Index internal, const std::str
 
 template <int D>
 Stage<D>& Pipeline<D>::add(Phase phase, std::unique_ptr<Stage<D>> stage) {
+    return insert_before(phase, {}, std::move(stage));  // no stage is unnamed: at the end
+}
+
+template <int D>
+Stage<D>& Pipeline<D>::insert_before(Phase phase, const std::string& before, std::unique_ptr<Stage<D>> stage) {
     auto& list = stages_[static_cast<int>(phase)];
+    auto at = std::find_if(list.begin(), list.end(), [&](const Entry& e) { return e.timing.name == before; });
     Entry e;
     e.timing.name = stage->name();
     e.stage = std::move(stage);
-    list.push_back(std::move(e));
-    return *list.back().stage;
+    return *list.insert(at, std::move(e))->stage;
+}
+
+template <int D>
+void Pipeline<D>::provide(Field f) {
+    if (std::find(provided_.begin(), provided_.end(), f) == provided_.end()) provided_.push_back(f);
 }
 
 template <int D>
@@ -74,6 +84,14 @@ template <int D>
 std::vector<std::string> Pipeline<D>::stage_names(Phase phase) const {
     std::vector<std::string> out;
     for (const auto& e : stages_[static_cast<int>(phase)]) out.push_back(e.stage->name());
+    return out;
+}
+
+template <int D>
+std::vector<std::string> Pipeline<D>::stage_names() const {
+    std::vector<std::string> out;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) out.push_back(e.timing.name);
     return out;
 }
 

@@ -19,7 +19,12 @@ void Body<D>::validate() const {
     if (!velocity.empty() && velocity.size() != n)
         throw std::invalid_argument("body: " + std::to_string(velocity.size()) + " velocities for " +
                                     std::to_string(n) + " particles");
+    if (!mass.empty() && mass.size() != n)
+        throw std::invalid_argument("body: " + std::to_string(mass.size()) + " masses for " + std::to_string(n) +
+                                    " particles");
     for (std::size_t i = 0; i < n; ++i) {
+        if (!mass.empty() && !(mass[i] > 0.0 && std::isfinite(mass[i])))
+            throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-positive mass");
         if (!position[i].allFinite()) throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-finite position");
         if (!(volume[i] > 0.0) || !std::isfinite(volume[i]))
             throw std::invalid_argument("body: particle " + std::to_string(i) + " has a non-positive volume");
@@ -53,10 +58,86 @@ void Body<D>::validate() const {
 }
 
 template <int D>
+Body<D> Body<D>::from_arrays(std::span<const double> positions, std::span<const double> volumes,
+                             std::span<const double> velocities) {
+    if (positions.size() % D != 0)
+        throw std::invalid_argument("body: " + std::to_string(positions.size()) + " position values are not " +
+                                    std::to_string(D) + " per particle");
+    const std::size_t n = positions.size() / D;
+    if (volumes.size() != n)
+        throw std::invalid_argument("body: " + std::to_string(volumes.size()) + " volumes for " + std::to_string(n) +
+                                    " particles");
+    if (!velocities.empty() && velocities.size() != n * D)
+        throw std::invalid_argument("body: " + std::to_string(velocities.size()) + " velocity values for " +
+                                    std::to_string(n) + " particles (" + std::to_string(D) + " each)");
+    Body b;
+    b.position.resize(n);
+    b.volume.assign(volumes.begin(), volumes.end());
+    if (!velocities.empty()) b.velocity.resize(n);
+    for (std::size_t i = 0; i < n; ++i)
+        for (int a = 0; a < D; ++a) {
+            b.position[i][a] = positions[D * i + a];
+            if (!velocities.empty()) b.velocity[i][a] = velocities[D * i + a];
+        }
+    return b;
+}
+
+template <int D>
+void Body<D>::set_densities(std::span<const double> densities) {
+    if (densities.size() != volume.size())
+        throw std::invalid_argument("body: " + std::to_string(densities.size()) + " densities for " +
+                                    std::to_string(volume.size()) + " particles");
+    mass.resize(volume.size());
+    for (std::size_t i = 0; i < volume.size(); ++i) mass[i] = densities[i] * volume[i];
+}
+
+const char* quantity_name(Quantity q) {
+    switch (q) {
+    case Quantity::Position: return "position";
+    case Quantity::Velocity: return "velocity";
+    case Quantity::Displacement: return "displacement";
+    case Quantity::DeformationGradient: return "deformation_gradient";
+    case Quantity::CauchyStress: return "cauchy";
+    case Quantity::J: return "J";
+    case Quantity::ModeIndicator: return "mode_indicator";
+    }
+    return "?";
+}
+
+Quantity quantity_from_name(const std::string& name) {
+    std::string list;
+    for (Quantity q : {Quantity::Position, Quantity::Velocity, Quantity::Displacement, Quantity::DeformationGradient,
+                       Quantity::CauchyStress, Quantity::J, Quantity::ModeIndicator}) {
+        if (name == quantity_name(q)) return q;
+        list += (list.empty() ? "\"" : ", \"") + std::string(quantity_name(q)) + "\"";
+    }
+    throw std::invalid_argument("unknown quantity \"" + name + "\" (expected one of " + list + ")");
+}
+
+int quantity_components(Quantity q, int dimension) {
+    switch (q) {
+    case Quantity::Position:
+    case Quantity::Velocity:
+    case Quantity::Displacement: return dimension;
+    case Quantity::DeformationGradient:
+    case Quantity::CauchyStress: return dimension * dimension;
+    default: return 1;
+    }
+}
+
+template <int D>
 Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
+    : Solver(body, settings, std::make_unique<ThreadPool>(threads)) {}
+
+template <int D>
+Solver<D>::Solver(const Body<D>& body, const Settings& settings, Executor& executor)
+    : Solver(body, settings, std::make_unique<ThreadPool>(executor)) {}
+
+template <int D>
+Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool)
     : settings_(settings),
       material_(make_material(settings.material)),
-      pool_(std::make_unique<ThreadPool>(threads)),
+      pool_(std::move(pool)),
       pipeline_({Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume}) {
     settings_.validate();
     body.validate();
@@ -79,8 +160,9 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
         ps.vec(Field::InitialPosition).set(k, body.position[o]);
         ps.vec(Field::Velocity).set(k, body.velocity.empty() ? Vec<D>::Zero() : body.velocity[o]);
         ps.scalar(Field::Volume)[k] = body.volume[o];
-        ps.scalar(Field::Mass)[k] = settings_.material.density * body.volume[o];
+        ps.scalar(Field::Mass)[k] = body.mass.empty() ? settings_.material.density * body.volume[o] : body.mass[o];
     }
+    // Known before the set-up runs, so that a failure there reports them.
     state_.dt = settings_.time_step();
     state_.dt_prev = state_.dt;
     dt_cfl_ = settings_.cfl * settings_.spacing / settings_.material.wave_speed();
@@ -98,9 +180,174 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
         initial_neighbours_ = std::make_unique<NeighbourList>(state_.neighbours);
     pipeline_.run(Phase::Evaluate, ctx);
     evaluated_ = true;
+    initial_time_step();
+    measure_incremental_strain();
+}
+
+template <int D>
+void Solver<D>::initial_time_step() {
+    state_.dt = settings_.time_step();
+    state_.time_base = state_.time;
+    state_.step_base = state_.step;
+    dt_stable_ = dt_stable_min_ = std::numeric_limits<double>::infinity();
+    dt_factor_min_ = 1.0;
+    for (auto& p : power_) p.clear();
     control_time_step(30);
     state_.dt_prev = state_.dt;
-    measure_incremental_strain();
+}
+
+template <int D>
+void Solver<D>::advance(std::int64_t steps) {
+    if (steps < 0) throw std::invalid_argument("advance: " + std::to_string(steps) + " steps (expected 0 or more)");
+    for (std::int64_t k = 0; k < steps; ++k) step();
+    evaluate();
+}
+
+template <int D>
+void Solver<D>::advance_to(double t) {
+    if (!std::isfinite(t)) throw std::invalid_argument("advance_to: the time must be finite");
+    evaluate();
+    while (state_.time < t - 1e-9 * state_.dt) {
+        step();
+        evaluate();
+    }
+}
+
+template <int D>
+void Solver<D>::set_time_step(double dt) {
+    Settings s = settings_;
+    s.set("discretization.dt", dt);
+    settings_.dt = s.dt;
+    if (dt != state_.dt) {
+        state_.time_base = state_.time;
+        state_.step_base = state_.step;
+        state_.dt = dt;
+        if (state_.step == 0) state_.dt_prev = dt;
+    }
+}
+
+template <int D>
+void Solver<D>::read(Quantity q, std::span<double> out) {
+    const int nc = quantity_components(q, D);
+    const Index n = state_.n;
+    if (out.size() != static_cast<std::size_t>(n * nc))
+        throw std::invalid_argument(std::string("read: \"") + quantity_name(q) + "\" needs " + std::to_string(n * nc) +
+                                    " values (" + std::to_string(n) + " particles, " + std::to_string(nc) +
+                                    " each), got a buffer of " + std::to_string(out.size()));
+    evaluate();
+    std::vector<Vec<D>> v;
+    std::vector<double> mode;
+    if (q == Quantity::Velocity) v = synchronized_velocity();
+    if (q == Quantity::ModeIndicator) mode = mode_indicator();
+    const auto& ps = state_.particles;
+    pool_->for_ranges(n, [&](Index b, Index e) {
+        for (Index i = b; i < e; ++i) {
+            double* o = out.data() + nc * state_.original_id[static_cast<std::size_t>(i)];
+            switch (q) {
+            case Quantity::Position:
+            case Quantity::Displacement: {
+                Vec<D> x = position(i);
+                if (q == Quantity::Displacement) x -= initial_position(i);
+                for (int a = 0; a < D; ++a) o[a] = x[a];
+                break;
+            }
+            case Quantity::Velocity:
+                for (int a = 0; a < D; ++a) o[a] = v[static_cast<std::size_t>(i)][a];
+                break;
+            case Quantity::DeformationGradient:
+            case Quantity::CauchyStress: {
+                const Mat<D> m = q == Quantity::CauchyStress ? Mat<D>(cauchy_stress(i).template topLeftCorner<D, D>())
+                                                             : ps.mat(Field::DefGrad).get(i);
+                for (int p = 0; p < D; ++p)
+                    for (int c = 0; c < D; ++c) o[D * p + c] = m(p, c);
+                break;
+            }
+            case Quantity::J: o[0] = ps.mat(Field::DefGrad).get(i).determinant(); break;
+            case Quantity::ModeIndicator: o[0] = mode[static_cast<std::size_t>(i)]; break;
+            }
+        }
+    });
+}
+
+template <int D>
+void Solver<D>::set_external_force(std::span<const double> forces) {
+    const Index n = state_.n;
+    if (forces.size() != static_cast<std::size_t>(n * D))
+        throw std::invalid_argument("set_external_force: " + std::to_string(forces.size()) + " values for " +
+                                    std::to_string(n) + " particles (" + std::to_string(D) + " each)");
+    for (std::size_t k = 0; k < forces.size(); ++k)
+        if (!std::isfinite(forces[k]))
+            throw std::invalid_argument("set_external_force: particle " + std::to_string(k / D) +
+                                        " has a non-finite force");
+    auto& ps = state_.particles;
+    if (!ps.has(Field::ExternalForce)) {
+        // Before the kick: the Evaluate phase, and the time-step bound, see the internal force alone.
+        pipeline_.provide(Field::ExternalForce);
+        pipeline_.insert_before(Phase::Advance, "kick", std::make_unique<ApplyExternalForce<D>>());
+        ps.allocate(Field::ExternalForce, n);
+        pipeline_.assemble(state_);
+    }
+    const auto e = ps.vec(Field::ExternalForce);
+    for (Index i = 0; i < n; ++i) {
+        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(i)]);
+        for (int a = 0; a < D; ++a) e.c[a][i] = forces[D * o + a];
+    }
+}
+
+template <int D>
+void Solver<D>::set_body_acceleration(const Vec<D>& g) {
+    if (!g.allFinite()) throw std::invalid_argument("set_body_acceleration: the acceleration must be finite");
+    std::vector<double> f(static_cast<std::size_t>(state_.n * D));
+    const double* m = state_.particles.scalar(Field::Mass);
+    for (Index i = 0; i < state_.n; ++i) {
+        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(i)]);
+        for (int a = 0; a < D; ++a) f[D * o + a] = m[i] * g[a];
+    }
+    set_external_force(f);
+}
+
+template <int D>
+void Solver<D>::fix(std::span<const Index> particles) {
+    std::vector<Index> internal;
+    for (Index k : particles) {
+        if (k < 0 || k >= state_.n)
+            throw std::invalid_argument("fix: particle " + std::to_string(k) + " is outside 0.." +
+                                        std::to_string(state_.n - 1));
+        internal.push_back(internal_of_original_[static_cast<std::size_t>(k)]);
+    }
+    FixedConstraint<D>* fixed = nullptr;
+    for (auto* c : constraints_)
+        if (auto* f = dynamic_cast<FixedConstraint<D>*>(c)) fixed = f;
+    if (fixed) {
+        fixed->add(internal);
+    } else {
+        // Where the body's fixed list puts it: after the kick (and the other constraints), before the drift.
+        auto& stage = pipeline_.insert_before(Phase::Advance, "drift", std::make_unique<FixedConstraint<D>>(internal));
+        fixed = &static_cast<FixedConstraint<D>&>(stage);
+        constraints_.insert(constraints_.begin(), fixed);
+    }
+    fixed->constrain(state_.particles.vec(Field::Velocity));
+    // Before the first step the set-up bound is taken again with the constraint, as the
+    // constructor would have: the run is then the one with the particles in Body::fixed.
+    if (state_.step == 0) initial_time_step();
+}
+
+template <int D>
+Stage<D>& Solver<D>::add_stage(Phase phase, std::unique_ptr<Stage<D>> stage) {
+    if (phase == Phase::Setup)
+        throw std::invalid_argument("add_stage: stage '" + stage->name() + "' cannot join the Setup phase, which has run");
+    Stage<D>& s = pipeline_.add(phase, std::move(stage));
+    pipeline_.assemble(state_);
+    evaluated_ = false;
+    return s;
+}
+
+template <int D>
+std::vector<std::string> Solver<D>::field_names() const {
+    std::vector<std::string> out;
+    for (Field f : state_.particles.allocated()) out.push_back(field_info(f).name);
+    for (Field f : state_.pairs.allocated()) out.push_back(field_info(f).name);
+    return out;
 }
 
 template <int D>
@@ -357,10 +604,15 @@ std::vector<Vec<D>> Solver<D>::synchronized_velocity() const {
     const auto vh = state_.particles.vec(Field::Velocity);
     const double half = state_.step == 0 ? 0.0 : 0.5 * state_.dt_prev;
     const bool has_force = state_.particles.has(Field::Force) && evaluated_;
+    const bool external = state_.particles.has(Field::ExternalForce);
     for (Index i = 0; i < n; ++i) {
         Vec<D> vi = vh.get(i);
-        if (has_force && half > 0.0)
-            vi += half * state_.particles.vec(Field::Force).get(i) / state_.particles.scalar(Field::Mass)[i];
+        if (has_force && half > 0.0) {
+            // Between Evaluate and Advance the force field holds the internal force alone.
+            Vec<D> f = state_.particles.vec(Field::Force).get(i);
+            if (external) f += state_.particles.vec(Field::ExternalForce).get(i);
+            vi += half * f / state_.particles.scalar(Field::Mass)[i];
+        }
         v.set(i, vi);
     }
     for (auto* c : constraints_) c->constrain(v);

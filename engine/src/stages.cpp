@@ -189,6 +189,17 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
 }
 
 template <int D>
+void ApplyExternalForce<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto e = std::as_const(s.particles).vec(Field::ExternalForce);
+    const auto f = s.particles.vec(Field::Force);
+    ctx.pool.for_ranges(s.n, [&](Index b, Index end) {
+        for (int a = 0; a < D; ++a)
+            for (Index i = b; i < end; ++i) f.c[a][i] += e.c[a][i];
+    });
+}
+
+template <int D>
 void Kick<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto f = std::as_const(s.particles).vec(Field::Force);
@@ -223,6 +234,11 @@ void FixedConstraint<D>::constrain(VecView<D> v) const {
 template <int D>
 void FixedConstraint<D>::remap(const std::vector<Index>& internal_of_original) {
     for (Index& i : particles_) i = internal_of_original[static_cast<std::size_t>(i)];
+}
+
+template <int D>
+void FixedConstraint<D>::add(const std::vector<Index>& internal) {
+    particles_.insert(particles_.end(), internal.begin(), internal.end());
 }
 
 template <int D>
@@ -268,6 +284,7 @@ Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi) {
     template class DeformationGradient<D>;    \
     template class StressUpdate<D>;           \
     template class InternalForce<D>;          \
+    template class ApplyExternalForce<D>;     \
     template class Kick<D>;                   \
     template class Drift<D>;                  \
     template class FixedConstraint<D>;        \

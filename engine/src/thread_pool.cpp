@@ -59,7 +59,16 @@ void ThreadPool::worker_loop() {
 void ThreadPool::run_chunks(Index chunks, const std::function<void(Index)>& task) {
     if (chunks <= 0) return;
     errors_.assign(static_cast<std::size_t>(chunks), nullptr);
-    if (workers_.empty() || chunks == 1) {
+    if (executor_) {
+        // Nothing throws into the host's executor: each chunk keeps its own exception.
+        executor_->run(chunks, [&](Index c) {
+            try {
+                task(c);
+            } catch (...) {
+                errors_[static_cast<std::size_t>(c)] = std::current_exception();
+            }
+        });
+    } else if (workers_.empty() || chunks == 1) {
         next_.store(0);
         finished_.store(0);
         drain(task, chunks);

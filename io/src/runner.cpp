@@ -141,14 +141,8 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     RunLimits limits = opt.limits;
     limits.threads = opt.threads;
     // Refusals come first: nothing is allocated or written for a run that cannot go ahead.
-    sum.estimate = plan_run(c, limits, opt.thresholds);
+    SceneSetup<D> setup = prepare_scene<D>(c, limits, sum.estimate, opt.thresholds);
     sum.warnings = sum.estimate.warnings;
-    SceneSetup<D> setup = build_scene<D>(c);
-    try {
-        setup.body.validate();
-    } catch (const std::invalid_argument& e) {
-        throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
-    }
     // Known before the solver exists, so that a set-up failure reports them truthfully.
     sum.particles = setup.body.size();
     sum.threads = resolved_threads(opt.threads);
@@ -178,7 +172,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         sum.threads = sv.threads();
         sum.dt = sv.dt();
         sum.neighbors_mean = sv.state().neighbours.mean_neighbours();
-        sum.bytes_per_particle = double(sv.bytes()) / double(sv.size());
+        sum.bytes_per_particle = sv.bytes_per_particle();  // what the API reports
 
         std::vector<std::string> cols{"time", "kinetic_energy", "strain_energy", "total_energy"};
         for (const auto& p : setup.probes) cols.push_back(p.name);
@@ -409,6 +403,22 @@ FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
 
 template FrameData frame_of<2>(const Solver<2>&, std::vector<double>);
 template FrameData frame_of<3>(const Solver<3>&, std::vector<double>);
+
+template <int D>
+SceneSetup<D> prepare_scene(const SceneConfig& c, const RunLimits& limits, RunEstimate& estimate,
+                            const WarningThresholds& thresholds) {
+    estimate = plan_run(c, limits, thresholds);
+    SceneSetup<D> setup = build_scene<D>(c);
+    try {
+        setup.body.validate();
+    } catch (const std::invalid_argument& e) {
+        throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
+    }
+    return setup;
+}
+
+template SceneSetup<2> prepare_scene<2>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
+template SceneSetup<3> prepare_scene<3>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
 
 RunSummary run_scene(const SceneConfig& config, const RunOptions& options) {
     if (config.dimension == 2) return run<2>(config, options);

@@ -18,7 +18,7 @@ enum class Field : int {
     InitialPosition,  ///< X, position at t = 0 (the reference of the total Lagrangian form)
     RefPosition,      ///< x^r, position at the last reference update (updated Lagrangian)
     Velocity,         ///< v (holds v^{n-1/2} between steps)
-    Force,            ///< E - T, total force on the particle
+    Force,            ///< -T, the internal force (E - T once the external_force stage has run)
     Mass,             ///< m = rho0 V^0
     Volume,           ///< V^0
     RefVolume,        ///< V^r = det(F^r) V^0
@@ -40,6 +40,8 @@ enum class Field : int {
     QuadGrad,           ///< per pair: G2_j(x_i), the quadratic-exact gradient weight
     QuadHessH,          ///< per pair: H2_j(x_i) h, the quadratic-exact Hessian weight times h
     IncDefGrad2,        ///< f2_i = sum_j x_j (x) G2_j(x_i)
+    // Only when the host applies external forces:
+    ExternalForce,      ///< E, the host's force on the particle (body force or coupling), added before the kick
     Count
 };
 
@@ -77,6 +79,7 @@ inline const FieldInfo& field_info(Field f) {
         {"quadratic_gradient_weight", Shape::Vector, Location::Pair},
         {"quadratic_hessian_weight_h", Shape::Vector, Location::Pair},
         {"quadratic_incremental_deformation_gradient", Shape::Matrix, Location::Particle},
+        {"external_force", Shape::Vector, Location::Particle},
     }};
     return table[static_cast<std::size_t>(f)];
 }

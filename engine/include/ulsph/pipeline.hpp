@@ -48,6 +48,10 @@ public:
     explicit Pipeline(std::vector<Field> provided) : provided_(std::move(provided)) {}
 
     Stage<D>& add(Phase phase, std::unique_ptr<Stage<D>> stage);
+    /// Inserts the stage before the first one of the phase named `before` (at the end if none is).
+    Stage<D>& insert_before(Phase phase, const std::string& before, std::unique_ptr<Stage<D>> stage);
+    /// A field the host fills itself (such as external_force): it counts as available from the start.
+    void provide(Field f);
 
     template <class S, class... Args>
     S& emplace(Phase phase, Args&&... args) {
@@ -64,6 +68,8 @@ public:
 
     std::vector<StageTiming> timings() const;
     std::vector<std::string> stage_names(Phase phase) const;
+    /// Every stage's name, phase by phase (Setup, Update, Evaluate, Advance), as summary.json lists them.
+    std::vector<std::string> stage_names() const;
     /// Every field some stage reads or writes, and the body's.
     std::vector<Field> fields() const;
 

@@ -1,5 +1,6 @@
 /// The solver: a body, the settings, the pipeline assembled for them, and a thin step loop.
-/// This is the embedding API: build a Body, construct a Solver, call step().
+/// This is the embedding API (docs/embedding.md): a Body from the host's arrays, Settings set in
+/// code, a Solver advanced by steps or to a time, bulk reads and external forces in the host's order.
 #pragma once
 
 #include "ulsph/contact.hpp"
@@ -9,6 +10,8 @@
 #include <array>
 #include <functional>
 #include <memory>
+#include <span>
+#include <string>
 #include <vector>
 
 namespace ulsph {
@@ -20,6 +23,7 @@ struct Body {
     std::vector<Vec<D>> position;  ///< X, initial positions
     std::vector<Vec<D>> velocity;  ///< v at t = 0 (empty: at rest)
     std::vector<double> volume;    ///< V^0
+    std::vector<double> mass;      ///< per-particle masses (empty: material.density times the volume)
     std::vector<Index> fixed;      ///< particles held at X with zero velocity
     struct Symmetry {
         std::vector<Index> particles;
@@ -31,7 +35,32 @@ struct Body {
     Index size() const { return static_cast<Index>(position.size()); }
     /// Throws std::invalid_argument on inconsistent sizes, bad indices or non-finite values.
     void validate() const;
+
+    /// A body from the host's arrays: positions (n * D values, interleaved per particle:
+    /// x0 y0 [z0] x1 y1 ...), volumes (n) and velocities (n * D, or empty: at rest). Throws
+    /// std::invalid_argument when the sizes do not fit together.
+    static Body from_arrays(std::span<const double> positions, std::span<const double> volumes,
+                            std::span<const double> velocities = {});
+    /// Masses from per-particle densities (n values): m_i = rho_i V_i.
+    void set_densities(std::span<const double> densities);
 };
+
+/// What a host can read in bulk (Solver::read), in its own particle order.
+enum class Quantity {
+    Position,             ///< x, D per particle
+    Velocity,             ///< v at the current time (synchronised: v^{n-1/2} + dt/2 a^n), D per particle
+    Displacement,         ///< x - X, D per particle
+    DeformationGradient,  ///< F, D * D per particle, row-major
+    CauchyStress,         ///< sigma, D * D per particle, row-major (plane strain: the in-plane block)
+    J,                    ///< det F, 1 per particle
+    ModeIndicator,        ///< the zero-energy-mode indicator e_i (Solver::mode_indicator), 1 per particle
+};
+/// "position", "velocity", "displacement", "deformation_gradient", "cauchy", "J", "mode_indicator".
+const char* quantity_name(Quantity q);
+/// The quantity of that name; throws std::invalid_argument listing the names.
+Quantity quantity_from_name(const std::string& name);
+/// Values per particle of q in D dimensions.
+int quantity_components(Quantity q, int dimension);
 
 /// Energies of the current step, with velocities synchronised to the integer time level.
 struct Energies {
@@ -43,8 +72,52 @@ struct Energies {
 template <int D>
 class Solver {
 public:
+    static constexpr int dimension = D;
+    /// Runs on a pool of `threads` threads (the caller's among them; 1: no other thread is ever
+    /// started; 0: every hardware thread). Throws SettingError for a wrong setting,
+    /// std::invalid_argument for an inconsistent body, SimulationFailure when the set-up fails.
     Solver(const Body<D>& body, const Settings& settings, int threads = 0);
+    /// Runs every loop through the host's executor (which must outlive the solver); starts no threads.
+    Solver(const Body<D>& body, const Settings& settings, Executor& executor);
     ~Solver();
+
+    // Driving the run. Each returns with the state evaluated at the new time; a failure (J <= 0,
+    // a NaN, a singular moment matrix) throws SimulationFailure naming the particle in the
+    // body's order, the step and the time.
+    /// `steps` leap-frog steps.
+    void advance(std::int64_t steps);
+    /// Whole steps until time() >= t (to within 1e-9 dt, as a scene's end_time): the clock may pass
+    /// t by less than a step. Fix the time step (set_time_step) to land on chosen times exactly.
+    void advance_to(double t);
+    /// Fixes the time step from the next step on (as discretization.dt; the operator's bound is then
+    /// only reported). Throws SettingError if dt is not positive and finite.
+    void set_time_step(double dt);
+
+    // Reading and forcing, in the body's particle order.
+    /// Writes q for every particle into out (n * quantity_components(q, D) values, particle by
+    /// particle). Evaluates first if needed. Throws std::invalid_argument if out has another size.
+    void read(Quantity q, std::span<double> out);
+    /// The external force on each particle (n * D values, N), added to the internal force at every
+    /// step from now on until changed; the first call adds the external_force stage and its field.
+    void set_external_force(std::span<const double> forces);
+    /// External force m_i g on every particle (gravity, or any uniform acceleration g).
+    void set_body_acceleration(const Vec<D>& g);
+    /// Holds these particles (body indices) where they are, with zero velocity, from now on. Before
+    /// the first step this is the same as listing them in Body::fixed.
+    void fix(std::span<const Index> particles);
+    /// Adds the host's own stage at the end of a phase (Update, Evaluate or Advance: Setup has run).
+    /// Its access() is checked against the fields available and the fields it writes are allocated,
+    /// as for the engine's stages; it works on the internal order (State::original_id maps back).
+    /// Throws std::logic_error naming the stage and the field it reads that nothing provides.
+    Stage<D>& add_stage(Phase phase, std::unique_ptr<Stage<D>> stage);
+
+    // What the run costs: the same numbers summary.json reports.
+    /// Every stage, phase by phase (Setup, Update, Evaluate, Advance).
+    std::vector<std::string> stage_names() const { return pipeline_.stage_names(); }
+    /// The allocated fields' names.
+    std::vector<std::string> field_names() const;
+    /// bytes() / size().
+    double bytes_per_particle() const { return static_cast<double>(bytes()) / static_cast<double>(state_.n); }
 
     /// One leap-frog step: evaluate() if not yet done, then time integration.
     void step();
@@ -59,8 +132,9 @@ public:
     int threads() const { return pool_->threads(); }
     const Settings& settings() const { return settings_; }
     const State<D>& state() const { return state_; }
-    /// Write access for hosts that set positions or velocities between steps; the next
-    /// diagnostics call re-evaluates.
+    /// Write access to the internal storage (spatially sorted order, padded SoA arrays) for tests
+    /// and benchmarks; the next diagnostics call re-evaluates. Hosts use read(),
+    /// set_external_force() and add_stage() instead.
     State<D>& mutable_state() {
         evaluated_ = false;
         return state_;
@@ -111,7 +185,10 @@ public:
     ThreadPool& pool() { return *pool_; }
 
 private:
+    Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool);
     void build_pipeline(const Body<D>& body);
+    /// The set-up time-step bound, as the constructor takes it (fresh power-iteration start).
+    void initial_time_step();
 
     Settings settings_;
     Material material_;

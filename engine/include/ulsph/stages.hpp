@@ -324,6 +324,18 @@ private:
     std::vector<double> q_;  ///< Q_k per particle, D x D row-major
 };
 
+/// External forces (METHOD.md section 8, the E of M a = E - T): Force += E, the host's per-particle
+/// force, just before the kick. Only a host that applies external forces has this stage and the
+/// field; the Evaluate phase (and the time-step bound that differentiates it) sees the internal
+/// force alone, so the host may change E between steps without a re-evaluation.
+template <int D>
+class ApplyExternalForce final : public Stage<D> {
+public:
+    std::string name() const override { return "external_force"; }
+    Access access() const override { return {{Field::Force, Field::ExternalForce}, {Field::Force}}; }
+    void run(StepContext<D>& ctx) override;
+};
+
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.
 template <int D>
 class Kick final : public Stage<D> {
@@ -363,6 +375,8 @@ public:
     void constrain(VecView<D> v) const override;
     void remap(const std::vector<Index>& internal_of_original) override;
     const std::vector<Index>& particles() const { return particles_; }
+    /// Holds these particles too (internal indices).
+    void add(const std::vector<Index>& internal);
 
 private:
     std::vector<Index> particles_;

@@ -18,15 +18,31 @@
 
 namespace ulsph {
 
+/// The host's own threads (OpenMP, TBB, a job system), handed to a solver so that the engine
+/// never starts threads of its own. run() must call task(c) exactly once for every chunk
+/// c in [0, chunks), in any order and on any threads, and return when all have finished. Results
+/// do not depend on how the chunks are spread. The tasks never throw (the engine catches inside
+/// them and rethrows on its side).
+class Executor {
+public:
+    virtual ~Executor() = default;
+    /// How many threads run() uses (reported only; it does not change the results).
+    virtual int concurrency() const = 0;
+    virtual void run(Index chunks, const std::function<void(Index)>& task) = 0;
+};
+
 class ThreadPool {
 public:
-    /// threads <= 0 picks std::thread::hardware_concurrency().
+    /// threads <= 0 picks std::thread::hardware_concurrency(); threads = 1 runs every loop on the
+    /// calling thread and starts none.
     explicit ThreadPool(int threads = 0);
+    /// Runs every loop through the host's executor, which must outlive the pool; starts no threads.
+    explicit ThreadPool(Executor& executor) : executor_(&executor) {}
     ~ThreadPool();
     ThreadPool(const ThreadPool&) = delete;
     ThreadPool& operator=(const ThreadPool&) = delete;
 
-    int threads() const { return static_cast<int>(workers_.size()) + 1; }
+    int threads() const { return executor_ ? executor_->concurrency() : static_cast<int>(workers_.size()) + 1; }
 
     /// Default number of items per chunk.
     static constexpr Index default_grain = 256;
@@ -68,6 +84,7 @@ private:
     void worker_loop();
     void drain(const std::function<void(Index)>& task, Index chunks);
 
+    Executor* executor_ = nullptr;
     std::vector<std::thread> workers_;
     std::mutex mutex_;
     std::condition_variable wake_;

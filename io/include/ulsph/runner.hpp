@@ -57,6 +57,12 @@ struct RunSummary {
     bool ok() const { return status == "completed"; }
 };
 
+/// What run_scene does before it allocates or writes anything: plan_run's refusals (the estimate
+/// is returned in `estimate`), then the scene's body, built and checked. Throws SceneError.
+template <int D>
+SceneSetup<D> prepare_scene(const SceneConfig& config, const RunLimits& limits, RunEstimate& estimate,
+                            const WarningThresholds& thresholds = {});
+
 /// Runs the scene. Before anything is allocated or written, plan_run checks the estimate and
 /// the scene builds its body: a refusal or a bad geometry throws SceneError. The output folder
 /// is then cleaned of an earlier run's files and summary.json says "running" until the end.
