@@ -79,6 +79,19 @@ target_include_directories(ulsph_io PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_io PUBLIC ulsph::engine PRIVATE tomlplusplus::tomlplusplus ZLIB::ZLIB)
 
+# ulsph::c: the C API (ulsph/ulsph.h), a shared library holding the engine and io inside it. Only
+# the ulsph_* functions are exported; the static libraries' symbols stay hidden in it.
+add_library(ulsph_c SHARED capi/src/ulsph_c.cpp)
+add_library(ulsph::c ALIAS ulsph_c)
+set_target_properties(ulsph_c PROPERTIES EXPORT_NAME c OUTPUT_NAME ulsph_c C_VISIBILITY_PRESET hidden
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+ulsph_library_options(ulsph_c)
+target_include_directories(ulsph_c PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/capi/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ulsph_c PRIVATE ulsph::io)
+target_link_options(ulsph_c PRIVATE LINKER:--exclude-libs,ALL)
+
 if(ULSPH_BUILD_APP)
   find_package(CLI11 CONFIG REQUIRED)
   add_executable(ulsph app/main.cpp)
@@ -86,7 +99,7 @@ if(ULSPH_BUILD_APP)
   install(TARGETS ulsph RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
-# --- installation and the exported package: find_package(ulsph) gives ulsph::engine and ulsph::io ---
+# --- installation and the exported package: find_package(ulsph) gives ulsph::engine, ulsph::io and ulsph::c ---
 set(ULSPH_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/ulsph)
 install(TARGETS ulsph_engine EXPORT ulsphEngineTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
@@ -94,12 +107,16 @@ install(TARGETS ulsph_engine EXPORT ulsphEngineTargets
 install(TARGETS ulsph_io EXPORT ulsphIoTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS ulsph_c EXPORT ulsphCTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 # radial_simd.hpp needs xsimd and is the engine's own business: not installed.
-install(DIRECTORY engine/include/ulsph kernels/include/ulsph io/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+install(DIRECTORY engine/include/ulsph kernels/include/ulsph io/include/ulsph capi/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
   PATTERN radial_simd.hpp EXCLUDE)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ulsph)
 install(EXPORT ulsphEngineTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
 install(EXPORT ulsphIoTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+install(EXPORT ulsphCTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
 configure_package_config_file(cmake/ulsphConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake
   INSTALL_DESTINATION ${ULSPH_CMAKE_DIR})
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake COMPATIBILITY SameMinorVersion)

@@ -9,7 +9,7 @@ add_library(ulsph_reference STATIC reference/reference.cpp)
 target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
-set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding)
+set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -17,6 +17,8 @@ foreach(name IN LISTS ULSPH_TESTS)
   target_compile_definitions(test_${name} PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
 endforeach()
+# The C API through libulsph_c.so, as C hosts link it (the engine inside it is its own copy).
+target_link_libraries(test_c_api PRIVATE ulsph::c)
 
 # The command-line program's errors and exit codes (README, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
