@@ -91,6 +91,12 @@ target_include_directories(ulsph_c PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_c PRIVATE ulsph::io)
 target_link_options(ulsph_c PRIVATE LINKER:--exclude-libs,ALL)
+# Compiled with sanitizers (tools/build --sanitize), the library links their runtimes itself, so
+# that a host built without them (Python) can load it.
+string(REGEX MATCHALL "-fsanitize=[^ ]+" ulsph_sanitizers "${CMAKE_CXX_FLAGS}")
+if(ulsph_sanitizers)
+  target_link_options(ulsph_c PRIVATE ${ulsph_sanitizers})
+endif()
 
 if(ULSPH_BUILD_APP)
   find_package(CLI11 CONFIG REQUIRED)

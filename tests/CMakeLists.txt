@@ -134,13 +134,57 @@ endif()
 add_test(NAME "suite: every TEST_CASE name reaches ctest"
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
 
-# A consumer project builds against the installed package and runs a few steps.
-add_test(NAME "consumer: find_package(ulsph) from an installed tree"
-  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -DCONFIG=$<CONFIG>
-    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}"
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
-set_tests_properties("consumer: find_package(ulsph) from an installed tree" PROPERTIES TIMEOUT 600)
+# The installed package as users get it: one install and one configure of tests/installed, which
+# builds examples/ and the snippets of docs/embedding.md and README.md against find_package(ulsph)
+# (a Debug project against the Release engine); then each host runs.
+set(installed ${CMAKE_CURRENT_BINARY_DIR}/installed)
+set(python_preload "")
+# The C++ blocks of the documentation compile in one translation unit here and each in its own in
+# the sanitizer build (tests/installed/CMakeLists.txt says why): CI checks both.
+set(standalone_snippets OFF)
+if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[a-z,]*address")
+  # Python is not built with ASan: loading the instrumented libulsph_c.so needs its runtime first.
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE python_preload
+    OUTPUT_STRIP_TRAILING_WHITESPACE)
+  set(standalone_snippets ON)
+endif()
+add_test(NAME "examples: install the package, build the examples and the documentation's snippets against it"
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/installed
+    -DWORK_DIR=${installed} -DCONFIG=$<CONFIG> -DEXAMPLES_DIR=${PROJECT_SOURCE_DIR}/examples
+    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/README.md"
+    "-DSNIPPET_ARGS=${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml"
+    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${standalone_snippets}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/installed/run.cmake)
+set_tests_properties("examples: install the package, build the examples and the documentation's snippets against it"
+  PROPERTIES FIXTURES_SETUP installed TIMEOUT 900)
+set(examples_bin ${installed}/build/examples)
+add_test(NAME "examples: a C++ host's cantilever from its own arrays converges to beam theory"
+  COMMAND ${examples_bin}/cantilever 6 8)
+add_test(NAME "examples: a C host's cantilever through ulsph.h converges to beam theory"
+  COMMAND ${examples_bin}/cantilever_c 6 8)
+add_test(NAME "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/python_host.py ${installed}/prefix/lib/libulsph_c.so
+    ${installed}/prefix/bin/ulsph ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml ${installed}/python_host
+    discretization.spacing=0.08 scene.end_time=0.05 output.frames=false)
+add_test(NAME "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs"
+  COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${installed}/build -L snippet --output-on-failure)
+set(installed_tests "examples: a C++ host's cantilever from its own arrays converges to beam theory"
+  "examples: a C host's cantilever through ulsph.h converges to beam theory"
+  "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+  "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs")
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  # The numbers of a Debug host against the Release engine are in docs/embedding.md; here it only
+  # has to run and check the force it timed.
+  add_test(NAME "examples: the microbenchmark host times the internal force through the public API"
+    COMMAND ${examples_bin}/bench_host --side 12 --benchmark_min_time=0.01)
+  list(APPEND installed_tests "examples: the microbenchmark host times the internal force through the public API")
+endif()
+set_tests_properties(${installed_tests} PROPERTIES FIXTURES_REQUIRED installed)
+if(python_preload)
+  set_tests_properties("examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+    PROPERTIES ENVIRONMENT "LD_PRELOAD=${python_preload};ASAN_OPTIONS=detect_leaks=0")
+endif()
 
 # VTU frames decode and agree with history.csv, and VTK's own reader opens them (Debian's
 # python3 with numpy and python3-vtk9, from tools/setup).
