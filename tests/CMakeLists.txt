@@ -19,6 +19,13 @@ foreach(name IN LISTS ULSPH_TESTS)
 endforeach()
 # The C API through libulsph_c.so, as C hosts link it (the engine inside it is its own copy).
 target_link_libraries(test_c_api PRIVATE ulsph::c)
+# Out of memory is status 4, under a virtual-memory limit as the CLI's exit 5 is (and not under
+# AddressSanitizer, which reserves terabytes of address space).
+add_executable(c_api_oom c_api_oom.cpp)
+target_link_libraries(c_api_oom PRIVATE ulsph::c ulsph_warnings)
+add_test(NAME "c_api: out of memory is status 4 with a message"
+  COMMAND /bin/sh -c "ulimit -v 400000 && exec $<TARGET_FILE:c_api_oom> ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml")
+set_tests_properties("c_api: out of memory is status 4 with a message" PROPERTIES LABELS no_sanitize)
 
 # The command-line program's errors and exit codes (README, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <string>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace {
@@ -41,6 +42,23 @@ Arrays block(int nx, int ny, double dx) {
 }
 
 std::string error() { return ulsph_last_error(); }
+
+// The functions, with the names and types the issue promised hosts (a change here breaks them).
+static_assert(std::is_same_v<decltype(&ulsph_create_from_scene), ulsph_solver* (*)(const char*, const char* const*, int, int)>);
+static_assert(std::is_same_v<decltype(&ulsph_create),
+                             ulsph_solver* (*)(int, long, const double*, const double*, const double*, const char*, int)>);
+static_assert(std::is_same_v<decltype(&ulsph_last_error), const char* (*)()>);
+static_assert(std::is_same_v<decltype(&ulsph_fix), int (*)(ulsph_solver*, const long*, long)>);
+static_assert(std::is_same_v<decltype(&ulsph_set_external_force), int (*)(ulsph_solver*, const double*)>);
+static_assert(std::is_same_v<decltype(&ulsph_step), int (*)(ulsph_solver*, long)>);
+static_assert(std::is_same_v<decltype(&ulsph_advance_to), int (*)(ulsph_solver*, double)>);
+static_assert(std::is_same_v<decltype(&ulsph_time), double (*)(const ulsph_solver*)>);
+static_assert(std::is_same_v<decltype(&ulsph_dt), double (*)(const ulsph_solver*)>);
+static_assert(std::is_same_v<decltype(&ulsph_count), long (*)(const ulsph_solver*)>);
+static_assert(std::is_same_v<decltype(&ulsph_dimension), int (*)(const ulsph_solver*)>);
+static_assert(std::is_same_v<decltype(&ulsph_read), int (*)(const ulsph_solver*, const char*, double*, long)>);
+static_assert(std::is_same_v<decltype(&ulsph_energies), int (*)(const ulsph_solver*, double*, double*)>);
+static_assert(std::is_same_v<decltype(&ulsph_destroy), void (*)(ulsph_solver*)>);
 
 }  // namespace
 

@@ -26,35 +26,41 @@ namespace {
 thread_local std::string last_error;
 thread_local int last_status = 0;
 
-int fail(int status, const std::string& message) {
+/// Records a failure of `function`; never throws (without memory for the message, it stays empty).
+int fail(const char* function, int status, const char* prefix, const char* what) noexcept {
     last_status = status;
-    last_error = message;
+    try {
+        last_error = std::string(function) + ": " + prefix + what;
+    } catch (...) {
+        last_error.clear();
+    }
     return status;
 }
 
 /// Runs body, mapping what it throws to a status code (README, "Exit codes", as the CLI does).
 template <class Body>
 int guarded(const char* function, Body&& body) noexcept {
-    const std::string where = std::string(function) + ": ";
     try {
         body();
         return 0;
     } catch (const ulsph::SimulationFailure& e) {
-        return fail(3, where + e.what());
+        return fail(function, 3, "", e.what());
     } catch (const ulsph::SceneError& e) {
-        return fail(2, where + e.what());
+        return fail(function, 2, "", e.what());
     } catch (const std::invalid_argument& e) {  // SettingError, a bad body or argument
-        return fail(2, where + e.what());
+        return fail(function, 2, "", e.what());
     } catch (const std::bad_alloc&) {
-        return fail(4, where + "out of memory (lower the resolution: raise discretization.spacing)");
+        return fail(function, 4, "", "out of memory (lower the resolution: raise discretization.spacing)");
     } catch (const ulsph::OutputError& e) {
-        return fail(4, where + "output error: " + e.what());
+        return fail(function, 4, "output error: ", e.what());
     } catch (const std::filesystem::filesystem_error& e) {
-        return fail(4, where + "output error: " + e.what());
+        return fail(function, 4, "output error: ", e.what());
+    } catch (const std::logic_error& e) {  // a host stage reading a field nothing provides
+        return fail(function, 2, "", e.what());
     } catch (const std::exception& e) {
-        return fail(1, where + "internal error: " + e.what());
+        return fail(function, 1, "internal error: ", e.what());
     } catch (...) {
-        return fail(1, where + "internal error: an unknown exception");
+        return fail(function, 1, "internal error: ", "an unknown exception");
     }
 }
 

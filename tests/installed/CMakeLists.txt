@@ -17,6 +17,12 @@ option(ULSPH_SNIPPETS_STANDALONE "compile every C++ block as its own translation
 add_subdirectory(${ULSPH_EXAMPLES_DIR} examples)
 
 find_package(ulsph 0.1 REQUIRED COMPONENTS engine io c)
+# ulsph::engine asks its hosts for Eigen and Threads, nothing else (no toml++, xtl, xsimd, zlib).
+get_target_property(engine_links ulsph::engine INTERFACE_LINK_LIBRARIES)
+list(FILTER engine_links EXCLUDE REGEX "^(\\$<LINK_ONLY:>|Eigen3::Eigen|Threads::Threads)$")
+if(engine_links)
+  message(FATAL_ERROR "ulsph::engine links more than Eigen and Threads: ${engine_links}")
+endif()
 find_package(OpenMP COMPONENTS CXX)
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
