@@ -4,14 +4,18 @@
  * cantilever.cpp does (the error shrinks with refinement; the extrapolation at the measured order
  * 1.7 is within 5%).
  *
- *   cantilever_c [LAYERS...]   particles through the thickness, coarse to fine (default 6 8) */
+ *   cantilever_c [LAYERS...]   particles through the thickness, coarse to fine (default 6 8)
+ *   cantilever_c --quick       a twentieth of a period at 6 layers, no beam-theory check: the tip
+ *                              has only to move down (the sanitizer build's test) */
 #include <ulsph/ulsph.h>
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 static const double pi = 3.14159265358979323846;
+static double periods = 2.5; /* how long each run lasts, in periods of the first mode */
 
 /* Tip deflection at rest (and beam theory's in *theory); a negative value on failure. */
 static double cantilever(int layers, double* theory) {
@@ -50,7 +54,7 @@ static double cantilever(int layers, double* theory) {
         fprintf(stderr, "cantilever_c: %s\n", ulsph_last_error());
         goto done;
     }
-    const double end = 2.5 * 2 * pi / omega;
+    const double end = periods * 2 * pi / omega;
     int status = 0;
     while (status == 0 && ulsph_time(s) < end) {
         status = ulsph_read(s, "velocity", v, 2 * n);
@@ -84,6 +88,12 @@ done:
 }
 
 int main(int argc, char** argv) {
+    if (argc == 2 && strcmp(argv[1], "--quick") == 0) {
+        double theory = 0.0;
+        periods = 0.05;
+        const double d = cantilever(6, &theory);
+        return d > 0.0 && isfinite(d) ? 0 : 1;
+    }
     int layers[16] = {6, 8}, count = 2;
     if (argc > 2) {
         count = 0;

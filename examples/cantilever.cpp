@@ -4,6 +4,8 @@
 // theory (Euler-Bernoulli bending plus Timoshenko shear, plane strain).
 //
 //   cantilever [LAYERS...]   particles through the thickness, coarse to fine (default 6 8)
+//   cantilever --quick       a twentieth of a period at 6 layers, no beam-theory check: the tip
+//                            has only to move down (the sanitizer build's test: tests/CMakeLists.txt)
 //
 // Corrected SPH is too soft at a few particles through the thickness (+35% at 6, +21% at 8) and
 // converges to beam theory at order 1.7 (measured at 8, 12 and 16 layers: +20.6%, +10.2%, +6.3%,
@@ -16,6 +18,7 @@
 #include <cstdlib>
 #include <memory>
 #include <numbers>
+#include <string>
 #include <vector>
 
 namespace {
@@ -43,6 +46,9 @@ public:
 private:
     double c_;
 };
+
+/// How long each run lasts, in periods of the first mode (at rest after 2.5).
+double periods = 2.5;
 
 /// Tip deflection at rest, and beam theory's at the same point.
 struct Deflection {
@@ -92,7 +98,7 @@ Deflection cantilever(int layers) {
     solver.add_stage(ulsph::Phase::Evaluate, std::make_unique<Damping>(1.6 * omega));
 
     // Run to rest, then read the displacements in the host's order.
-    solver.advance_to(2.5 * 2 * std::numbers::pi / omega);
+    solver.advance_to(periods * 2 * std::numbers::pi / omega);
     std::vector<double> u(2 * volume.size());
     solver.read(ulsph::Quantity::Displacement, u);
     double sum = 0.0;
@@ -108,6 +114,11 @@ Deflection cantilever(int layers) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    if (argc == 2 && std::string(argv[1]) == "--quick") {
+        periods = 0.05;
+        const Deflection d = cantilever(6);
+        return std::isfinite(d.measured) && d.measured > 0.0 ? 0 : 1;
+    }
     std::vector<int> layers;
     for (int k = 1; k < argc; ++k) layers.push_back(std::atoi(argv[k]));
     if (layers.size() < 2) layers = {6, 8};

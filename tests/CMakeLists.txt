@@ -148,35 +148,43 @@ set(installed ${CMAKE_CURRENT_BINARY_DIR}/installed)
 set(python_preload "")
 # The C++ blocks of the documentation compile in one translation unit here and each in its own in
 # the sanitizer build (tests/installed/CMakeLists.txt says why): CI checks both.
-set(standalone_snippets OFF)
+set(sanitized OFF)
 if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[a-z,]*address")
   # Python is not built with ASan: loading the instrumented libulsph_c.so needs its runtime first.
   execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE python_preload
     OUTPUT_STRIP_TRAILING_WHITESPACE)
-  set(standalone_snippets ON)
+  set(sanitized ON)
 endif()
 add_test(NAME "examples: install the package, build the examples and the documentation's snippets against it"
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/installed
     -DWORK_DIR=${installed} -DCONFIG=$<CONFIG> -DEXAMPLES_DIR=${PROJECT_SOURCE_DIR}/examples
     "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/README.md"
     "-DSNIPPET_ARGS=${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml"
-    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${standalone_snippets}
+    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${sanitized}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/installed/run.cmake)
 set_tests_properties("examples: install the package, build the examples and the documentation's snippets against it"
   PROPERTIES FIXTURES_SETUP installed TIMEOUT 900)
 set(examples_bin ${installed}/build/examples)
-add_test(NAME "examples: a C++ host's cantilever from its own arrays converges to beam theory"
-  COMMAND ${examples_bin}/cantilever 6 8)
-add_test(NAME "examples: a C host's cantilever through ulsph.h converges to beam theory"
-  COMMAND ${examples_bin}/cantilever_c 6 8)
+# The cantilevers settle for 2.5 periods (60k steps): 3 s here, a minute each under the sanitizers,
+# which run them for a twentieth of a period instead (the tip must move down). The beam-theory
+# check is this build's; the sanitizer build checks the same calls for memory errors.
+set(cantilever_args 6 8)
+set(cantilever_check "converges to beam theory")
+if(sanitized)
+  set(cantilever_args --quick)
+  set(cantilever_check "bends under its weight (beam theory: the release suite)")
+endif()
+set(cpp_cantilever "examples: a C++ host's cantilever from its own arrays ${cantilever_check}")
+set(c_cantilever "examples: a C host's cantilever through ulsph.h ${cantilever_check}")
+add_test(NAME ${cpp_cantilever} COMMAND ${examples_bin}/cantilever ${cantilever_args})
+add_test(NAME ${c_cantilever} COMMAND ${examples_bin}/cantilever_c ${cantilever_args})
 add_test(NAME "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/python_host.py ${installed}/prefix/lib/libulsph_c.so
     ${installed}/prefix/bin/ulsph ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml ${installed}/python_host
     discretization.spacing=0.08 scene.end_time=0.05 output.frames=false)
 add_test(NAME "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs"
   COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${installed}/build -L snippet --output-on-failure)
-set(installed_tests "examples: a C++ host's cantilever from its own arrays converges to beam theory"
-  "examples: a C host's cantilever through ulsph.h converges to beam theory"
+set(installed_tests ${cpp_cantilever} ${c_cantilever}
   "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
   "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs")
 find_package(benchmark QUIET)
