@@ -4,14 +4,28 @@ include(doctest)
 add_library(ulsph_test_main OBJECT test_main.cpp)
 target_link_libraries(ulsph_test_main PUBLIC doctest::doctest)
 
-set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run)
+# The scalar, pair-by-pair reference of the corrections (tests and cross-checks only; not installed).
+add_library(ulsph_reference STATIC reference/reference.cpp)
+target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
+target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+set(ULSPH_TESTS kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
-  target_link_libraries(test_${name} PRIVATE ulsph::engine ulsph_test_main ulsph_warnings)
+  target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
   target_include_directories(test_${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(test_${name} PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
 endforeach()
+# The C API through libulsph_c.so, as C hosts link it (the engine inside it is its own copy).
+target_link_libraries(test_c_api PRIVATE ulsph::c)
+# Out of memory is status 4, under a virtual-memory limit as the CLI's exit 5 is (and not under
+# AddressSanitizer, which reserves terabytes of address space).
+add_executable(c_api_oom c_api_oom.cpp)
+target_link_libraries(c_api_oom PRIVATE ulsph::c ulsph_warnings)
+add_test(NAME "c_api: out of memory is status 4 with a message"
+  COMMAND /bin/sh -c "ulimit -v 400000 && exec $<TARGET_FILE:c_api_oom> ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml")
+set_tests_properties("c_api: out of memory is status 4 with a message" PROPERTIES LABELS no_sanitize)
 
 # The command-line program's errors and exit codes (README, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
@@ -82,7 +96,7 @@ endif()
 # Scene-parser fuzzing: a seeded random-mutation driver in every build (so also under the
 # sanitizer build), and libFuzzer with ASan and UBSan when clang has it.
 add_executable(fuzz_scene_driver fuzz_driver.cpp fuzz_scene.cpp)
-target_link_libraries(fuzz_scene_driver PRIVATE ulsph::engine ulsph_warnings)
+target_link_libraries(fuzz_scene_driver PRIVATE ulsph::io ulsph_warnings)
 target_compile_definitions(fuzz_scene_driver PRIVATE ULSPH_FUZZ_WITH_ENGINE)
 add_test(NAME "fuzz: 20000 seeded mutations of the shipped scenes load, plan and build without a crash"
   COMMAND fuzz_scene_driver ${PROJECT_SOURCE_DIR}/scenes 20000 1)
@@ -100,14 +114,15 @@ if(ULSPH_FUZZ_CLANG AND EXISTS ${ULSPH_FUZZ_CLANG})
 endif()
 if(have_libfuzzer)
   get_target_property(eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
-  set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_scene.cpp ${PROJECT_SOURCE_DIR}/engine/src/scene.cpp
-    ${PROJECT_SOURCE_DIR}/engine/src/settings.cpp ${PROJECT_SOURCE_DIR}/engine/src/plan.cpp)
-  file(GLOB fuzz_headers ${PROJECT_SOURCE_DIR}/engine/include/ulsph/*.hpp ${PROJECT_SOURCE_DIR}/kernels/include/ulsph/kernels/*.hpp)
+  set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_scene.cpp ${PROJECT_SOURCE_DIR}/io/src/scene.cpp
+    ${PROJECT_SOURCE_DIR}/engine/src/settings.cpp ${PROJECT_SOURCE_DIR}/io/src/plan.cpp)
+  file(GLOB fuzz_headers ${PROJECT_SOURCE_DIR}/engine/include/ulsph/*.hpp ${PROJECT_SOURCE_DIR}/io/include/ulsph/*.hpp
+    ${PROJECT_SOURCE_DIR}/kernels/include/ulsph/kernels/*.hpp)
   set(fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_scene_libfuzzer)
   add_custom_command(OUTPUT ${fuzz_binary}
     COMMAND ${ULSPH_FUZZ_CLANG} -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
       -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -I${PROJECT_SOURCE_DIR}/engine/include
-      -I${PROJECT_SOURCE_DIR}/kernels/include -I${eigen_include} ${fuzz_sources} -ltomlplusplus -o ${fuzz_binary}
+      -I${PROJECT_SOURCE_DIR}/io/include -I${PROJECT_SOURCE_DIR}/kernels/include -I${eigen_include} ${fuzz_sources} -ltomlplusplus -o ${fuzz_binary}
     DEPENDS ${fuzz_sources} ${fuzz_headers}
     COMMENT "Building the libFuzzer scene target with ${ULSPH_FUZZ_CLANG}")
   add_custom_target(fuzz_scene_libfuzzer ALL DEPENDS ${fuzz_binary})
@@ -126,13 +141,65 @@ endif()
 add_test(NAME "suite: every TEST_CASE name reaches ctest"
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
 
-# A consumer project builds against the installed package and runs a few steps.
-add_test(NAME "consumer: find_package(ulsph) from an installed tree"
-  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -DCONFIG=$<CONFIG>
-    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}"
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
-set_tests_properties("consumer: find_package(ulsph) from an installed tree" PROPERTIES TIMEOUT 600)
+# The installed package as users get it: one install and one configure of tests/installed, which
+# builds examples/ and the snippets of docs/embedding.md and README.md against find_package(ulsph)
+# (a Debug project against the Release engine); then each host runs.
+set(installed ${CMAKE_CURRENT_BINARY_DIR}/installed)
+set(python_preload "")
+# The C++ blocks of the documentation compile in one translation unit here and each in its own in
+# the sanitizer build (tests/installed/CMakeLists.txt says why): CI checks both.
+set(sanitized OFF)
+if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[a-z,]*address")
+  # Python is not built with ASan: loading the instrumented libulsph_c.so needs its runtime first.
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE python_preload
+    OUTPUT_STRIP_TRAILING_WHITESPACE)
+  set(sanitized ON)
+endif()
+add_test(NAME "examples: install the package, build the examples and the documentation's snippets against it"
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/installed
+    -DWORK_DIR=${installed} -DCONFIG=$<CONFIG> -DEXAMPLES_DIR=${PROJECT_SOURCE_DIR}/examples
+    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/README.md"
+    "-DSNIPPET_ARGS=${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml"
+    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${sanitized}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/installed/run.cmake)
+set_tests_properties("examples: install the package, build the examples and the documentation's snippets against it"
+  PROPERTIES FIXTURES_SETUP installed TIMEOUT 900)
+set(examples_bin ${installed}/build/examples)
+# The cantilevers settle for 2.5 periods (60k steps): 3 s here, a minute each under the sanitizers,
+# which run them for a twentieth of a period instead (the tip must move down). The beam-theory
+# check is this build's; the sanitizer build checks the same calls for memory errors.
+set(cantilever_args 6 8)
+set(cantilever_check "converges to beam theory")
+if(sanitized)
+  set(cantilever_args --quick)
+  set(cantilever_check "bends under its weight (beam theory: the release suite)")
+endif()
+set(cpp_cantilever "examples: a C++ host's cantilever from its own arrays ${cantilever_check}")
+set(c_cantilever "examples: a C host's cantilever through ulsph.h ${cantilever_check}")
+add_test(NAME ${cpp_cantilever} COMMAND ${examples_bin}/cantilever ${cantilever_args})
+add_test(NAME ${c_cantilever} COMMAND ${examples_bin}/cantilever_c ${cantilever_args})
+add_test(NAME "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/python_host.py ${installed}/prefix/lib/libulsph_c.so
+    ${installed}/prefix/bin/ulsph ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml ${installed}/python_host
+    discretization.spacing=0.08 scene.end_time=0.05 output.frames=false)
+add_test(NAME "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs"
+  COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${installed}/build -L snippet --output-on-failure)
+set(installed_tests ${cpp_cantilever} ${c_cantilever}
+  "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+  "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs")
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  # The numbers of a Debug host against the Release engine are in docs/embedding.md; here it only
+  # has to run and check the force it timed.
+  add_test(NAME "examples: the microbenchmark host times the internal force through the public API"
+    COMMAND ${examples_bin}/bench_host --side 12 --benchmark_min_time=0.01)
+  list(APPEND installed_tests "examples: the microbenchmark host times the internal force through the public API")
+endif()
+set_tests_properties(${installed_tests} PROPERTIES FIXTURES_REQUIRED installed)
+if(python_preload)
+  set_tests_properties("examples: a Python ctypes host from arrays matches the command line's run of the same scene"
+    PROPERTIES ENVIRONMENT "LD_PRELOAD=${python_preload};ASAN_OPTIONS=detect_leaks=0")
+endif()
 
 # VTU frames decode and agree with history.csv, and VTK's own reader opens them (Debian's
 # python3 with numpy and python3-vtk9, from tools/setup).
@@ -156,7 +223,7 @@ endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
 add_executable(dump_weights_2d dump_weights_2d.cpp)
-target_link_libraries(dump_weights_2d PRIVATE ulsph::engine ulsph_warnings)
+target_link_libraries(dump_weights_2d PRIVATE ulsph_reference ulsph_warnings)
 set(ULSPH_SHARED_REFERENCE ${PROJECT_SOURCE_DIR}/../shared/reference/stabilization_2d.py)
 if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
   add_test(NAME "reference: C++ weights match stabilization_2d.py on its 12 x 12 grid"
