@@ -9,3 +9,9 @@ target_compile_definitions(bench_stages PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOUR
 add_executable(bench_throughput bench_throughput.cpp)
 target_link_libraries(bench_throughput PRIVATE ulsph::io ulsph_warnings)
 target_compile_definitions(bench_throughput PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The machine's ceilings in the same run: STREAM-like triad bandwidth and the FMA peak, 1 and 2
+# threads. Compiled for the engine's instruction set, so the peak is that of the kernels' ISA.
+add_executable(bench_roofline bench_roofline.cpp)
+target_link_libraries(bench_roofline PRIVATE benchmark::benchmark xsimd Threads::Threads ulsph_warnings)
+target_compile_options(bench_roofline PRIVATE -O3 $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
