@@ -1,7 +1,10 @@
-// End-to-end throughput of the bending cylinder: particle-steps per second of the solver's
-// step loop (no output), at 1 and 2 threads.
-// Usage: bench_throughput [--dx 0.02] [--steps 200] [--threads 1,2] [--formulation total]
-// Prints one JSON object per line, one per thread count.
+// End-to-end throughput of a scene's step loop: particle-steps per second (no output, reference
+// updates included), at the thread counts asked for.
+// Usage: bench_throughput [--scene FILE] [--dx 0.02] [--steps 200] [--threads 1,2]
+//                         [--formulation total] [--set key=value]...
+// The scene defaults to scenes/bending_cylinder.toml; --dx and --formulation are shorthands for
+// --set discretization.spacing=... and --set formulation.kind=... . Prints one JSON object per
+// line, one per thread count.
 #include "ulsph/scenes.hpp"
 
 #include <chrono>
@@ -13,37 +16,64 @@
 
 using namespace ulsph;
 
-int main(int argc, char** argv) {
-    std::string dx = "0.02", formulation = "total", threads_arg = "1,2";
-    int steps = 200;
-    for (int k = 1; k + 1 < argc; k += 2) {
-        if (!std::strcmp(argv[k], "--dx")) dx = argv[k + 1];
-        else if (!std::strcmp(argv[k], "--steps")) steps = std::atoi(argv[k + 1]);
-        else if (!std::strcmp(argv[k], "--threads")) threads_arg = argv[k + 1];
-        else if (!std::strcmp(argv[k], "--formulation")) formulation = argv[k + 1];
-        else {
-            std::fprintf(stderr, "bench_throughput: unknown option %s\n", argv[k]);
-            return 2;
-        }
-    }
-    const SceneConfig c = load_scene(ULSPH_SOURCE_DIR "/scenes/bending_cylinder.toml",
-                                     {{"discretization.spacing", dx}, {"formulation.kind", formulation}});
-    const SceneSetup<3> setup = build_scene<3>(c);
-    std::vector<int> thread_counts;
-    std::stringstream ss(threads_arg);
-    for (std::string t; std::getline(ss, t, ',');) thread_counts.push_back(std::stoi(t));
+namespace {
+
+template <int D>
+void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int steps) {
+    const SceneSetup<D> setup = build_scene<D>(c);
     for (int threads : thread_counts) {
-        Solver<3> sv(setup.body, c.settings, threads);
+        Solver<D> sv(setup.body, c.settings, threads);
         for (int k = 0; k < 10; ++k) sv.step();  // warm up caches and pages
+        const auto updates_before = sv.reference_updates();
         const auto t0 = std::chrono::steady_clock::now();
         for (int k = 0; k < steps; ++k) sv.step();
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        std::printf("{\"scene\": \"bending_cylinder\", \"formulation\": \"%s\", \"dx\": %s, \"particles\": %lld, "
-                    "\"neighbors_mean\": %.2f, \"threads\": %d, \"steps\": %d, \"seconds\": %.4f, "
-                    "\"particle_steps_per_second\": %.6g}\n",
-                    formulation.c_str(), dx.c_str(), static_cast<long long>(sv.size()),
-                    sv.state().neighbours.mean_neighbours(), threads, steps, s, double(sv.size()) * steps / s);
+        std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"dx\": %.6g, "
+                    "\"particles\": %lld, \"neighbors_mean\": %.2f, \"threads\": %d, \"steps\": %d, "
+                    "\"reference_updates\": %lld, \"seconds\": %.4f, \"particle_steps_per_second\": %.6g}\n",
+                    c.name.c_str(), formulation_name(c.settings.formulation), c.settings.update_every,
+                    c.settings.spacing, static_cast<long long>(sv.size()), sv.state().neighbours.mean_neighbours(),
+                    threads, steps, static_cast<long long>(sv.reference_updates() - updates_before), s,
+                    double(sv.size()) * steps / s);
         std::fflush(stdout);
+    }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::string scene = ULSPH_SOURCE_DIR "/scenes/bending_cylinder.toml", threads_arg = "1,2";
+    std::vector<Override> overrides;
+    int steps = 200;
+    for (int k = 1; k < argc; k += 2) {
+        if (k + 1 >= argc) {
+            std::fprintf(stderr, "bench_throughput: option %s needs a value\n", argv[k]);
+            return 2;
+        }
+        const std::string value = argv[k + 1];
+        if (!std::strcmp(argv[k], "--scene")) scene = value;
+        else if (!std::strcmp(argv[k], "--dx")) overrides.push_back({"discretization.spacing", value});
+        else if (!std::strcmp(argv[k], "--formulation")) overrides.push_back({"formulation.kind", value});
+        else if (!std::strcmp(argv[k], "--steps")) steps = std::stoi(value);
+        else if (!std::strcmp(argv[k], "--threads")) threads_arg = value;
+        else if (!std::strcmp(argv[k], "--set") && value.find('=') != std::string::npos)
+            overrides.push_back({value.substr(0, value.find('=')), value.substr(value.find('=') + 1)});
+        else {
+            std::fprintf(stderr, "bench_throughput: unknown option %s %s (see the usage at the top of %s)\n",
+                         argv[k], value.c_str(), __FILE__);
+            return 2;
+        }
+    }
+    std::vector<int> thread_counts;
+    std::stringstream ss(threads_arg);
+    for (std::string t; std::getline(ss, t, ',');) thread_counts.push_back(std::stoi(t));
+    try {
+        const SceneConfig c = load_scene(scene, overrides);
+        if (c.dimension == 2) measure<2>(c, thread_counts, steps);
+        else measure<3>(c, thread_counts, steps);
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "bench_throughput: %s\n", e.what());
+        return 2;
     }
     return 0;
 }

@@ -157,3 +157,23 @@ TEST_CASE("filtered reference: F and the stress are continuous across an update,
     CHECK(dP < 1e-13);
     CHECK(dL < 1e-13);
 }
+
+TEST_CASE("update_every = 0 never updates the reference and equals a period longer than the run") {
+    const double dx = 0.01;
+    auto body = test::block<3>({6, 5, 4}, dx, 0.2);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<3>(10.0 * x[2], 0.0, -10.0 * x[0]));
+    std::vector<std::vector<double>> runs;
+    for (int every : {0, 1000000}) {
+        auto settings = test::settings(dx, Formulation::Stabilized);
+        settings.set("formulation.update_every", std::int64_t{every});
+        Solver<3> solver(body, settings, 1);
+        for (int k = 0; k < 12; ++k) solver.step();
+        CHECK(solver.reference_updates() == 0);
+        solver.evaluate();
+        runs.push_back(snapshot<3>(solver));
+    }
+    CHECK(std::memcmp(runs[0].data(), runs[1].data(), runs[0].size() * sizeof(double)) == 0);
+    ulsph::Settings s;
+    CHECK_THROWS_WITH(s.set("formulation.update_every", std::int64_t{-1}),
+                      doctest::Contains("an integer from 0 (never) to 1000000"));
+}

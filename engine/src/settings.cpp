@@ -111,8 +111,11 @@ Entry number(const char* key, const char* expected, bool (*ok)(double), Field fi
 }
 
 template <class Field>
-Entry integer(const char* key, std::int64_t lo, std::int64_t hi, Field field) {
-    SettingInfo info{key, "an integer from " + std::to_string(lo) + " to " + std::to_string(hi), false};
+Entry integer(const char* key, std::int64_t lo, std::int64_t hi, Field field, const char* meaning_of_lo = nullptr) {
+    SettingInfo info{key,
+                     "an integer from " + std::to_string(lo) + (meaning_of_lo ? std::string(" (") + meaning_of_lo + ")" : "") +
+                         " to " + std::to_string(hi),
+                     false};
     auto set = [info, lo, hi, field](Settings& s, const SettingValue& v) {
         const auto* i = std::get_if<std::int64_t>(&v);
         if (!i || *i < lo || *i > hi) wrong(info, v);
@@ -176,7 +179,7 @@ const std::vector<Entry>& entries() {
                [](Settings& s) -> double& { return s.material.bulk_modulus; }, true),
         choice("formulation.kind", {"total", "updated", "stabilized"}, formulation_from_name, formulation_name,
                [](Settings& s) -> Formulation& { return s.formulation; }),
-        integer("formulation.update_every", 1, 1000000, [](Settings& s) -> int& { return s.update_every; }),
+        integer("formulation.update_every", 0, 1000000, [](Settings& s) -> int& { return s.update_every; }, "never"),
         number("formulation.eta", "a non-negative number", non_negative, [](Settings& s) -> double& { return s.eta; }),
         number("formulation.h_scale", "a positive number", positive, [](Settings& s) -> double& { return s.h_scale; }),
         number("formulation.update_strain", "a non-negative strain (0 = off)", non_negative,

@@ -563,7 +563,8 @@ void Solver<D>::evaluate() {
     if (evaluated_) return;
     StepContext<D> ctx{state_, *pool_, settings_};
     const bool due = settings_.formulation != Formulation::Total && state_.step > last_update_step_ &&
-                     (state_.step - last_update_step_ >= settings_.update_every || strain_due_);
+                     ((settings_.update_every > 0 && state_.step - last_update_step_ >= settings_.update_every) ||
+                      strain_due_);
     if (due) {
         // The energy with the old reference's forces, then the update (section 5), then the same
         // with the new one: the difference is what the update itself does to the energy.

@@ -80,7 +80,7 @@ struct Settings {
     double h_over_dx = 1.3;     ///< smoothing length h = h_over_dx * dx; support 2h
     double cfl = 0.3;           ///< dt = cfl * dx / c unless dt is given
     std::optional<double> dt;   ///< fixed time step
-    int update_every = 3;       ///< updated Lagrangian: steps between reference updates
+    int update_every = 3;       ///< updated Lagrangian: steps between reference updates (0: never, e.g. the stabilized operator on the initial reference)
     /// Updated Lagrangian: also update when max_i |f_i - I| (Frobenius) exceeds this; 0 = off.
     double update_strain = 0.0;
     HessianForm hessian = HessianForm::Paper;  ///< stabilized: the Hessian-difference form
