@@ -52,6 +52,7 @@ add_library(ulsph_engine
   engine/src/filtered_reference.cpp
   engine/src/contact.cpp
   engine/src/solver.cpp
+  kernels/src/total_lagrangian.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -15,3 +15,9 @@ target_compile_definitions(bench_throughput PRIVATE ULSPH_SOURCE_DIR="${PROJECT_
 add_executable(bench_roofline bench_roofline.cpp)
 target_link_libraries(bench_roofline PRIVATE benchmark::benchmark xsimd Threads::Threads ulsph_warnings)
 target_compile_options(bench_roofline PRIVATE -O3 $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+
+# Microbenchmarks of the kernels of kernels/ from plain arrays built in the benchmark (no scene
+# file), 1 and 2 threads, with bytes and flops per pair as counters.
+add_executable(bench_kernels bench_kernels.cpp)
+target_link_libraries(bench_kernels PRIVATE ulsph::engine benchmark::benchmark xsimd ulsph_warnings)
+target_compile_options(bench_kernels PRIVATE -O3 $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)

@@ -1,6 +1,7 @@
 #include "ulsph/stages.hpp"
 
 #include "loop_helpers.hpp"
+#include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -28,65 +29,40 @@ void NeighbourSearch<D>::run(StepContext<D>& ctx) {
         builder_.build(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
 }
 
+namespace {
+
+template <int D>
+kernels::PairLists pair_lists(const NeighbourList& nl) {
+    static_assert(sizeof(NeighbourIndex) == sizeof(std::uint32_t) && sizeof(Index) == sizeof(std::int64_t));
+    return {nl.offsets.data(), nl.indices.data()};
+}
+template <int D>
+kernels::VecIn<D> in(VecView<D, const double> v) { return v.c; }
+template <int D>
+kernels::MatIn<D> in(MatView<D, const double> m) { return m.c; }
+
+}  // namespace
+
 template <int D>
 void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F, MatView<D> out, AlignedBuffer& pack) {
     auto& s = ctx.state;
-    const auto& nl = s.neighbours;
     const auto& cps = s.particles;
-    const auto x = cps.vec(Field::Position);
-    const auto X = cps.vec(reference);
-    const auto L = cps.mat(Field::Correction);
-    const auto Fr = times_ref_F ? cps.mat(Field::RefDefGrad) : MatView<D, const double>{};
+    const auto x = in<D>(cps.vec(Field::Position));
+    const auto X = in<D>(cps.vec(reference));
+    const auto L = in<D>(cps.mat(Field::Correction));
+    const auto Fr = times_ref_F ? in<D>(cps.mat(Field::RefDefGrad)) : kernels::MatIn<D>{};
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const NeighbourIndex* idx = nl.indices.data();
-    const Index* off = nl.offsets.data();
-    // Gather cache: the SoA components of a neighbour live in 2D separate arrays; packing them
-    // per particle first turns 2D scattered loads per pair into one cache line (measured 1.2x on one core).
-    constexpr int stride = DeformationGradient<D>::pack_stride;
+    const auto pl = pair_lists<D>(s.neighbours);
+    // Gather records: a neighbour's [x_j, X_j] in one cache line, one vector register.
+    constexpr int stride = kernels::gradient_record::stride;
     if (pack.size() != stride * s.n) pack.resize(stride * s.n);
-    double* pk = pack.data();
+    double* rec = pack.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i)
-            for (int a = 0; a < D; ++a) {
-                pk[stride * i + a] = x.c[a][i];
-                pk[stride * i + D + a] = X.c[a][i];
-            }
+        kernels::gradient_record::pack_reference<D>(X, {b, e}, rec);
+        kernels::gradient_record::pack_positions<D>(x, {b, e}, rec);
     });
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            double xi[D], Xi[D], A[D][D] = {};
-            for (int a = 0; a < D; ++a) {
-                xi[a] = x.c[a][i];
-                Xi[a] = X.c[a][i];
-            }
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* q = pk + stride * static_cast<Index>(idx[p]);
-                const double wij = w[p];
-                double dx[D], dX[D];
-                for (int a = 0; a < D; ++a) {
-                    dx[a] = wij * (q[a] - xi[a]);
-                    dX[a] = Xi[a] - q[D + a];
-                }
-                for (int a = 0; a < D; ++a)
-                    for (int c = 0; c < D; ++c) A[a][c] += dx[a] * dX[c];
-            }
-            double f[D][D];
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) {
-                    double v = 0.0;
-                    for (int k = 0; k < D; ++k) v += A[a][k] * L.c[D * k + c][i];
-                    f[a][c] = v;
-                }
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) {
-                    double v = f[a][c];
-                    if (times_ref_F) {
-                        v = 0.0;
-                        for (int k = 0; k < D; ++k) v += f[a][k] * Fr.c[D * k + c][i];
-                    }
-                    out.c[D * a + c][i] = v;
-                }
-        }
+        kernels::deformation_gradient<D>(pl, w, rec, L, Fr, {b, e}, out.c);
     });
 }
 
@@ -98,94 +74,50 @@ void DeformationGradient<D>::run(StepContext<D>& ctx) {
 template <int D>
 void StressUpdate<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
-    const auto F = std::as_const(s.particles).mat(Field::DefGrad);
-    const auto L = std::as_const(s.particles).mat(Field::Correction);
-    const auto Fr = updated_ ? std::as_const(s.particles).mat(Field::RefDefGrad) : MatView<D, const double>{};
-    const auto Lambda = s.particles.mat(Field::StressCorrection);
-    const auto Pout = store_piola_ ? s.particles.mat(Field::Piola) : MatView<D>{};
-    const double* V0 = updated_ ? std::as_const(s.particles).scalar(Field::Volume) : nullptr;
-    const double* Vr = updated_ ? std::as_const(s.particles).scalar(Field::RefVolume) : nullptr;
-    std::visit(
+    const auto& cps = s.particles;
+    const auto F = in<D>(cps.mat(Field::DefGrad));
+    const auto L = in<D>(cps.mat(Field::Correction));
+    kernels::ReferenceState<D> ref;
+    if (updated_) ref = {in<D>(cps.mat(Field::RefDefGrad)), cps.scalar(Field::Volume), cps.scalar(Field::RefVolume)};
+    const auto Lambda = s.particles.mat(Field::StressCorrection).c;
+    const auto Pout = store_piola_ ? s.particles.mat(Field::Piola).c : kernels::MatOut<D>{};
+    const Index bad = std::visit(
         [&](const auto& law) {
-            const Index bad = ctx.pool.template reduce<Index>(
+            return ctx.pool.template reduce<Index>(
                 s.n, Index(-1),
-                [&](Index b, Index e) {
-                    Index first = -1;
-                    for (Index i = b; i < e; ++i) {
-                        const Mat<D> Fi = F.get(i);
-                        const double J = Fi.determinant();
-                        if (!(J > 0.0) || !std::isfinite(J) || !Fi.allFinite()) {
-                            if (first < 0) first = i;
-                            Lambda.set(i, Mat<D>::Zero());
-                            if (store_piola_) Pout.set(i, Mat<D>::Zero());
-                            continue;
-                        }
-                        Mat<D> P = law.template piola<D>(Fi, J, Fi.inverse());
-                        if (updated_) P = (P * Fr.get(i).transpose() * (V0[i] / Vr[i])).eval();
-                        Lambda.set(i, P * L.get(i));
-                        if (store_piola_) Pout.set(i, P);
-                    }
-                    return first;
-                },
+                [&](Index b, Index e) { return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, nullptr); },
                 [](Index acc, Index part) { return acc >= 0 ? acc : part; });
-            if (bad >= 0) {
-                const double J = F.get(bad).determinant();
-                std::ostringstream why;
-                if (std::isfinite(J))
-                    why << "J = det F = " << J << " <= 0 (the particle is inverted)";
-                else
-                    why << "the deformation gradient is not finite (NaN or infinity)";
-                throw make_failure(s, bad, why.str());
-            }
         },
         material_);
+    if (bad >= 0) {
+        const double J = cps.mat(Field::DefGrad).get(bad).determinant();
+        std::ostringstream why;
+        if (std::isfinite(J))
+            why << "J = det F = " << J << " <= 0 (the particle is inverted)";
+        else
+            why << "the deformation gradient is not finite (NaN or infinity)";
+        throw make_failure(s, bad, why.str());
+    }
 }
 
 template <int D>
 void InternalForce<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
-    const auto& nl = s.neighbours;
     const auto& cps = s.particles;
-    const auto X = cps.vec(ref_);
-    const auto Lam = cps.mat(Field::StressCorrection);
-    const auto beta = cps.vec(Field::GradSum);
+    const auto X = in<D>(cps.vec(ref_));
+    const auto Lam = in<D>(cps.mat(Field::StressCorrection));
+    const auto beta = in<D>(cps.vec(Field::GradSum));
     const double* V = cps.scalar(vol_);
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const NeighbourIndex* idx = nl.indices.data();
-    const Index* off = nl.offsets.data();
-    const auto f = s.particles.vec(Field::Force);
+    const auto pl = pair_lists<D>(s.neighbours);
+    const auto f = s.particles.vec(Field::Force).c;
     if (pack_.size() != pack_stride * s.n) pack_.resize(pack_stride * s.n);
-    double* pk = pack_.data();
+    double* rec = pack_.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            for (int a = 0; a < D * D; ++a) pk[pack_stride * i + a] = Lam.c[a][i];
-            for (int a = 0; a < D; ++a) pk[pack_stride * i + D * D + a] = X.c[a][i];
-        }
+        kernels::force_record::pack_reference<D>(X, {b, e}, rec);
+        kernels::force_record::pack_stress<D>(Lam, {b, e}, rec);
     });
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            double Xi[D], acc[D] = {};
-            for (int a = 0; a < D; ++a) Xi[a] = X.c[a][i];
-            // Each pair's product is formed apart from the accumulator: one add per component
-            // on the loop-carried chain instead of D dependent FMAs (measured ~1.5x).
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* q = pk + pack_stride * static_cast<Index>(idx[p]);
-                const double wij = w[p];
-                double dX[D];
-                for (int a = 0; a < D; ++a) dX[a] = wij * (Xi[a] - q[D * D + a]);
-                for (int a = 0; a < D; ++a) {
-                    double t = q[D * a] * dX[0];
-                    for (int c = 1; c < D; ++c) t += q[D * a + c] * dX[c];
-                    acc[a] += t;
-                }
-            }
-            for (int a = 0; a < D; ++a) {
-                double self = 0.0;
-                for (int c = 0; c < D; ++c) self += Lam.c[D * a + c][i] * beta.c[c][i];
-                f.c[a][i] = V[i] * (acc[a] + self);
-            }
-        }
-    });
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) { kernels::internal_force<D>(pl, w, rec, beta, V, {b, e}, f); });
 }
 
 template <int D>

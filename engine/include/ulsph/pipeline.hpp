@@ -1,8 +1,8 @@
-/// Stages and the pipeline that holds them. A stage is a loop plus plumbing; it declares the
-/// fields it reads and writes, and the pipeline allocates exactly those and checks that every
-/// read has an earlier writer.
+/// The pipeline that holds the stages (stage.hpp), phase by phase: it allocates exactly the
+/// fields the stages declare and checks that every read has an earlier writer.
 #pragma once
 
+#include "ulsph/stage.hpp"
 #include "ulsph/state.hpp"
 
 #include <chrono>
@@ -11,20 +11,6 @@
 #include <vector>
 
 namespace ulsph {
-
-struct Access {
-    std::vector<Field> reads;
-    std::vector<Field> writes;
-};
-
-template <int D>
-class Stage {
-public:
-    virtual ~Stage() = default;
-    virtual std::string name() const = 0;
-    virtual Access access() const = 0;
-    virtual void run(StepContext<D>& ctx) = 0;
-};
 
 /// When the stages of a phase run within the solver loop.
 enum class Phase {

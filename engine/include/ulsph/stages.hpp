@@ -8,7 +8,7 @@
 
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/smoothing.hpp"
-#include "ulsph/pipeline.hpp"
+#include "ulsph/stage.hpp"
 
 #include <memory>
 #include <variant>
@@ -91,8 +91,6 @@ public:
         return a;
     }
     void run(StepContext<D>& ctx) override;
-    /// Doubles per particle in the gather cache: x then X, padded to a cache line in 3-D.
-    static constexpr int pack_stride = D == 3 ? 8 : 4;
 
 private:
     bool updated() const { return ref_ != Field::InitialPosition; }
@@ -146,11 +144,11 @@ public:
                 {Field::Force}};
     }
     void run(StepContext<D>& ctx) override;
-    static constexpr int pack_stride = D * D + D;
+    static constexpr int pack_stride = 16;  ///< kernels::force_record::stride
 
 private:
     Field ref_, vol_;
-    AlignedBuffer pack_;  ///< [Lambda_j, X_j] per particle: the neighbour's data contiguous
+    AlignedBuffer pack_;  ///< force gather records [Lambda_j by columns, X_j] (kernels/total_lagrangian.hpp)
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.

@@ -26,6 +26,44 @@ struct RadialValues {
     double w, d1, d2;
 };
 
+namespace detail {
+inline double select(bool m, double a, double b) { return m ? a : b; }
+inline double max(double a, double b) { return a < b ? b : a; }
+}  // namespace detail
+
+/// W(r), W'(r), W''(r) and c = W'(r)/r (finite at r = 0) for r >= 0 of the kernel `kind` with
+/// normalisation sigma and smoothing length h: the formulas written once, for T a double or an
+/// xsimd batch (radial_simd.hpp; its select and max are found by argument-dependent lookup).
+template <class T>
+struct Radial {
+    T w, d1, d2, c;
+};
+template <class T>
+inline Radial<T> radial_values(KernelKind kind, double sigma, double h, const T& r) {
+    using detail::max;
+    using detail::select;
+    const double ih = 1.0 / h;
+    const double s1 = sigma * ih, s2 = sigma * ih * ih;
+    const T q = r * ih;
+    const T zero(0.0);
+    if (kind == KernelKind::CubicSpline) {
+        const T t = T(2.0) - q;
+        const auto in = q < 1.0;
+        const auto on = q < 2.0;
+        const T w = select(in, sigma * (T(1.0) - 1.5 * q * q + 0.75 * q * q * q), sigma * 0.25 * t * t * t);
+        const T d1 = select(in, s1 * (-3.0 * q + 2.25 * q * q), s1 * (-0.75 * t * t));
+        const T d2 = select(in, s2 * (T(-3.0) + 4.5 * q), s2 * 1.5 * t);
+        const T c = select(in, s2 * (T(-3.0) + 2.25 * q), s2 * (-0.75) * t * t / max(q, T(1.0)));
+        return {select(on, w, zero), select(on, d1, zero), select(on, d2, zero), select(on, c, zero)};
+    }
+    // Wendland C2: (1 - q/2)^4 (2q + 1)
+    const T t = T(1.0) - 0.5 * q;
+    const T t2 = t * t;
+    const auto on = q < 2.0;
+    return {select(on, sigma * t2 * t2 * (2.0 * q + 1.0), zero), select(on, s1 * (-5.0 * q * t2 * t), zero),
+            select(on, s2 * t2 * (10.0 * q - 5.0), zero), select(on, s2 * (-5.0) * t2 * t, zero)};
+}
+
 /// A radially symmetric kernel in D dimensions with smoothing length h and support 2h.
 template <int D>
 class Kernel {
@@ -45,22 +83,8 @@ public:
     double support() const { return 2.0 * h_; }
 
     RadialValues radial(double r) const {
-        const double q = r / h_;
-        const double ih = 1.0 / h_;
-        if (q >= 2.0) return {0.0, 0.0, 0.0};
-        if (kind_ == KernelKind::CubicSpline) {
-            if (q < 1.0)
-                return {sigma_ * (1.0 - 1.5 * q * q + 0.75 * q * q * q),
-                        sigma_ * ih * (-3.0 * q + 2.25 * q * q),
-                        sigma_ * ih * ih * (-3.0 + 4.5 * q)};
-            const double t = 2.0 - q;
-            return {sigma_ * 0.25 * t * t * t, sigma_ * ih * (-0.75 * t * t), sigma_ * ih * ih * (1.5 * t)};
-        }
-        // Wendland C2: (1 - q/2)^4 (2q + 1)
-        const double t = 1.0 - 0.5 * q;
-        const double t2 = t * t;
-        return {sigma_ * t2 * t2 * (2.0 * q + 1.0), sigma_ * ih * (-5.0 * q * t2 * t),
-                sigma_ * ih * ih * (t2 * (10.0 * q - 5.0))};
+        const auto k = radial_values(kind_, sigma_, h_, r);
+        return {k.w, k.d1, k.d2};
     }
 
     double value(double r) const { return radial(r).w; }

@@ -1,0 +1,222 @@
+// Microbenchmarks of the kernels of kernels/ from plain arrays built here, no scene file: a 3-D
+// jittered lattice (ULSPH_BENCH_SIDE^3 particles, default 50^3 = 125k) with the cubic spline at
+// h = 1.31 spacing (about 74 neighbours, as the cylinder at eta 1.3), its cell-list neighbour
+// lists, pair weights w = V W'(r)/r, and a small random deformation. Ranges go to the engine's
+// thread pool as the stages hand them ("threads" = pool size). Items are particles (pairs for
+// the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
+// index), the gathered record bytes (mostly cache hits) and the flops, with the rates
+// bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak.
+#include "ulsph/kernels/material.hpp"
+#include "ulsph/kernels/radial_simd.hpp"
+#include "ulsph/kernels/smoothing.hpp"
+#include "ulsph/kernels/total_lagrangian.hpp"
+#include "ulsph/thread_pool.hpp"
+#include "ulsph/types.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <random>
+#include <vector>
+
+using namespace ulsph;
+namespace k = ulsph::kernels;
+
+namespace {
+
+constexpr int D = 3;
+
+struct Lattice {
+    Index n = 0;
+    std::vector<std::int64_t> offsets{0};
+    std::vector<std::uint32_t> indices;
+    AlignedBuffer w, r;  ///< per pair: the weight and the distance
+    std::vector<AlignedBuffer> x, X, beta, L, F, Lambda, f;
+    AlignedBuffer V;
+    AlignedBuffer grad_rec, force_rec;
+    k::PairLists pairs() const { return {offsets.data(), indices.data()}; }
+};
+
+template <int K>
+std::array<const double*, K> in(const std::vector<AlignedBuffer>& v) {
+    std::array<const double*, K> a{};
+    for (int c = 0; c < K; ++c) a[c] = v[c].data();
+    return a;
+}
+template <int K>
+std::array<double*, K> out(std::vector<AlignedBuffer>& v) {
+    std::array<double*, K> a{};
+    for (int c = 0; c < K; ++c) a[c] = v[c].data();
+    return a;
+}
+
+const Lattice& lattice() {
+    static const std::unique_ptr<Lattice> lat = [] {
+        auto p = std::make_unique<Lattice>();
+        Lattice& t = *p;
+        const char* e = std::getenv("ULSPH_BENCH_SIDE");
+        const int side = e ? std::atoi(e) : 50;
+        const double dx = 1.0, h = 1.31 * dx, R = 2.0 * h;
+        const k::Kernel<D> kernel(k::KernelKind::CubicSpline, h);
+        t.n = Index(side) * side * side;
+        auto field = [&](int comps) { return std::vector<AlignedBuffer>(comps, AlignedBuffer(t.n)); };
+        t.x = field(D), t.X = field(D), t.beta = field(D), t.L = field(D * D), t.F = field(D * D);
+        t.Lambda = field(D * D), t.f = field(D);
+        t.V.resize(t.n);
+        std::mt19937 rng(1);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        // Lattice order is a spatial order (as the engine's sorted particles).
+        for (Index i = 0; i < t.n; ++i) {
+            const Index c[3] = {i % side, (i / side) % side, i / (Index(side) * side)};
+            for (int a = 0; a < D; ++a) {
+                t.X[a][i] = dx * (double(c[a]) + 0.05 * u(rng));
+                t.x[a][i] = t.X[a][i] * (1.0 + 0.01 * a) + 0.01 * dx * u(rng);
+                t.beta[a][i] = 0.0;
+            }
+            for (int a = 0; a < D * D; ++a) t.L[a][i] = (a % (D + 1) == 0 ? 1.0 : 0.0) + 0.01 * u(rng);
+            t.V[i] = dx * dx * dx;
+        }
+        // Cell list with cells of size R: 27 cells visited per particle.
+        const int nc = int(std::ceil(side * dx / R)) + 1;
+        auto cell = [&](Index i, int a) { return std::min(nc - 1, std::max(0, int(std::floor(t.X[a][i] / R)))); };
+        std::vector<std::vector<Index>> cells(std::size_t(nc) * nc * nc);
+        for (Index i = 0; i < t.n; ++i) cells[std::size_t((cell(i, 2) * nc + cell(i, 1)) * nc + cell(i, 0))].push_back(i);
+        std::vector<double> wv, rv;
+        for (Index i = 0; i < t.n; ++i) {
+            const int ci[3] = {cell(i, 0), cell(i, 1), cell(i, 2)};
+            std::vector<Index> nb;
+            for (int cz = std::max(0, ci[2] - 1); cz <= std::min(nc - 1, ci[2] + 1); ++cz)
+                for (int cy = std::max(0, ci[1] - 1); cy <= std::min(nc - 1, ci[1] + 1); ++cy)
+                    for (int cx = std::max(0, ci[0] - 1); cx <= std::min(nc - 1, ci[0] + 1); ++cx)
+                        for (Index j : cells[std::size_t((cz * nc + cy) * nc + cx)]) {
+                            double r2 = 0.0;
+                            for (int a = 0; a < D; ++a) r2 += (t.X[a][i] - t.X[a][j]) * (t.X[a][i] - t.X[a][j]);
+                            if (j != i && r2 < R * R) nb.push_back(j);
+                        }
+            std::sort(nb.begin(), nb.end());
+            for (Index j : nb) {
+                double r2 = 0.0;
+                for (int a = 0; a < D; ++a) r2 += (t.X[a][i] - t.X[a][j]) * (t.X[a][i] - t.X[a][j]);
+                const double r = std::sqrt(r2);
+                t.indices.push_back(std::uint32_t(j));
+                wv.push_back(t.V[j] * kernel.d1_over_r(r));
+                rv.push_back(r);
+                for (int a = 0; a < D; ++a) t.beta[a][i] += wv.back() * (t.X[a][i] - t.X[a][j]);
+            }
+            t.offsets.push_back(std::int64_t(t.indices.size()));
+        }
+        t.w.resize(Index(wv.size()));
+        t.r.resize(Index(rv.size()));
+        for (std::size_t p = 0; p < wv.size(); ++p) t.w[Index(p)] = wv[p], t.r[Index(p)] = rv[p];
+        t.grad_rec.resize(k::gradient_record::stride * t.n);
+        t.force_rec.resize(k::force_record::stride * t.n);
+        k::gradient_record::pack_reference<D>(in<D>(t.X), {0, t.n}, t.grad_rec.data());
+        k::gradient_record::pack_positions<D>(in<D>(t.x), {0, t.n}, t.grad_rec.data());
+        k::force_record::pack_reference<D>(in<D>(t.X), {0, t.n}, t.force_rec.data());
+        k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n},
+                                   out<D * D>(t.F));
+        const k::NearlyIncompressibleNeoHookean law{1e6, 2e7};
+        if (k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.Lambda), {},
+                         t.force_rec.data()) >= 0)
+            std::abort();
+        return p;
+    }();
+    return *lat;
+}
+
+ThreadPool& pool(int threads) {
+    static std::map<int, std::unique_ptr<ThreadPool>> pools;
+    auto& p = pools[threads];
+    if (!p) p = std::make_unique<ThreadPool>(threads);
+    return *p;
+}
+
+Lattice& mutable_lattice() { return const_cast<Lattice&>(lattice()); }
+
+/// Runs body(b, e) over the particles on the pool; items = particles, counters per pair.
+template <class Body>
+void run(benchmark::State& bs, double bytes_per_pair, double record_bytes, double flops_per_pair, Body&& body) {
+    const Lattice& t = lattice();
+    ThreadPool& tp = pool(int(bs.range(0)));
+    for (auto _ : bs) {
+        tp.for_ranges(t.n, [&](Index b, Index e) { body(b, e); });
+        benchmark::ClobberMemory();
+    }
+    const double pairs = double(t.offsets.back());
+    bs.SetItemsProcessed(std::int64_t(bs.iterations()) * t.n);
+    bs.counters["pairs_per_particle"] = pairs / double(t.n);
+    bs.counters["bytes_per_pair"] = bytes_per_pair;
+    bs.counters["record_bytes_per_pair"] = record_bytes;
+    bs.counters["flops_per_pair"] = flops_per_pair;
+    bs.counters["bytes_per_second"] =
+        benchmark::Counter(double(bs.iterations()) * pairs * bytes_per_pair, benchmark::Counter::kIsRate);
+    bs.counters["flops"] = benchmark::Counter(double(bs.iterations()) * pairs * flops_per_pair, benchmark::Counter::kIsRate);
+}
+
+void BM_PackGradientPositions(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    run(bs, 0.0, 0.0, 0.0, [&](Index b, Index e) { k::gradient_record::pack_positions<D>(in<D>(t.x), {b, e}, t.grad_rec.data()); });
+}
+void BM_DeformationGradient(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    run(bs, k::PairCost<D>::stream_bytes, k::PairCost<D>::gradient_record_bytes, k::PairCost<D>::gradient_flops, [&](Index b, Index e) {
+        k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {b, e}, out<D * D>(t.F));
+    });
+}
+void BM_Stress(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const k::NearlyIncompressibleNeoHookean law{1e6, 2e7};
+    run(bs, 0.0, 0.0, 0.0, [&](Index b, Index e) {
+        benchmark::DoNotOptimize(
+            k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), {}, {b, e}, out<D * D>(t.Lambda), {}, t.force_rec.data()));
+    });
+}
+void BM_PackForceStress(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    run(bs, 0.0, 0.0, 0.0, [&](Index b, Index e) { k::force_record::pack_stress<D>(in<D * D>(t.Lambda), {b, e}, t.force_rec.data()); });
+}
+void BM_InternalForce(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    run(bs, k::PairCost<D>::stream_bytes, k::PairCost<D>::force_record_bytes, k::PairCost<D>::force_flops, [&](Index b, Index e) {
+        k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {b, e}, out<D>(t.f));
+    });
+}
+/// The smoothing kernel's c = W'/r and W'' over the pair distances, xsimd batches (as the
+/// corrections use it); items are pairs.
+void BM_RadialDerivatives(benchmark::State& bs) {
+    const Lattice& t = lattice();
+    const k::Kernel<D> kernel(k::KernelKind::CubicSpline, 1.31);
+    using batch = xsimd::batch<double>;
+    constexpr Index W = Index(batch::size);
+    const Index m = t.offsets.back() / W * W;
+    static AlignedBuffer c, d2;
+    c.resize(m), d2.resize(m);
+    ThreadPool& tp = pool(int(bs.range(0)));
+    for (auto _ : bs) {
+        tp.for_ranges(m / W, [&](Index b, Index e) {
+            for (Index q = b * W; q < e * W; q += W) {
+                batch cv, dv;
+                k::radial_c_d2<D>(kernel, batch::load_aligned(t.r.data() + q), cv, dv);
+                cv.store_aligned(c.data() + q);
+                dv.store_aligned(d2.data() + q);
+            }
+        });
+        benchmark::ClobberMemory();
+    }
+    bs.SetItemsProcessed(std::int64_t(bs.iterations()) * m);
+    bs.counters["bytes_per_second"] = benchmark::Counter(double(bs.iterations()) * double(m) * 24.0, benchmark::Counter::kIsRate);
+}
+
+}  // namespace
+
+#define ULSPH_BENCH(name) BENCHMARK(name)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()
+ULSPH_BENCH(BM_PackGradientPositions);
+ULSPH_BENCH(BM_DeformationGradient);
+ULSPH_BENCH(BM_Stress);
+ULSPH_BENCH(BM_PackForceStress);
+ULSPH_BENCH(BM_InternalForce);
+ULSPH_BENCH(BM_RadialDerivatives);
+BENCHMARK_MAIN();
