@@ -15,12 +15,17 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <map>
 #include <memory>
 #include <random>
 #include <vector>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 using namespace ulsph;
 namespace k = ulsph::kernels;
@@ -210,11 +215,129 @@ void BM_RadialDerivatives(benchmark::State& bs) {
     bs.counters["bytes_per_second"] = benchmark::Counter(double(bs.iterations()) * double(m) * 24.0, benchmark::Counter::kIsRate);
 }
 
+#if defined(__AVX512F__)
+/// Route (b) of issue 9 item 2, measured here only (not in the engine): F by SIMD over 8
+/// consecutive particles with SELL-8 padded pair lists (sigma = 1: the lattice's counts are
+/// even), the 8 neighbours' gradient records loaded as 8 registers and transposed in registers
+/// (20 shuffles per 8 pairs), then 9 FMAs over the lanes. Padding pairs are the particle itself
+/// with weight 0. Returns A L per particle like deformation_gradient (total Lagrangian).
+struct Sell8 {
+    std::vector<std::int64_t> slice;   ///< first padded pair of each slice of 8 particles
+    std::vector<std::uint32_t> cols;  ///< [slice][k][lane]
+    AlignedBuffer w;
+};
+
+const Sell8& sell8() {
+    static const std::unique_ptr<Sell8> s = [] {
+        const Lattice& t = lattice();
+        auto p = std::make_unique<Sell8>();
+        std::vector<double> wv;
+        p->slice.push_back(0);
+        for (Index s0 = 0; s0 < t.n; s0 += 8) {
+            std::int64_t len = 0;
+            for (Index i = s0; i < std::min(t.n, s0 + 8); ++i) len = std::max(len, t.offsets[i + 1] - t.offsets[i]);
+            for (std::int64_t k = 0; k < len; ++k)
+                for (Index l = 0; l < 8; ++l) {
+                    const Index i = std::min(t.n - 1, s0 + l);
+                    const bool real = s0 + l < t.n && k < t.offsets[i + 1] - t.offsets[i];
+                    p->cols.push_back(real ? t.indices[std::size_t(t.offsets[i] + k)] : std::uint32_t(i));
+                    wv.push_back(real ? t.w[t.offsets[i] + k] : 0.0);
+                }
+            p->slice.push_back(std::int64_t(p->cols.size()));
+        }
+        p->w.resize(Index(wv.size()));
+        for (std::size_t q = 0; q < wv.size(); ++q) p->w[Index(q)] = wv[q];
+        return p;
+    }();
+    return *s;
+}
+
+void sell8_deformation_gradient(const Sell8& s, const double* rec, k::VecIn<D> x, k::VecIn<D> X, k::MatIn<D> L,
+                                Index s_begin, Index s_end, Index n, k::MatOut<D> F) {
+    const __m512i i_lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+    const __m512i i_hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+    const __m512i j_lo = _mm512_set_epi64(11, 10, 9, 8, 3, 2, 1, 0);
+    const __m512i j_hi = _mm512_set_epi64(15, 14, 13, 12, 7, 6, 5, 4);
+    for (Index sl = s_begin; sl < s_end; ++sl) {
+        const Index i0 = 8 * sl;
+        if (i0 + 8 > n) break;  // the lattice is a multiple of 8 at the default size
+        __m512d xi[D], Xi[D], A[D][D];
+        for (int a = 0; a < D; ++a) {
+            xi[a] = _mm512_loadu_pd(x[a] + i0);
+            Xi[a] = _mm512_loadu_pd(X[a] + i0);
+            for (int c = 0; c < D; ++c) A[a][c] = _mm512_setzero_pd();
+        }
+        for (std::int64_t q = s.slice[sl]; q < s.slice[sl + 1]; q += 8) {
+            const std::uint32_t* c = s.cols.data() + q;
+            __m512d r[8];
+            for (int l = 0; l < 8; ++l) r[l] = _mm512_load_pd(rec + 8 * std::int64_t(c[l]));
+            // Stage 1: pairs of records interleaved (elements 0,2,4,6 and 1,3,5,7).
+            __m512d t[8];
+            for (int l = 0; l < 4; ++l) {
+                t[2 * l] = _mm512_unpacklo_pd(r[2 * l], r[2 * l + 1]);
+                t[2 * l + 1] = _mm512_unpackhi_pd(r[2 * l], r[2 * l + 1]);
+            }
+            // Stage 2: four records per 256-bit half (u0: el 0|4 of r0-3, u1: 2|6, u2: 1|5; u4.. of r4-7).
+            const __m512d u0 = _mm512_permutex2var_pd(t[0], i_lo, t[2]), u1 = _mm512_permutex2var_pd(t[0], i_hi, t[2]);
+            const __m512d u2 = _mm512_permutex2var_pd(t[1], i_lo, t[3]);
+            const __m512d u4 = _mm512_permutex2var_pd(t[4], i_lo, t[6]), u5 = _mm512_permutex2var_pd(t[4], i_hi, t[6]);
+            const __m512d u6 = _mm512_permutex2var_pd(t[5], i_lo, t[7]);
+            // Stage 3: rows x0 x1 x2 and X0 X1 X2 of the 8 neighbours.
+            const __m512d xr[3] = {_mm512_permutex2var_pd(u0, j_lo, u4), _mm512_permutex2var_pd(u2, j_lo, u6),
+                                   _mm512_permutex2var_pd(u1, j_lo, u5)};
+            const __m512d Xr[3] = {_mm512_permutex2var_pd(u0, j_hi, u4), _mm512_permutex2var_pd(u2, j_hi, u6),
+                                   _mm512_permutex2var_pd(u1, j_hi, u5)};
+            const __m512d wq = _mm512_load_pd(s.w.data() + q);
+            __m512d dX[D];
+            for (int cc = 0; cc < D; ++cc) dX[cc] = _mm512_sub_pd(Xi[cc], Xr[cc]);
+            for (int a = 0; a < D; ++a) {
+                const __m512d wdx = _mm512_mul_pd(wq, _mm512_sub_pd(xr[a], xi[a]));
+                for (int cc = 0; cc < D; ++cc) A[a][cc] = _mm512_fmadd_pd(wdx, dX[cc], A[a][cc]);
+            }
+        }
+        alignas(64) double At[D][D][8];
+        for (int a = 0; a < D; ++a)
+            for (int cc = 0; cc < D; ++cc) _mm512_store_pd(At[a][cc], A[a][cc]);
+        for (int l = 0; l < 8; ++l)
+            for (int a = 0; a < D; ++a)
+                for (int cc = 0; cc < D; ++cc) {
+                    double v = 0.0;
+                    for (int m = 0; m < D; ++m) v += At[a][m][l] * L[D * m + cc][i0 + l];
+                    F[D * a + cc][i0 + l] = v;
+                }
+    }
+}
+
+/// Route (b) against the engine's kernel; counter max_rel_diff checks that both compute F.
+void BM_DeformationGradientSell8(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const Sell8& s = sell8();
+    std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
+    const Index slices = Index(s.slice.size()) - 1;
+    const double padded = double(s.cols.size());
+    run(bs, k::PairCost<D>::stream_bytes * padded / double(t.offsets.back()), k::PairCost<D>::gradient_record_bytes,
+        k::PairCost<D>::gradient_flops, [&](Index b, Index e) {
+            // ranges of particles -> ranges of whole slices (the pool's grain is a multiple of 8)
+            sell8_deformation_gradient(s, t.grad_rec.data(), in<D>(t.x), in<D>(t.X), in<D * D>(t.L), b / 8,
+                                       std::min(slices, (e + 7) / 8), t.n, out<D * D>(F2));
+        });
+    k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.F));
+    double worst = 0.0;
+    for (Index i = 0; i < t.n / 8 * 8; ++i)
+        for (int a = 0; a < D * D; ++a) worst = std::max(worst, std::abs(F2[a][i] - t.F[a][i]) / (1e-300 + std::abs(t.F[a][i]) + 1.0));
+    bs.counters["max_rel_diff"] = worst;
+    bs.counters["padded_pairs_fraction"] = padded / double(t.offsets.back());
+}
+#endif
+
 }  // namespace
 
 #define ULSPH_BENCH(name) BENCHMARK(name)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()
 ULSPH_BENCH(BM_PackGradientPositions);
 ULSPH_BENCH(BM_DeformationGradient);
+#if defined(__AVX512F__)
+ULSPH_BENCH(BM_DeformationGradientSell8);
+#endif
 ULSPH_BENCH(BM_Stress);
 ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_InternalForce);
