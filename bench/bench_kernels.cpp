@@ -179,6 +179,20 @@ void BM_Stress(benchmark::State& bs) {
             k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), {}, {b, e}, out<D * D>(t.Lambda), {}, t.force_rec.data()));
     });
 }
+/// Item 3's fusion as a caller would do it: F, then the stress of the same range while F is in
+/// cache, Lambda written straight into the force records (against BM_DeformationGradient +
+/// BM_Stress + BM_PackForceStress run apart).
+void BM_GradientAndStressFused(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const k::NearlyIncompressibleNeoHookean law{1e6, 2e7};
+    run(bs, k::PairCost<D>::stream_bytes, k::PairCost<D>::gradient_record_bytes, k::PairCost<D>::gradient_flops,
+        [&](Index b, Index e) {
+            k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {b, e},
+                                       out<D * D>(t.F));
+            benchmark::DoNotOptimize(k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), {}, {b, e},
+                                                  out<D * D>(t.Lambda), {}, t.force_rec.data()));
+        });
+}
 void BM_PackForceStress(benchmark::State& bs) {
     Lattice& t = mutable_lattice();
     run(bs, 0.0, 0.0, 0.0, [&](Index b, Index e) { k::force_record::pack_stress<D>(in<D * D>(t.Lambda), {b, e}, t.force_rec.data()); });
@@ -340,6 +354,7 @@ ULSPH_BENCH(BM_DeformationGradientSell8);
 #endif
 ULSPH_BENCH(BM_Stress);
 ULSPH_BENCH(BM_PackForceStress);
+ULSPH_BENCH(BM_GradientAndStressFused);
 ULSPH_BENCH(BM_InternalForce);
 ULSPH_BENCH(BM_RadialDerivatives);
 BENCHMARK_MAIN();
