@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cstring>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 using namespace ulsph;
@@ -54,4 +55,49 @@ TEST_CASE("an exception in a chunk reaches the caller and the pool stays usable"
     std::atomic<Index> count{0};
     pool.for_ranges(5000, [&](Index b, Index e) { count += e - b; });
     CHECK(count.load() == 5000);
+}
+
+TEST_CASE("the exception rethrown is that of the lowest failing chunk, whichever thread ran it") {
+    for (int threads : {1, 2, 3}) {
+        ThreadPool pool(threads);
+        for (int rep = 0; rep < 20; ++rep) {
+            try {
+                pool.for_ranges(256 * 40, [](Index b, Index) {
+                    if (b / 256 == 7 || b / 256 == 31) throw std::runtime_error(std::to_string(b / 256));
+                });
+                FAIL("no exception");
+            } catch (const std::runtime_error& e) {
+                CHECK(std::string(e.what()) == "7");
+            }
+        }
+    }
+}
+
+TEST_CASE("many short loops in a row: every chunk of every loop runs once, with the loop's own body") {
+    // Back-to-back loops are where a late worker could run a chunk of the next loop with the
+    // previous body: each loop writes its own number, and every slot must hold it afterwards.
+    for (int threads : {2, 3}) {
+        ThreadPool pool(threads);
+        std::vector<Index> slot(256 * 5, -1);
+        for (Index loop = 0; loop < 20000; ++loop) {
+            const Index n = 256 * (1 + loop % 5);
+            pool.for_ranges(n, [&, loop](Index b, Index e) {
+                for (Index i = b; i < e; ++i) slot[static_cast<std::size_t>(i)] = loop;
+            });
+            const Index s = pool.reduce<Index>(n, 0, [&](Index b, Index e) {
+                Index c = 0;
+                for (Index i = b; i < e; ++i) c += slot[static_cast<std::size_t>(i)] == loop;
+                return c;
+            }, [](Index a, Index b) { return a + b; });
+            REQUIRE(s == n);
+        }
+    }
+}
+
+TEST_CASE("a reduction over a type that is not trivially copyable combines in chunk order") {
+    ThreadPool pool(2);
+    const std::string joined = pool.reduce<std::string>(
+        256 * 12, std::string(), [](Index b, Index) { return std::to_string(b / 256) + ","; },
+        [](std::string acc, const std::string& part) { return acc + part; });
+    CHECK(joined == "0,1,2,3,4,5,6,7,8,9,10,11,");
 }

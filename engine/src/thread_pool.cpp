@@ -1,6 +1,66 @@
 #include "ulsph/thread_pool.hpp"
 
+#include <chrono>
+#include <limits>
+#include <stdexcept>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+#if defined(__linux__)
+#include <linux/futex.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+#endif
+
 namespace ulsph {
+namespace {
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+    _mm_pause();
+#else
+    std::this_thread::yield();
+#endif
+}
+
+/// How long a thread spins for the next loop (a worker) or for the last chunks (the caller)
+/// before it sleeps. The loops of a small scene's step run microseconds apart, and a wake-up
+/// through the kernel costs tens of microseconds; the spin costs at most this much CPU each time
+/// the pool goes idle.
+constexpr auto spin_limit = std::chrono::microseconds(50);
+
+/// Spins until ready() or the spin limit; true if ready.
+template <class Ready>
+bool spin_until(Ready&& ready) {
+    const auto start = std::chrono::steady_clock::now();
+    for (;;) {
+        for (int k = 0; k < 64; ++k) {
+            if (ready()) return true;
+            cpu_relax();
+        }
+        if (std::chrono::steady_clock::now() - start > spin_limit) return ready();
+    }
+}
+
+constexpr std::uint64_t chunk_mask = 0xffffffffu;
+
+// Sleeping and waking on a 32-bit word. The futex is called directly on Linux: libstdc++ 12's
+// std::atomic<>::wait was seen to miss a notify_all here (a worker never woke at shutdown).
+#if defined(__linux__)
+void sleep_while_equal(std::atomic<std::uint32_t>& word, std::uint32_t value) {
+    static_assert(sizeof(std::atomic<std::uint32_t>) == sizeof(std::uint32_t));
+    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&word), FUTEX_WAIT_PRIVATE, value, nullptr, nullptr, 0);
+}
+void wake_all(std::atomic<std::uint32_t>& word) {
+    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&word), FUTEX_WAKE_PRIVATE, INT32_MAX, nullptr, nullptr, 0);
+}
+#else
+void sleep_while_equal(std::atomic<std::uint32_t>& word, std::uint32_t value) { word.wait(value); }
+void wake_all(std::atomic<std::uint32_t>& word) { word.notify_all(); }
+#endif
+
+}  // namespace
 
 ThreadPool::ThreadPool(int threads) {
     if (threads <= 0) threads = static_cast<int>(std::thread::hardware_concurrency());
@@ -10,85 +70,105 @@ ThreadPool::ThreadPool(int threads) {
 }
 
 ThreadPool::~ThreadPool() {
-    {
-        std::lock_guard<std::mutex> lock(mutex_);
-        stop_ = true;
-    }
-    wake_.notify_all();
+    stop_.store(true);
+    job_.fetch_add(1);
+    wake_all(job_);
     for (auto& w : workers_) w.join();
 }
 
-void ThreadPool::drain(const std::function<void(Index)>& task, Index chunks) {
-    for (;;) {
-        const Index c = next_.fetch_add(1, std::memory_order_relaxed);
-        if (c >= chunks) break;
-        try {
-            task(c);
-        } catch (...) {
-            std::lock_guard<std::mutex> lock(mutex_);
-            errors_[static_cast<std::size_t>(c)] = std::current_exception();
+void ThreadPool::run_chunk(void* object, void (*call)(void*, Index), Index c) {
+    try {
+        call(object, c);
+    } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex_);
+        if (error_chunk_ < 0 || c < error_chunk_) {
+            error_chunk_ = c;
+            error_ = std::current_exception();
         }
-        finished_.fetch_add(1, std::memory_order_acq_rel);
+    }
+}
+
+void ThreadPool::work_on(std::uint32_t job) {
+    // A seqlock read of the job's task: the caller closes the ticket (tagged with the next job)
+    // before it rewrites the task, so a task read between a ticket of this job and a second
+    // look at the same job is this job's own. Claims then succeed only while the ticket is still
+    // this job's, that is while the caller waits for it.
+    std::uint64_t t = ticket_.load(std::memory_order_acquire);
+    if ((t >> 32) != job || (t & chunk_mask) == chunk_mask) return;
+    void* object = task_object_.load(std::memory_order_relaxed);
+    void (*call)(void*, Index) = task_call_.load(std::memory_order_relaxed);
+    const std::uint32_t chunks = chunks_.load(std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if ((ticket_.load(std::memory_order_relaxed) >> 32) != job) return;
+    for (;;) {
+        if ((t >> 32) != job || (t & chunk_mask) >= chunks) return;
+        if (!ticket_.compare_exchange_weak(t, t + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
+        run_chunk(object, call, static_cast<Index>(t & chunk_mask));
+        // seq_cst with the caller's store of caller_sleeping_: one of the two sees the other.
+        if (done_.fetch_add(1) + 1 == chunks && caller_sleeping_.load()) wake_all(done_);
+        t = ticket_.load(std::memory_order_acquire);
     }
 }
 
 void ThreadPool::worker_loop() {
-    std::uint64_t seen = 0;
+    std::uint32_t seen = 0;  // not job_'s value now: the first job, or the stop, may come before
     for (;;) {
-        const std::function<void(Index)>* task = nullptr;
-        Index chunks = 0;
-        {
-            std::unique_lock<std::mutex> lock(mutex_);
-            wake_.wait(lock, [&] { return stop_ || generation_ != seen; });
-            if (stop_) return;
-            seen = generation_;
-            if (task_ == nullptr) continue;  // woke after that job had already finished
-            task = task_;
-            chunks = chunks_;
-            ++busy_workers_;
+        if (!spin_until([&] { return job_.load(std::memory_order_acquire) != seen; })) {
+            // seq_cst with the caller's increment of job_: either it sees a sleeper and
+            // notifies, or this thread sees the new job before it sleeps.
+            sleeping_workers_.fetch_add(1);
+            while (job_.load() == seen) sleep_while_equal(job_, seen);
+            sleeping_workers_.fetch_sub(1);
         }
-        drain(*task, chunks);
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            --busy_workers_;
-        }
-        done_.notify_one();
+        seen = job_.load(std::memory_order_acquire);
+        if (stop_.load()) return;
+        work_on(seen);
     }
 }
 
-void ThreadPool::run_chunks(Index chunks, const std::function<void(Index)>& task) {
+void ThreadPool::wait_done(std::uint32_t chunks) {
+    if (spin_until([&] { return done_.load(std::memory_order_acquire) == chunks; })) return;
+    caller_sleeping_.store(true);
+    for (std::uint32_t d = done_.load(); d != chunks; d = done_.load()) sleep_while_equal(done_, d);
+    caller_sleeping_.store(false);
+}
+
+void ThreadPool::rethrow_first_error() {
+    if (!error_) return;
+    std::exception_ptr e = std::move(error_);
+    error_ = nullptr;
+    error_chunk_ = -1;
+    std::rethrow_exception(e);
+}
+
+void ThreadPool::run_chunks(Index chunks, ChunkTask task) {
     if (chunks <= 0) return;
-    errors_.assign(static_cast<std::size_t>(chunks), nullptr);
+    if (chunks >= static_cast<Index>(chunk_mask))
+        throw std::length_error("thread pool: 2^32 - 1 chunks or more in one loop");
     if (executor_) {
-        // Nothing throws into the host's executor: each chunk keeps its own exception.
-        executor_->run(chunks, [&](Index c) {
-            try {
-                task(c);
-            } catch (...) {
-                errors_[static_cast<std::size_t>(c)] = std::current_exception();
-            }
-        });
+        // Nothing throws into the host's executor: each chunk keeps its own exception. The
+        // std::function holds two pointers, within its small-object buffer: no allocation.
+        executor_->run(chunks, [this, &task](Index c) { run_chunk(task.object(), task.call(), c); });
     } else if (workers_.empty() || chunks == 1) {
-        next_.store(0);
-        finished_.store(0);
-        drain(task, chunks);
+        for (Index c = 0; c < chunks; ++c) run_chunk(task.object(), task.call(), c);
     } else {
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            task_ = &task;
-            chunks_ = chunks;
-            next_.store(0);
-            finished_.store(0);
-            ++generation_;
-        }
-        wake_.notify_all();
-        drain(task, chunks);
-        std::unique_lock<std::mutex> lock(mutex_);
-        done_.wait(lock, [&] { return busy_workers_ == 0 && finished_.load() == chunks; });
-        task_ = nullptr;
+        const std::uint32_t job = job_.load(std::memory_order_relaxed) + 1;  // only this thread writes it
+        const auto n = static_cast<std::uint32_t>(chunks);
+        // Closed first (no chunk to claim, and a late reader of the task sees the job change),
+        // then the task, then open.
+        ticket_.store(std::uint64_t(job) << 32 | chunk_mask, std::memory_order_relaxed);
+        std::atomic_thread_fence(std::memory_order_release);
+        task_object_.store(task.object(), std::memory_order_relaxed);
+        task_call_.store(task.call(), std::memory_order_relaxed);
+        chunks_.store(n, std::memory_order_relaxed);
+        done_.store(0, std::memory_order_relaxed);
+        ticket_.store(std::uint64_t(job) << 32, std::memory_order_release);
+        job_.store(job);
+        if (sleeping_workers_.load() > 0) wake_all(job_);
+        work_on(job);
+        wait_done(n);
     }
-    for (auto& e : errors_)
-        if (e) std::rethrow_exception(e);
+    rethrow_first_error();
 }
 
 }  // namespace ulsph

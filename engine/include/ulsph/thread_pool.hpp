@@ -4,16 +4,24 @@
 /// depend only on n and the grain, never on the number of threads, so any computation whose
 /// chunks write disjoint data, and any reduction combined in chunk order, is bitwise identical
 /// at every thread count.
+///
+/// A loop costs no allocation and no type erasure beyond one indirect call per chunk: the body
+/// is passed by reference (ChunkTask), and between loops the workers spin briefly (bounded,
+/// then they sleep on a futex), so that the many short loops of a small scene do not each pay
+/// a wake-up.
 #pragma once
 
 #include "ulsph/types.hpp"
 
 #include <atomic>
-#include <condition_variable>
+#include <cstdint>
+#include <cstring>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace ulsph {
@@ -29,6 +37,23 @@ public:
     /// How many threads run() uses (reported only; it does not change the results).
     virtual int concurrency() const = 0;
     virtual void run(Index chunks, const std::function<void(Index)>& task) = 0;
+};
+
+/// A non-owning reference to a callable void(Index): two pointers, no allocation. The callable
+/// must outlive the call it is passed to.
+class ChunkTask {
+public:
+    template <class F, class = std::enable_if_t<!std::is_same_v<std::decay_t<F>, ChunkTask>>>
+    ChunkTask(F& f) noexcept  // NOLINT: implicit on purpose, like std::function_ref
+        : object_(const_cast<void*>(static_cast<const void*>(std::addressof(f)))),
+          call_([](void* o, Index c) { (*static_cast<F*>(o))(c); }) {}
+    void operator()(Index c) const { call_(object_, c); }
+    void* object() const { return object_; }
+    auto call() const { return call_; }
+
+private:
+    void* object_;
+    void (*call_)(void*, Index);
 };
 
 class ThreadPool {
@@ -56,11 +81,12 @@ public:
     template <class Body>
     void for_ranges(Index n, Body&& body, Index grain = default_grain) {
         const Index chunks = chunk_count(n, grain);
-        run_chunks(chunks, [&](Index c) {
+        auto task = [&](Index c) {
             const Index b = c * grain;
             const Index e = b + grain < n ? b + grain : n;
             body(b, e);
-        });
+        };
+        run_chunks(chunks, task);
     }
 
     /// Deterministic reduction: partial(begin, end) per chunk, then combine(acc, part) in chunk
@@ -68,35 +94,61 @@ public:
     template <class T, class Partial, class Combine>
     T reduce(Index n, T init, Partial&& partial, Combine&& combine, Index grain = default_grain) {
         const Index chunks = chunk_count(n, grain);
-        std::vector<T> parts(static_cast<std::size_t>(chunks), init);
-        run_chunks(chunks, [&](Index c) {
+        const auto count = static_cast<std::size_t>(chunks);
+        T* parts = nullptr;
+        std::vector<T> owned;
+        if constexpr (std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T> &&
+                      alignof(T) <= alignof(std::max_align_t)) {
+            // Reused storage: a reduction allocates only when it needs more than any before it.
+            if (reduce_scratch_.size() * sizeof(std::max_align_t) < count * sizeof(T))
+                reduce_scratch_.resize((count * sizeof(T) + sizeof(std::max_align_t) - 1) / sizeof(std::max_align_t));
+            parts = std::uninitialized_fill_n(reinterpret_cast<T*>(reduce_scratch_.data()), count, init) - count;
+        } else {
+            owned.assign(count, init);
+            parts = owned.data();
+        }
+        auto task = [&](Index c) {
             const Index b = c * grain;
             const Index e = b + grain < n ? b + grain : n;
             parts[static_cast<std::size_t>(c)] = partial(b, e);
-        });
+        };
+        run_chunks(chunks, task);
         T acc = init;
-        for (const T& p : parts) acc = combine(acc, p);
+        for (std::size_t c = 0; c < count; ++c) acc = combine(acc, parts[c]);
         return acc;
     }
 
 private:
-    void run_chunks(Index chunks, const std::function<void(Index)>& task);
+    void run_chunks(Index chunks, ChunkTask task);
     void worker_loop();
-    void drain(const std::function<void(Index)>& task, Index chunks);
+    /// Claims and runs chunks of job `job` until none is left (none at all if it is over).
+    void work_on(std::uint32_t job);
+    /// Runs chunk c, keeping the exception of the lowest failing chunk.
+    void run_chunk(void* object, void (*call)(void*, Index), Index c);
+    void wait_done(std::uint32_t chunks);
+    void rethrow_first_error();
 
     Executor* executor_ = nullptr;
     std::vector<std::thread> workers_;
-    std::mutex mutex_;
-    std::condition_variable wake_;
-    std::condition_variable done_;
-    const std::function<void(Index)>* task_ = nullptr;
-    Index chunks_ = 0;
-    std::atomic<Index> next_{0};
-    std::atomic<Index> finished_{0};
-    std::uint64_t generation_ = 0;
-    int busy_workers_ = 0;
-    bool stop_ = false;
-    std::vector<std::exception_ptr> errors_;
+
+    // The current job. ticket_ holds (job << 32 | next chunk to claim), closed (all ones) while
+    // the task is rewritten; a chunk is claimed by a compare-exchange that also checks the job,
+    // so a worker that wakes late can never run a chunk of a later job with an earlier job's
+    // task (thread_pool.cpp, work_on).
+    std::atomic<void*> task_object_{nullptr};
+    std::atomic<void (*)(void*, Index)> task_call_{nullptr};
+    std::atomic<std::uint32_t> chunks_{0};
+    alignas(64) std::atomic<std::uint64_t> ticket_{0};
+    alignas(64) std::atomic<std::uint32_t> done_{0};  ///< chunks of the current job finished
+    std::atomic<bool> caller_sleeping_{false};
+    alignas(64) std::atomic<std::uint32_t> job_{0};  ///< workers wait for this to change
+    std::atomic<int> sleeping_workers_{0};
+    std::atomic<bool> stop_{false};
+
+    std::mutex error_mutex_;
+    Index error_chunk_ = -1;
+    std::exception_ptr error_;
+    std::vector<std::max_align_t> reduce_scratch_;
 };
 
 }  // namespace ulsph
