@@ -139,3 +139,47 @@ TEST_CASE("the Verlet builder gives the exact lists as points move, rebuilding c
     CHECK(builder.candidate_builds() >= 2);
     CHECK(builder.candidate_builds() <= 6);
 }
+
+TEST_CASE("neighbour lists equal brute force on irregular sets: duplicates, clusters, far from the origin, shuffled lattices") {
+    for (int threads : {1, 2}) {
+        // Coincident points (distance 0 is a neighbour, the point itself is not) and points
+        // repeated exactly one radius apart (not neighbours).
+        std::vector<Vec<2>> dup;
+        for (int k = 0; k < 300; ++k) dup.push_back(Vec<2>(0.01 * (k % 7), 0.05 * (k % 3)));
+        for (int k = 0; k < 50; ++k) dup.push_back(Vec<2>(0.06 + 0.01 * (k % 7), 0.0));
+        compare<2>(dup, 0.05, threads);
+        // Dense clusters in a mostly empty box: large and empty cells side by side.
+        auto clusters = random_points<3>(1500, 0.05, 11);
+        for (std::size_t k = 0; k < clusters.size(); ++k) clusters[k] += Vec<3>::Constant(0.3 * double(k % 4));
+        compare<3>(clusters, 0.02, threads);
+        // Far from the origin, where the rounding of the cell geometry is largest.
+        auto far = random_points<3>(1200, 1.0, 12);
+        for (auto& x : far) x += Vec<3>(1e6, -3e5, 2e4);
+        compare<3>(far, 0.15, threads);
+        // A lattice in random order: the lists must come out sorted all the same.
+        auto lattice = test::block<3>({11, 9, 8}, 0.1).position;
+        std::shuffle(lattice.begin(), lattice.end(), std::mt19937(13));
+        CHECK(max_neighbours(compare<3>(lattice, 0.26, threads)) == 80);
+        auto plane = test::block<2>({40, 30}, 0.1).position;
+        std::shuffle(plane.begin(), plane.end(), std::mt19937(14));
+        compare<2>(plane, 0.2, threads);
+        // Tiny sets.
+        compare<2>({}, 0.1, threads);
+        compare<2>({Vec<2>(0.0, 0.0)}, 0.1, threads);
+        compare<3>({Vec<3>(0.0, 0.0, 0.0), Vec<3>(0.0, 0.0, 0.0)}, 0.1, threads);
+    }
+}
+
+TEST_CASE("reused scratch gives the same lists as a fresh build, after the set grows and shrinks") {
+    ThreadPool pool(2);
+    NeighbourScratch scratch;
+    for (int n : {3000, 500, 4000}) {
+        const FieldStore<3> s = points<3>(random_points<3>(n, 1.0, static_cast<unsigned>(n)));
+        NeighbourList reused, fresh;
+        build_neighbours<3>(s.vec(Field::Position), n, 0.1, pool, reused, &scratch);
+        build_neighbours<3>(s.vec(Field::Position), n, 0.1, pool, fresh);
+        CHECK(reused.offsets == fresh.offsets);
+        CHECK(std::equal(fresh.indices.begin(), fresh.indices.end(), reused.indices.begin()));
+        CHECK(reused.pairs() > 0);
+    }
+}

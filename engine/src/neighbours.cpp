@@ -2,20 +2,72 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
 
+#if defined(__AVX512F__) || defined(__AVX__) || defined(__SSE2__)
+#include <immintrin.h>
+#endif
+
+// This file is compiled with -ffp-contract=off (CMakeLists.txt): the SIMD distance test, the
+// scalar one and the brute-force reference must round |x_j - x_i|^2 identically, or a pair at the
+// cutoff could be in one list and not in the other.
+
 namespace ulsph {
 namespace {
 
-/// A uniform grid over the bounding box with every particle binned by counting sort.
+/// Bounding box of the points, and the first point with a non-finite coordinate (-1 if none).
+template <int D>
+struct Box {
+    std::array<double, D> lo, hi;
+    Index bad;
+};
+
+template <int D>
+Box<D> box_of(VecView<D, const double> x, Index b, Index e) {
+    Box<D> box;
+    box.lo.fill(std::numeric_limits<double>::infinity());
+    box.hi.fill(-std::numeric_limits<double>::infinity());
+    box.bad = -1;
+    for (int a = 0; a < D; ++a)
+        for (Index i = b; i < e; ++i) {
+            const double v = x.c[a][i];
+            if (!std::isfinite(v) && (box.bad < 0 || i < box.bad)) box.bad = i;
+            box.lo[a] = std::min(box.lo[a], v);
+            box.hi[a] = std::max(box.hi[a], v);
+        }
+    return box;
+}
+
+template <int D>
+Box<D> merge(Box<D> acc, const Box<D>& part) {
+    for (int a = 0; a < D; ++a) {
+        acc.lo[a] = std::min(acc.lo[a], part.lo[a]);
+        acc.hi[a] = std::max(acc.hi[a], part.hi[a]);
+    }
+    if (acc.bad < 0) acc.bad = part.bad;  // chunks combine in order: the first bad point wins
+    return acc;
+}
+
+/// A uniform grid over the bounding box with every particle binned by counting sort. With a pool,
+/// the box and the cell of each particle are found in parallel; the counting itself is serial
+/// (a few ns per particle).
 template <int D>
 struct CellGrid {
     std::array<double, D> lo{};
+    std::array<double, D> hi{};
     std::array<Index, D> dims{};
     double cell = 0.0;
+    /// Cells along axis 0 are cell / split long (finer rows for the neighbour build).
+    int split = 1;
+    std::array<double, D> size{};
+    /// Cells by multiplication with 1 / size (the neighbour build, where coord is hot) or by
+    /// division (spatial_order, whose order the solver's results depend on).
+    bool multiply = false;
+    std::array<double, D> inverse{};
     std::vector<Index> start;    // per cell, into order; size cells + 1
     std::vector<Index> order;    // particle indices grouped by cell, ascending within a cell
     std::vector<Index> cell_of;  // per particle
@@ -27,26 +79,24 @@ struct CellGrid {
     }
 
     Index coord(double v, int a) const {
-        Index c = static_cast<Index>(std::floor((v - lo[static_cast<std::size_t>(a)]) / cell));
+        const double t = v - lo[static_cast<std::size_t>(a)];
+        const auto k = static_cast<std::size_t>(a);
+        const Index c = static_cast<Index>(std::floor(multiply ? t * inverse[k] : t / size[k]));
         return std::clamp<Index>(c, 0, dims[static_cast<std::size_t>(a)] - 1);
     }
 
-    void build(VecView<D, const double> x, Index n, double min_cell) {
+    void build(VecView<D, const double> x, Index n, double min_cell, ThreadPool* pool = nullptr) {
         if (!(min_cell > 0.0) || !std::isfinite(min_cell))
             throw std::invalid_argument("neighbour search: the support radius must be positive and finite");
-        std::array<double, D> hi{};
-        for (int a = 0; a < D; ++a) {
-            lo[a] = std::numeric_limits<double>::infinity();
-            hi[a] = -lo[a];
-            for (Index i = 0; i < n; ++i) {
-                const double v = x.c[a][i];
-                if (!std::isfinite(v))
-                    throw std::runtime_error("neighbour search: particle " + std::to_string(i) +
-                                             " has a non-finite position");
-                lo[a] = std::min(lo[a], v);
-                hi[a] = std::max(hi[a], v);
-            }
-        }
+        const Box<D> box = pool ? pool->reduce<Box<D>>(
+                                      n, box_of<D>(x, 0, 0), [&](Index b, Index e) { return box_of<D>(x, b, e); },
+                                      merge<D>)
+                                : box_of<D>(x, 0, n);
+        if (box.bad >= 0)
+            throw std::runtime_error("neighbour search: particle " + std::to_string(box.bad) +
+                                     " has a non-finite position");
+        lo = box.lo;
+        hi = box.hi;
         // Keep the grid no larger than a few cells per particle: a sparse body in a huge box
         // would otherwise allocate without bound. Larger cells stay correct, only slower.
         cell = min_cell;
@@ -54,8 +104,9 @@ struct CellGrid {
             Index total = 1;
             bool overflow = false;
             for (int a = 0; a < D; ++a) {
+                size[a] = a == 0 ? cell / split : cell;
                 const double extent = (n > 0 ? hi[a] - lo[a] : 0.0);
-                const double d = std::floor(extent / cell) + 1.0;
+                const double d = std::floor(extent / size[a]) + 1.0;
                 if (d > 1e9) overflow = true;
                 dims[a] = static_cast<Index>(std::min(d, 1e9));
                 total = overflow ? total : total * dims[a];
@@ -64,59 +115,26 @@ struct CellGrid {
             if (!overflow && total <= 8 * n + 1024) break;
             cell *= 2.0;
         }
+        for (int a = 0; a < D; ++a) inverse[a] = 1.0 / size[a];
         const Index nc = cells();
         cell_of.resize(static_cast<std::size_t>(n));
+        const auto bin = [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i) {
+                Index id = 0;
+                for (int a = D - 1; a >= 0; --a) id = id * dims[a] + coord(x.c[a][i], a);
+                cell_of[static_cast<std::size_t>(i)] = id;
+            }
+        };
+        if (pool)
+            pool->for_ranges(n, bin, 4096);
+        else
+            bin(0, n);
         start.assign(static_cast<std::size_t>(nc + 1), 0);
-        for (Index i = 0; i < n; ++i) {
-            Index id = 0;
-            for (int a = D - 1; a >= 0; --a) id = id * dims[a] + coord(x.c[a][i], a);
-            cell_of[static_cast<std::size_t>(i)] = id;
-            ++start[static_cast<std::size_t>(id + 1)];
-        }
+        for (Index i = 0; i < n; ++i) ++start[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)] + 1)];
         for (Index c = 0; c < nc; ++c) start[static_cast<std::size_t>(c + 1)] += start[static_cast<std::size_t>(c)];
         order.resize(static_cast<std::size_t>(n));
         std::vector<Index> fill(start.begin(), start.end() - 1);
         for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)])]++)] = i;
-    }
-
-    /// Number of particles in the 3^D cells around particle i's cell.
-    Index candidate_count(VecView<D, const double> x, Index i) const {
-        Index c = 0;
-        visit_cells(x, i, [&](Index b, Index e) { c += e - b; });
-        return c;
-    }
-
-    /// Calls f(j) for every particle in the 3^D cells around particle i's cell.
-    template <class F>
-    void for_candidates(VecView<D, const double> x, Index i, F&& f) const {
-        visit_cells(x, i, [&](Index b, Index e) {
-            for (Index s = b; s < e; ++s) f(order[static_cast<std::size_t>(s)]);
-        });
-    }
-
-    /// Calls f(begin, end) with the range of `order` of each cell around particle i's cell.
-    template <class F>
-    void visit_cells(VecView<D, const double> x, Index i, F&& f) const {
-        std::array<Index, D> c{};
-        for (int a = 0; a < D; ++a) c[a] = coord(x.c[a][i], a);
-        std::array<Index, D> lo_c{}, hi_c{};
-        for (int a = 0; a < D; ++a) {
-            lo_c[a] = std::max<Index>(c[a] - 1, 0);
-            hi_c[a] = std::min<Index>(c[a] + 1, dims[a] - 1);
-        }
-        std::array<Index, D> k = lo_c;
-        for (;;) {
-            Index id = 0;
-            for (int a = D - 1; a >= 0; --a) id = id * dims[a] + k[a];
-            f(start[static_cast<std::size_t>(id)], start[static_cast<std::size_t>(id + 1)]);
-            int a = 0;
-            while (a < D) {
-                if (++k[a] <= hi_c[a]) break;
-                k[a] = lo_c[a];
-                ++a;
-            }
-            if (a == D) break;
-        }
     }
 };
 
@@ -130,55 +148,261 @@ inline double dist2(VecView<D, const double> x, Index i, Index j) {
     return s;
 }
 
+// The distance test on `lanes` consecutive slots of the sorted coordinates: bit l of the result
+// is set when slot s + l is closer than sqrt(r2) to p. Same operations, in the same order, as
+// dist2 (d = x_j - x_i; ((d0 d0) + d1 d1) + d2 d2). One body over the widest instruction set
+// compiled for; Ops wraps its intrinsics.
+#if defined(__AVX512F__)
+struct Ops {
+    static constexpr Index lanes = 8;
+    using V = __m512d;
+    static V load(const double* p) { return _mm512_loadu_pd(p); }
+    static V set1(double v) { return _mm512_set1_pd(v); }
+    static V sub(V a, V b) { return _mm512_sub_pd(a, b); }
+    static V mul(V a, V b) { return _mm512_mul_pd(a, b); }
+    static V add(V a, V b) { return _mm512_add_pd(a, b); }
+    static unsigned less(V a, V b) { return _mm512_cmp_pd_mask(a, b, _CMP_LT_OQ); }
+};
+#elif defined(__AVX__)
+struct Ops {
+    static constexpr Index lanes = 4;
+    using V = __m256d;
+    static V load(const double* p) { return _mm256_loadu_pd(p); }
+    static V set1(double v) { return _mm256_set1_pd(v); }
+    static V sub(V a, V b) { return _mm256_sub_pd(a, b); }
+    static V mul(V a, V b) { return _mm256_mul_pd(a, b); }
+    static V add(V a, V b) { return _mm256_add_pd(a, b); }
+    static unsigned less(V a, V b) { return static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a, b, _CMP_LT_OQ))); }
+};
+#elif defined(__SSE2__)
+struct Ops {
+    static constexpr Index lanes = 2;
+    using V = __m128d;
+    static V load(const double* p) { return _mm_loadu_pd(p); }
+    static V set1(double v) { return _mm_set1_pd(v); }
+    static V sub(V a, V b) { return _mm_sub_pd(a, b); }
+    static V mul(V a, V b) { return _mm_mul_pd(a, b); }
+    static V add(V a, V b) { return _mm_add_pd(a, b); }
+    static unsigned less(V a, V b) { return static_cast<unsigned>(_mm_movemask_pd(_mm_cmplt_pd(a, b))); }
+};
+#else
+struct Ops {
+    static constexpr Index lanes = 1;
+    using V = double;
+    static V load(const double* p) { return *p; }
+    static V set1(double v) { return v; }
+    static V sub(V a, V b) { return a - b; }
+    static V mul(V a, V b) { return a * b; }
+    static V add(V a, V b) { return a + b; }
+    static unsigned less(V a, V b) { return a < b ? 1u : 0u; }
+};
+#endif
+constexpr Index lanes = Ops::lanes;
+
+template <int D>
+inline unsigned closer(const std::array<const double*, D>& c, Index s, const std::array<double, D>& p, double r2) {
+    Ops::V d = Ops::sub(Ops::load(c[0] + s), Ops::set1(p[0]));
+    Ops::V sum = Ops::mul(d, d);
+    for (int a = 1; a < D; ++a) {
+        d = Ops::sub(Ops::load(c[a] + s), Ops::set1(p[a]));
+        sum = Ops::add(sum, Ops::mul(d, d));
+    }
+    return Ops::less(sum, Ops::set1(r2));
+}
+
+/// Appends to dst the particles of the slots set in mask (slots s, s + 1, ...); returns how many.
+/// dst must have room for `lanes` entries.
+inline Index append_slots(unsigned mask, const NeighbourIndex* particle, Index s, NeighbourIndex* dst) {
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+    const __m256i idx = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(particle + s));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst), _mm256_maskz_compress_epi32(static_cast<__mmask8>(mask), idx));
+    return std::popcount(mask);
+#else
+    Index k = 0;
+    for (; mask; mask &= mask - 1) dst[k++] = particle[s + std::countr_zero(mask)];
+    return k;
+#endif
+}
+
+/// Points are binned in cells of radius / cells_per_radius across the rows, rows_split times
+/// shorter along them (axis 0): a row costs as much as several distance tests, so few rows (9
+/// in 3-D, 3 in 2-D) each trimmed to the ball's chord in steps of radius / 2 were measured
+/// fastest on the lattices of bench_neighbours, against cells of radius / 2 or radius / 3 in
+/// every direction (about 1.3 and 1.5 times slower) and steps of radius / 4 or / 8 along rows.
+constexpr double cells_per_radius = 1.0;
+constexpr int rows_split = 2;
+
 }  // namespace
+
+struct NeighbourScratch::Impl {
+    using Indices = std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>;
+    std::vector<Indices> lists;             ///< per chunk of particles, their unsorted lists one after another
+    std::vector<NeighbourIndex> list_at;    ///< per particle, where its list starts in its chunk's
+    std::vector<NeighbourIndex> lowest;     ///< per particle, its smallest and largest neighbour
+    std::vector<NeighbourIndex> highest;
+    std::vector<NeighbourIndex> cursor;     ///< per particle, the next free slot of its sorted list
+    std::vector<NeighbourIndex> particle;   ///< per slot (cell order), the particle; padded
+    std::vector<NeighbourIndex> slot_of;    ///< per particle, its slot
+    std::vector<double> coords;             ///< per axis, the coordinates in slot order; padded
+};
+
+NeighbourScratch::NeighbourScratch() : impl_(std::make_unique<Impl>()) {}
+NeighbourScratch::~NeighbourScratch() = default;
+NeighbourScratch::NeighbourScratch(const NeighbourScratch&) : impl_(std::make_unique<Impl>()) {}
+NeighbourScratch& NeighbourScratch::operator=(const NeighbourScratch&) { return *this; }
+NeighbourScratch::NeighbourScratch(NeighbourScratch&& o) noexcept : impl_(std::move(o.impl_)) {}
+NeighbourScratch& NeighbourScratch::operator=(NeighbourScratch&& o) noexcept {
+    impl_ = std::move(o.impl_);
+    return *this;
+}
 
 template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
-                      std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>* reuse) {
+                      NeighbourScratch* reuse) {
     if (n > static_cast<Index>(std::numeric_limits<NeighbourIndex>::max()))
         throw std::length_error("neighbour search: too many particles for 32-bit neighbour indices");
+    NeighbourScratch local;
+    NeighbourScratch::Impl& m = (reuse ? *reuse : local).impl();
+    const auto N = static_cast<std::size_t>(n);
     CellGrid<D> grid;
-    grid.build(x, n, radius);
-    const double r2 = radius * radius;
-    // Upper bounds first (candidate counts, from the cell starts alone), then one distance
-    // pass writing branch-free into those slots, then a compaction: each pair is tested once.
-    std::vector<Index> bound(static_cast<std::size_t>(n + 1), 0);
+    grid.multiply = true;
+    grid.split = rows_split;
+    grid.build(x, n, radius / cells_per_radius, &pool);
+
+    // Points in cell order: coordinates contiguous per cell, padded so that a vector load may run
+    // past the last slot (the padding is infinitely far).
+    const std::size_t stride = N + static_cast<std::size_t>(lanes);
+    m.coords.resize(D * stride);
+    m.particle.resize(stride);
+    m.slot_of.resize(N);
+    std::array<const double*, D> sorted{};
+    for (int a = 0; a < D; ++a) sorted[a] = m.coords.data() + a * stride;
     pool.for_ranges(n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) bound[static_cast<std::size_t>(i + 1)] = grid.candidate_count(x, i);
-    });
-    for (Index i = 0; i < n; ++i) bound[static_cast<std::size_t>(i + 1)] += bound[static_cast<std::size_t>(i)];
-    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> local;
-    auto& scratch = reuse ? *reuse : local;
-    scratch.resize(static_cast<std::size_t>(bound.back()) + 1);
+        for (Index s = b; s < e; ++s) {
+            const Index i = grid.order[static_cast<std::size_t>(s)];
+            m.particle[static_cast<std::size_t>(s)] = static_cast<NeighbourIndex>(i);
+            m.slot_of[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(s);
+            for (int a = 0; a < D; ++a) m.coords[a * stride + static_cast<std::size_t>(s)] = x.c[a][i];
+        }
+    }, 4096);
+    for (std::size_t s = N; s < stride; ++s) {
+        m.particle[s] = 0;
+        for (int a = 0; a < D; ++a) m.coords[a * stride + s] = std::numeric_limits<double>::infinity();
+    }
+
+    // Rounding margin of the cell geometry: a candidate too many is filtered by the exact test,
+    // a candidate too few would be a missing pair.
+    double scale = radius;
+    for (int a = 0; a < D; ++a) scale = std::max({scale, std::abs(grid.lo[a]), std::abs(grid.hi[a])});
+    const double eps = 1e-9 * radius + 1e-13 * scale;
+    const double r2 = radius * radius;
+
+    // 1. The unsorted list of every particle, chunk by chunk, into that chunk's buffer.
+    constexpr Index grain = ThreadPool::default_grain;
+    const Index chunks = ThreadPool::chunk_count(n, grain);
+    m.lists.resize(static_cast<std::size_t>(chunks));
+    m.list_at.resize(N);
+    m.lowest.resize(N);
+    m.highest.resize(N);
     out.particles = n;
     out.radius = radius;
-    out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
+    out.offsets.assign(N + 1, 0);
     pool.for_ranges(n, [&](Index b, Index e) {
+        const std::array<const double*, D> slots = sorted;  // a local copy: not reloaded after each store
+        const NeighbourIndex* particle = m.particle.data();
+        auto& list = m.lists[static_cast<std::size_t>(b / grain)];
+        const auto guess = static_cast<std::size_t>((D == 2 ? 32 : 96) * (e - b));  // a little above a typical list
+        if (list.size() < guess) list.resize(guess);
+        std::size_t used = 0;
         for (Index i = b; i < e; ++i) {
-            NeighbourIndex* dst = scratch.data() + bound[static_cast<std::size_t>(i)];
-            Index k = 0;
-            grid.for_candidates(x, i, [&](Index j) {
-                dst[k] = static_cast<NeighbourIndex>(j);
-                k += (j != i) & (dist2<D>(x, i, j) < r2);
-            });
-            out.offsets[static_cast<std::size_t>(i + 1)] = k;
+            std::array<double, D> p;
+            for (int a = 0; a < D; ++a) p[a] = x.c[a][i];
+            const Index self = m.slot_of[static_cast<std::size_t>(i)];
+            const std::size_t first = used;
+            // One row of cells along axis 0 per cell (q1, q2) across it whose box the ball
+            // reaches; the row is trimmed to the chord of the ball at that box's nearest point.
+            const auto row = [&](Index row_cell, double gap2) {
+                const double w = std::sqrt(std::max(r2 - gap2, 0.0)) + eps;
+                const Index s0 = grid.start[static_cast<std::size_t>(row_cell + grid.coord(p[0] - w, 0))];
+                const Index s1 = grid.start[static_cast<std::size_t>(row_cell + grid.coord(p[0] + w, 0) + 1)];
+                if (list.size() < used + static_cast<std::size_t>(s1 - s0 + lanes)) list.resize(2 * (used + static_cast<std::size_t>(s1 - s0 + lanes)));
+                NeighbourIndex* dst = list.data();
+                for (Index s = s0; s < s1; s += lanes) {
+                    unsigned mask = closer<D>(slots, s, p, r2);
+                    if (s1 - s < lanes) mask &= (1u << (s1 - s)) - 1u;
+                    if (static_cast<std::uint64_t>(self - s) < static_cast<std::uint64_t>(lanes)) mask &= ~(1u << (self - s));
+                    used += static_cast<std::size_t>(append_slots(mask, particle, s, dst + used));
+                }
+            };
+            const auto gap = [&](double v, Index q, int a) {
+                const double box_lo = grid.lo[a] + static_cast<double>(q) * grid.size[a];
+                const double g = std::max({box_lo - v, v - (box_lo + grid.size[a]), 0.0}) - eps;
+                return g > 0.0 ? g * g : 0.0;
+            };
+            const Index q1_lo = grid.coord(p[1] - radius - eps, 1), q1_hi = grid.coord(p[1] + radius + eps, 1);
+            if constexpr (D == 2) {
+                for (Index q1 = q1_lo; q1 <= q1_hi; ++q1) {
+                    const double g1 = gap(p[1], q1, 1);
+                    if (g1 < r2) row(q1 * grid.dims[0], g1);
+                }
+            } else {
+                const Index q2_lo = grid.coord(p[2] - radius - eps, 2), q2_hi = grid.coord(p[2] + radius + eps, 2);
+                for (Index q2 = q2_lo; q2 <= q2_hi; ++q2) {
+                    const double g2 = gap(p[2], q2, 2);
+                    if (!(g2 < r2)) continue;
+                    for (Index q1 = q1_lo; q1 <= q1_hi; ++q1) {
+                        const double g12 = g2 + gap(p[1], q1, 1);
+                        if (g12 < r2) row((q2 * grid.dims[1] + q1) * grid.dims[0], g12);
+                    }
+                }
+            }
+            NeighbourIndex lo = static_cast<NeighbourIndex>(i), hi = lo;
+            for (std::size_t q = first; q < used; ++q) {
+                lo = std::min(lo, list[q]);
+                hi = std::max(hi, list[q]);
+            }
+            m.list_at[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(first);
+            m.lowest[static_cast<std::size_t>(i)] = lo;
+            m.highest[static_cast<std::size_t>(i)] = hi;
+            out.offsets[static_cast<std::size_t>(i + 1)] = static_cast<Index>(used - first);
         }
     });
-    for (Index i = 0; i < n; ++i) out.offsets[static_cast<std::size_t>(i + 1)] += out.offsets[static_cast<std::size_t>(i)];
+    for (std::size_t i = 0; i < N; ++i) out.offsets[i + 1] += out.offsets[i];
     const Index pairs = out.offsets.back();
     if (pairs > static_cast<Index>(std::numeric_limits<std::int32_t>::max()))
         throw std::length_error("neighbour search: more than 2^31 neighbour pairs");
     // Padded so that vector loops may read a whole register past the last pair.
     out.indices.resize(static_cast<std::size_t>(padded_size(pairs)));
+
+    // 2. The transpose: the neighbours of i are the j whose lists hold i, and visiting j in
+    // ascending order fills each list sorted. Each block of particles i is filled by one task,
+    // visiting only the j that are neighbours of that block; the result does not depend on the
+    // blocks.
+    m.cursor.resize(N);
+    const int threads = pool.threads();
+    const Index blocks = std::min<Index>(chunks, threads == 1 ? 1 : 2 * threads);
+    const Index block = blocks > 0 ? (n + blocks - 1) / blocks : 1;
     pool.for_ranges(n, [&](Index b, Index e) {
+        NeighbourIndex lo = static_cast<NeighbourIndex>(b), hi = static_cast<NeighbourIndex>(e - 1);
         for (Index i = b; i < e; ++i) {
-            const NeighbourIndex* src = scratch.data() + bound[static_cast<std::size_t>(i)];
-            NeighbourIndex* dst = out.indices.data() + out.offsets[static_cast<std::size_t>(i)];
-            const Index k = out.offsets[static_cast<std::size_t>(i + 1)] - out.offsets[static_cast<std::size_t>(i)];
-            std::copy(src, src + k, dst);
-            std::sort(dst, dst + k);  // already ascending when the grid order is; kept for safety
+            m.cursor[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(out.offsets[static_cast<std::size_t>(i)]);
+            lo = std::min(lo, m.lowest[static_cast<std::size_t>(i)]);
+            hi = std::max(hi, m.highest[static_cast<std::size_t>(i)]);
         }
-    });
+        NeighbourIndex* dst = out.indices.data();
+        const auto width = static_cast<NeighbourIndex>(e - b);
+        for (Index j = lo; j <= static_cast<Index>(hi); ++j) {
+            const NeighbourIndex* list = m.lists[static_cast<std::size_t>(j / grain)].data() + m.list_at[static_cast<std::size_t>(j)];
+            const Index count = out.offsets[static_cast<std::size_t>(j + 1)] - out.offsets[static_cast<std::size_t>(j)];
+            for (Index q = 0; q < count; ++q) {
+                const NeighbourIndex i = list[q];
+                if (i - static_cast<NeighbourIndex>(b) < width) dst[m.cursor[i]++] = static_cast<NeighbourIndex>(j);
+            }
+        }
+        for (Index i = b; i < e; ++i)
+            if (m.cursor[static_cast<std::size_t>(i)] != static_cast<NeighbourIndex>(out.offsets[static_cast<std::size_t>(i + 1)]))
+                throw std::logic_error("neighbour search: the lists are not symmetric (particle " + std::to_string(i) + ")");
+    }, block);
     std::fill(out.indices.begin() + pairs, out.indices.end(), 0);
 }
 
@@ -279,9 +503,9 @@ void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool) {
 }
 
 template void build_neighbours<2>(VecView<2, const double>, Index, double, ThreadPool&, NeighbourList&,
-                                  std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>*);
+                                  NeighbourScratch*);
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,
-                                  std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>*);
+                                  NeighbourScratch*);
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);

@@ -4,6 +4,7 @@
 #include "ulsph/fields.hpp"
 #include "ulsph/thread_pool.hpp"
 
+#include <memory>
 #include <vector>
 
 namespace ulsph {
@@ -29,12 +30,31 @@ struct NeighbourList {
     }
 };
 
-/// All j != i with |x_j - x_i| < radius, for every i, found with a cell list of cell size
-/// >= radius. Deterministic: the result does not depend on the pool's thread count.
-/// `scratch` (optional) is reused memory for repeated builds.
+/// Memory that repeated neighbour builds reuse (the cells, the unsorted lists), so that a rebuild
+/// does not fault in fresh pages. Its contents are the builder's business; a copy starts empty.
+class NeighbourScratch {
+public:
+    NeighbourScratch();
+    ~NeighbourScratch();
+    NeighbourScratch(const NeighbourScratch&);
+    NeighbourScratch& operator=(const NeighbourScratch&);
+    NeighbourScratch(NeighbourScratch&&) noexcept;
+    NeighbourScratch& operator=(NeighbourScratch&&) noexcept;
+    struct Impl;
+    Impl& impl() { return *impl_; }
+
+private:
+    std::unique_ptr<Impl> impl_;
+};
+
+/// All j != i with |x_j - x_i| < radius, for every i. Deterministic: the result does not depend
+/// on the pool's thread count. The points are binned in cells (radius across, radius / 2 along
+/// axis 0) stored contiguously in cell order; each point tests, with SIMD, the rows of cells its
+/// ball can reach, each row trimmed to the ball's chord; the unsorted lists are then transposed (the relation is
+/// symmetric), which sorts them. `scratch` (optional) is reused memory for repeated builds.
 template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
-                      std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>* scratch = nullptr);
+                      NeighbourScratch* scratch = nullptr);
 
 /// Repeated neighbour builds of slowly moving points (the updated Lagrangian reference) through a
 /// Verlet candidate list: candidates within radius (1 + skin) come from the cell list, and are
@@ -53,7 +73,8 @@ private:
     int candidate_builds_ = 0;
     NeighbourList candidates_;
     std::vector<double> x0_;  ///< positions at the last candidate build, point-major
-    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_, grid_scratch_;
+    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_;
+    NeighbourScratch grid_scratch_;
 };
 
 /// Fills nl.reverse: the lists are symmetric and sorted, so each reverse pair is found by a
