@@ -1,7 +1,9 @@
 cmake_minimum_required(VERSION 3.20)
 project(ulsph VERSION 0.1.0 LANGUAGES CXX)
 
-option(ULSPH_NATIVE "Compile the engine for the build machine's instruction set (-march=native)" ON)
+set(ULSPH_ISA native CACHE STRING
+  "Instruction set the libraries are compiled for: native (the build machine's), x86-64-v2, x86-64-v3, x86-64-v4 (AVX-512) or generic (the compiler's default)")
+set_property(CACHE ULSPH_ISA PROPERTY STRINGS native x86-64-v2 x86-64-v3 x86-64-v4 generic)
 option(ULSPH_BUILD_TESTS "Build the test suite" ${PROJECT_IS_TOP_LEVEL})
 option(ULSPH_BUILD_BENCH "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(ULSPH_BUILD_APP "Build the ulsph command-line program" ${PROJECT_IS_TOP_LEVEL})
@@ -12,6 +14,40 @@ endif()
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+
+# ULSPH_ISA -> compile options of the libraries (target properties only, never global flags).
+# ULSPH_NATIVE (earlier builds) was ON/OFF: OFF meant the compiler's default.
+if(DEFINED CACHE{ULSPH_NATIVE})
+  if(NOT ULSPH_NATIVE AND ULSPH_ISA STREQUAL "native")
+    set_property(CACHE ULSPH_ISA PROPERTY VALUE generic)
+  endif()
+  message(WARNING "ULSPH_NATIVE is replaced by ULSPH_ISA (now '${ULSPH_ISA}'); dropping ULSPH_NATIVE from the cache")
+  unset(ULSPH_NATIVE CACHE)
+endif()
+set(ulsph_isa_values native x86-64-v2 x86-64-v3 x86-64-v4 generic)
+if(NOT ULSPH_ISA IN_LIST ulsph_isa_values)
+  message(FATAL_ERROR "ULSPH_ISA is '${ULSPH_ISA}': expected one of native, x86-64-v2, x86-64-v3, x86-64-v4, generic "
+    "(a portable package: -DULSPH_ISA=x86-64-v3 runs on every x86-64 CPU with AVX2 and FMA)")
+endif()
+set(ULSPH_ISA_FLAGS "")
+set(ULSPH_ISA_DESCRIPTION "${ULSPH_ISA}")
+if(ULSPH_ISA STREQUAL "native")
+  set(ULSPH_ISA_FLAGS -march=native)
+  # Name what 'native' was on this machine, so that results can say which ISA they used.
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -march=native -Q --help=target
+    OUTPUT_VARIABLE ulsph_target_help ERROR_QUIET RESULT_VARIABLE ulsph_target_status)
+  if(ulsph_target_status EQUAL 0 AND ulsph_target_help MATCHES "-march=[ \t]*([A-Za-z0-9_.-]+)")
+    set(ULSPH_ISA_DESCRIPTION "native (${CMAKE_MATCH_1})")
+  endif()
+elseif(ULSPH_ISA MATCHES "^x86-64-v")
+  if(NOT CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+    message(FATAL_ERROR "ULSPH_ISA is '${ULSPH_ISA}', an x86-64 level, but the target processor is "
+      "'${CMAKE_SYSTEM_PROCESSOR}': use native or generic")
+  endif()
+  set(ULSPH_ISA_FLAGS -march=${ULSPH_ISA})
+endif()
+message(STATUS "ulsph: instruction set ${ULSPH_ISA_DESCRIPTION}")
+
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -33,8 +69,7 @@ function(ulsph_library_options target)
   set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_compile_features(${target} PUBLIC cxx_std_20)
   target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:ulsph_warnings>)
-  target_compile_options(${target} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>
-    $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+  target_compile_options(${target} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3> ${ULSPH_ISA_FLAGS})
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
@@ -62,6 +97,8 @@ target_include_directories(ulsph_engine PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_engine PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:xsimd>)
+# The SIMD and scalar distance tests must round alike (see the file's head): no fused multiply-add.
+set_source_files_properties(engine/src/neighbours.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 # ulsph::io: scene files, the runner, the writers (history, VTU frames, summary.json).
 add_library(ulsph_io

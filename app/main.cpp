@@ -44,7 +44,7 @@ std::string file_list(const std::filesystem::path& dir) {
 
 int main(int argc, char** argv) {
     CLI::App app{"ulsph: stabilized updated-Lagrangian corrected SPH for hyperelastic solids"};
-    app.set_version_flag("--version", std::string(ulsph::version));
+    app.set_version_flag("--version", std::string(ulsph::version) + " (instruction set " + ulsph::isa + ")");
     app.require_subcommand(1);
     auto* run = app.add_subcommand("run", "run a scene file");
     std::string scene;

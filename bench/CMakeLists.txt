@@ -14,4 +14,12 @@ target_compile_definitions(bench_throughput PRIVATE ULSPH_SOURCE_DIR="${PROJECT_
 # threads. Compiled for the engine's instruction set, so the peak is that of the kernels' ISA.
 add_executable(bench_roofline bench_roofline.cpp)
 target_link_libraries(bench_roofline PRIVATE benchmark::benchmark xsimd Threads::Threads ulsph_warnings)
-target_compile_options(bench_roofline PRIVATE -O3 $<$<BOOL:${ULSPH_NATIVE}>:-march=native>)
+target_compile_options(bench_roofline PRIVATE -O3 ${ULSPH_ISA_FLAGS})
+
+# The thread pool's cost per loop (empty bodies), 1 and 2 threads.
+add_executable(bench_pool bench_pool.cpp)
+target_link_libraries(bench_pool PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
+
+# The neighbour build in ns per particle on ~130k-point lattices, 2-D and 3-D, 1 and 2 threads.
+add_executable(bench_neighbours bench_neighbours.cpp)
+target_link_libraries(bench_neighbours PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)

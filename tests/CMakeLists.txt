@@ -27,6 +27,15 @@ add_test(NAME "c_api: out of memory is status 4 with a message"
   COMMAND /bin/sh -c "ulimit -v 400000 && exec $<TARGET_FILE:c_api_oom> ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml")
 set_tests_properties("c_api: out of memory is status 4 with a message" PROPERTIES LABELS no_sanitize)
 
+# An unknown instruction set is refused at configure time, naming the accepted values (it fails
+# before any package is looked for: a second or so).
+add_test(NAME "cmake: an unknown ULSPH_ISA is refused with the accepted values"
+  COMMAND ${CMAKE_COMMAND} -DPROGRAM=${CMAKE_COMMAND} -DEXPECT_CODE=1
+    # CMake wraps the message: any run of spaces and newlines between the words.
+    "-DEXPECT_TEXT=ULSPH_ISA[\n ]+is[\n ]+'x86-64-v9':[\n ]+expected[\n ]+one[\n ]+of[\n ]+native,[\n ]+x86-64-v2,[\n ]+x86-64-v3,[\n ]+x86-64-v4,[\n ]+generic"
+    "-DARGS=-S|${PROJECT_SOURCE_DIR}|-B|${CMAKE_CURRENT_BINARY_DIR}/isa_refused|-DULSPH_ISA=x86-64-v9"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+
 # The command-line program's errors and exit codes (README, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
 set(cylinder ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml)
@@ -57,7 +66,8 @@ if(TARGET ulsph)
   ulsph_cli_test("a fractional --threads is a bad argument" 2 "--threads" run ${cylinder} --threads 1.5)
   ulsph_cli_test("an unreadable --max-memory is a bad argument" 2 "--max-memory" run ${cylinder} --max-memory lots)
   ulsph_cli_test("--help exits 0" 0 "run a scene file" --help)
-  ulsph_cli_test("--version exits 0" 0 "[0-9]+[.][0-9]+[.][0-9]+" --version)
+  ulsph_cli_test("--version exits 0 and names the instruction set" 0
+    "[0-9]+[.][0-9]+[.][0-9]+ \\(instruction set (native|x86-64-v[234]|generic)" --version)
   # Refusals before the run starts name the key or flag to change.
   ulsph_cli_test("a run too large for the memory is refused with the estimate" 2
     "key 'discretization.spacing': the run needs about [0-9.]+ TB \\(1.04e[+]09 particles.*80% of the available.*--max-memory"

@@ -91,7 +91,8 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("shear_modulus", c.settings.material.shear_modulus)
         .add("bulk_modulus", c.settings.material.bulk_modulus)
         .add("end_time", c.end_time)
-        .add("version", std::string(version));
+        .add("version", std::string(version))
+        .add("isa", std::string(isa));
     JsonObject e;
     e.add("particles", est.particles)
         .add("neighbour_pairs", est.pairs)
