@@ -1,6 +1,5 @@
 #include "ulsph/thread_pool.hpp"
 
-#include <chrono>
 #include <limits>
 #include <stdexcept>
 
@@ -25,22 +24,21 @@ inline void cpu_relax() {
 }
 
 /// How long a thread spins for the next loop (a worker) or for the last chunks (the caller)
-/// before it sleeps. The loops of a small scene's step run microseconds apart, and a wake-up
-/// through the kernel costs tens of microseconds; the spin costs at most this much CPU each time
-/// the pool goes idle.
-constexpr auto spin_limit = std::chrono::microseconds(50);
+/// before it sleeps on a futex: 64 pause instructions (about a microsecond), enough for loops that
+/// follow each other directly. Longer spins were measured on the 2-D plate at 2 threads on the
+/// shared 2-core machine (load about 12): 5 and 50 us (pause or yield) made the run twice as
+/// slow, since a spinning thread loses the scheduler's preference for threads that wake from
+/// sleep and is then preempted more often, at times while it holds a chunk the caller waits for.
+constexpr int spin_rounds = 64;
 
-/// Spins until ready() or the spin limit; true if ready.
+/// Spins until ready() or spin_rounds pauses; true if ready.
 template <class Ready>
 bool spin_until(Ready&& ready) {
-    const auto start = std::chrono::steady_clock::now();
-    for (;;) {
-        for (int k = 0; k < 64; ++k) {
-            if (ready()) return true;
-            cpu_relax();
-        }
-        if (std::chrono::steady_clock::now() - start > spin_limit) return ready();
+    for (int k = 0; k < spin_rounds; ++k) {
+        if (ready()) return true;
+        cpu_relax();
     }
+    return ready();
 }
 
 constexpr std::uint64_t chunk_mask = 0xffffffffu;
