@@ -3,6 +3,7 @@
 // and the same stage list and bytes per particle as summary.json.
 #include "support.hpp"
 
+#include "ulsph/config.hpp"
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
 
@@ -422,7 +423,7 @@ TEST_CASE("a plain host gets neither the stages nor the storage of constraints a
     std::cout << "\n";
 }
 
-TEST_CASE("the API and summary.json report the same stage list and bytes per particle") {
+TEST_CASE("the API and summary.json report the same stage list and bytes per particle, and summary.json the instruction set") {
     for (const char* kind : {"total", "stabilized"}) {
         CAPTURE(kind);
         const SceneConfig c =
@@ -440,6 +441,8 @@ TEST_CASE("the API and summary.json report the same stage list and bytes per par
         json << in.rdbuf();
         CHECK(summary_stages(json.str()) == solver.stage_names());
         CHECK(summary_number(json.str(), "bytes_per_particle") == doctest::Approx(solver.bytes_per_particle()).epsilon(1e-11));
+        // Which instruction set the figures came from (ULSPH_ISA, config.hpp).
+        CHECK(json.str().find(std::string("\"isa\": \"") + ulsph::isa + "\"") != std::string::npos);
         std::filesystem::remove_all(opt.out_dir);
     }
 }
