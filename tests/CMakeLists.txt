@@ -78,6 +78,12 @@ if(TARGET ulsph)
     run ${PROJECT_SOURCE_DIR}/scenes/punch.toml --set punch.half_width=0.04)
   ulsph_cli_test("a clamp longer than the plate is an error" 2 "key 'plate.clamp_length'"
     run ${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml --set plate.clamp_length=0.3)
+  ulsph_cli_test("a twisting column too coarse for its section is an error" 2
+    "key 'discretization.spacing': 0.5.* m is too coarse for a column of side 1"
+    run ${PROJECT_SOURCE_DIR}/scenes/twisting_column.toml --set discretization.spacing=0.5)
+  ulsph_cli_test("a twisting column with every layer fixed is an error" 2
+    "key 'column.fixed_layers': 60 fixed layers, but the column has only 60.*every particle would be fixed"
+    run ${PROJECT_SOURCE_DIR}/scenes/twisting_column.toml --set column.fixed_layers=60)
   ulsph_cli_test("an output folder that cannot be created exits 4" 4 "output error: cannot create the output folder"
     run ${cylinder} --set discretization.spacing=0.08 --out /dev/null/ulsph)
   # A completed but distorted run says so.

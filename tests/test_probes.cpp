@@ -79,9 +79,9 @@ void check_reaction(SceneSolver<D>& s, const std::string& shape, std::size_t k, 
 
 }  // namespace
 
-TEST_CASE("cylinder probes: tip_ux, max_ux and szz_base of a shear x += g z plus a translation") {
+TEST_CASE("cylinder probes: tip_ux, max_ux, szz_base and min_J of a shear x += g z plus a translation") {
     SceneSolver<3> s("bending_cylinder", {{"discretization.spacing", "0.08"}});
-    CHECK(s.names() == std::vector<std::string>{"tip_ux", "max_ux", "szz_base"});
+    CHECK(s.names() == std::vector<std::string>{"tip_ux", "max_ux", "szz_base", "min_J"});
     const double g = 0.2, cx = 0.05;
     s.deform([&](const Vec<3>& X) { return Vec<3>(X[0] + g * X[2] + cx, X[1] - 0.01, X[2]); });
     const Vec<3> tip = s.setup.body.position[static_cast<std::size_t>(
@@ -92,6 +92,9 @@ TEST_CASE("cylinder probes: tip_ux, max_ux and szz_base of a shear x += g z plus
     CHECK(s.probe("max_ux") == doctest::Approx(s.max_over_body([&](const Vec<3>& X) { return g * X[2] + cx; })).epsilon(1e-12));
     // F = I + g e_x (x) e_z: b_zz = 1, so sigma_zz is the closed form's unsheared-axis stress.
     CHECK(s.probe("szz_base") == doctest::Approx(test::ni_shear(s.mu(), s.kappa(), g).sigma(1, 1)).epsilon(1e-9));
+    CHECK(s.probe("min_J") == doctest::Approx(1.0).epsilon(1e-12));
+    s.deform([&](const Vec<3>& X) { return Vec<3>(0.9 * X[0], X[1], 1.05 * X[2]); });
+    CHECK(s.probe("min_J") == doctest::Approx(0.9 * 1.05).epsilon(1e-12));
 }
 
 TEST_CASE("ring probes: max_uy, s_top and min_J of homogeneous deformations, the wall position") {
@@ -134,9 +137,11 @@ TEST_CASE("punch probes: position and depth follow the prescribed motion, the re
     CHECK(s.probe("min_J") == doctest::Approx(1.01 * 0.98).epsilon(1e-12));
 }
 
-TEST_CASE("plate probes: tip_uy of a rigid lift, the period of a sampled sine, the thin-plate period") {
+TEST_CASE("plate probes: tip_uy of a rigid lift, min_J, the period of a sampled sine, the thin-plate period") {
     SceneSolver<2> s("oscillating_plate", {{"discretization.spacing", "0.002"}});
-    CHECK(s.names() == std::vector<std::string>{"tip_uy"});
+    CHECK(s.names() == std::vector<std::string>{"tip_uy", "min_J"});
+    s.deform([&](const Vec<2>& X) { return Vec<2>(1.02 * X[0], 0.97 * X[1]); });
+    CHECK(s.probe("min_J") == doctest::Approx(1.02 * 0.97).epsilon(1e-12));
     s.deform([&](const Vec<2>& X) { return Vec<2>(X[0], X[1] + 0.004 + 0.01 * X[0]); });
     const Vec<2> tip = s.setup.body.position[static_cast<std::size_t>(
         nearest_particle<2>(s.setup.body, Vec<2>(s.config.param("length"), 0.0)))];
@@ -170,4 +175,61 @@ TEST_CASE("plate probes: tip_uy of a rigid lift, the period of a sampled sine, t
     CHECK(value("period_analytic") == doctest::Approx(period).epsilon(1e-10));
     CHECK(E == doctest::Approx(2.0e6).epsilon(1e-6));  // the scene's E = 2 MPa, nu = 0.3975
     CHECK(nu == doctest::Approx(0.3975).epsilon(1e-6));
+}
+
+TEST_CASE("twisting column: initial velocity omega0 sin(pi z / 2L) about the axis, the base fixed, the probes") {
+    SceneSolver<3> s("twisting_column", {{"discretization.spacing", "0.2"}});
+    const auto& b = s.setup.body;
+    const double dx = 0.2, L = s.config.param("length"), w0 = s.config.param("omega0");
+    REQUIRE(L == 6.0);
+    REQUIRE(w0 == 105.0);
+    CHECK(b.size() == 5 * 5 * 30);
+    std::vector<Index> base;
+    double vmax = 0.0;
+    for (Index k = 0; k < b.size(); ++k) {
+        const Vec<3> X = b.position[static_cast<std::size_t>(k)], v = b.velocity[static_cast<std::size_t>(k)];
+        CAPTURE(X.transpose());
+        CHECK(std::abs(X[0]) < 0.5);  // the 1 m x 1 m section, centred on the z axis
+        CHECK(std::abs(X[1]) < 0.5);
+        if (X[2] < dx) {
+            base.push_back(k);
+            CHECK(v.norm() == 0.0);
+            continue;
+        }
+        const double w = w0 * std::sin(std::numbers::pi * X[2] / (2.0 * L));
+        CHECK(v[0] == doctest::Approx(-w * X[1]).epsilon(1e-14));
+        CHECK(v[1] == doctest::Approx(w * X[0]).epsilon(1e-14));
+        CHECK(v[2] == 0.0);
+        vmax = std::max(vmax, v.norm());
+    }
+    CHECK(b.fixed == base);  // the first layer, z = dx / 2, and nothing else
+    CHECK(base.size() == 25);
+    // The top corner starts at omega(L - dx/2) times its distance from the axis.
+    CHECK(vmax == doctest::Approx(w0 * std::sin(std::numbers::pi * (L - 0.5 * dx) / (2.0 * L)) * 0.4 * std::sqrt(2.0))
+                      .epsilon(1e-12));
+
+    // The base stays where it is while the rest turns.
+    CHECK(s.names() == std::vector<std::string>{"top_rotation", "top_uz", "min_J"});
+    for (int n = 0; n < 20; ++n) s.solver->step();
+    double base_moved = 0.0;
+    for (Index k : base) {
+        const Index i = s.solver->internal(k);
+        base_moved = std::max(base_moved, (s.solver->position(i) - s.solver->initial_position(i)).norm());
+    }
+    CHECK(base_moved == 0.0);
+    CHECK(s.probe("top_rotation") > 0.0);
+
+    // A rigid turn by 200 degrees (more than half a turn, reached in two outputs) and a lift.
+    const double a = 200.0 * std::numbers::pi / 180.0;
+    s.deform([&](const Vec<3>& X) { return Vec<3>(X[0], X[1], X[2] + 0.01); });
+    CHECK(s.probe("top_rotation") == doctest::Approx(0.0).epsilon(1e-12));
+    CHECK(s.probe("top_uz") == doctest::Approx(0.01).epsilon(1e-12));
+    CHECK(s.probe("min_J") == doctest::Approx(1.0).epsilon(1e-12));
+    for (double q : {0.5 * a, a}) {
+        s.deform([&](const Vec<3>& X) {
+            return Vec<3>(std::cos(q) * X[0] - std::sin(q) * X[1], std::sin(q) * X[0] + std::cos(q) * X[1], X[2]);
+        });
+        CHECK(s.probe("top_rotation") == doctest::Approx(q).epsilon(1e-12));
+        CHECK(s.probe("min_J") == doctest::Approx(1.0).epsilon(1e-12));
+    }
 }

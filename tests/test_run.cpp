@@ -72,7 +72,8 @@ TEST_CASE("interior lattice neighbour counts and the sane range") {
 
 TEST_CASE("the particle estimate equals the scene's body, for every scene") {
     const std::vector<std::pair<std::string, std::string>> cases{
-        {"bending_cylinder", "0.05"}, {"rubber_rings", "0.0015"}, {"punch", "0.0005"}, {"oscillating_plate", "0.002"}};
+        {"bending_cylinder", "0.05"}, {"rubber_rings", "0.0015"}, {"punch", "0.0005"}, {"oscillating_plate", "0.002"},
+        {"twisting_column", "0.15"}};
     for (const auto& [name, dx] : cases) {
         CAPTURE(name);
         const SceneConfig c = scene(name, {{"discretization.spacing", dx}});

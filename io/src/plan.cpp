@@ -63,6 +63,10 @@ Count count_particles(const SceneConfig& c) {
         const double nl = n(c.param("length")), nc = n(c.param("clamp_length")), ny = n(c.param("thickness"));
         k.axis = nl + nc;
         k.particles = ny * (nl + nc);
+    } else if (c.kind == "twisting_column") {
+        const double ns = n(c.param("side")), nz = n(c.param("length"));
+        k.axis = std::max(ns, nz);
+        k.particles = ns * ns * nz;
     } else {
         throw std::logic_error("plan_run: no particle count for scene kind '" + c.kind + "'");
     }

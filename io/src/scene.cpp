@@ -218,6 +218,11 @@ const std::vector<SceneKindInfo>& scene_kinds() {
           {"thickness", 0.02, true, "thickness H, m"},
           {"clamp_length", 0.04, true, "length held inside the fixed support, m"},
           {"vf", 0.01, true, "tip speed of the first mode as a fraction of c0 = sqrt(K / rho)"}}},
+        {"twisting_column", 3, "column",
+         {{"length", 6.0, true, "column length L along z, m"},
+          {"side", 1.0, true, "side of the square cross-section (x and y), m"},
+          {"omega0", 105.0, false, "angular velocity about the z axis at the top, rad/s: omega(z) = omega0 sin(pi z / 2L)"},
+          {"fixed_layers", 1, true, "particle layers at the base held fixed from t = 0", true}}},
     };
     return kinds;
 }

@@ -67,6 +67,15 @@ void add_shape_probes(SceneSetup<D>& s, std::size_t k, const std::string& name) 
     s.probes.push_back({name + "_y", [k](const Solver<D>& sv) { return sv.contact()->shapes()[k].position(sv.time())[1]; }});
 }
 
+/// A column fixed at its base must keep some free layers.
+void check_fixed_layers(const SceneConfig& c, const std::string& section, int fixed_layers, int layers) {
+    if (fixed_layers >= layers)
+        throw SceneError(c.file.string() + ": key '" + section + ".fixed_layers': " + std::to_string(fixed_layers) +
+                         " fixed layers, but the " + section + " has only " +
+                         std::to_string(layers) + " (" + section +
+                         ".length / discretization.spacing): every particle would be fixed");
+}
+
 template <int D>
 double min_J(const Solver<D>& sv) {
     double m = std::numeric_limits<double>::infinity();
@@ -217,6 +226,7 @@ SceneSetup<2> oscillating_plate(const SceneConfig& c) {
                             const Index i = sv.internal(tip);
                             return sv.position(i)[1] - sv.initial_position(i)[1];
                         }});
+    s.probes.push_back({"min_J", min_J<2>});
     // Thin-plate first mode: omega^2 = E H^2 k^4 / (12 rho (1 - nu^2)).
     const double K = m.bulk_modulus, mu = m.shear_modulus;
     const double E = 9.0 * K * mu / (3.0 * K + mu), nu = (3.0 * K - 2.0 * mu) / (2.0 * (3.0 * K + mu));
@@ -249,10 +259,7 @@ SceneSetup<3> bending_cylinder(const SceneConfig& c) {
         throw SceneError(c.file.string() + ": key 'discretization.spacing': " + std::to_string(dx) +
                          " m is too coarse for a cylinder of radius " + std::to_string(R) + " m and length " +
                          std::to_string(L) + " m");
-    if (fixed_layers >= nz)
-        throw SceneError(c.file.string() + ": key 'cylinder.fixed_layers': " + std::to_string(fixed_layers) +
-                         " fixed layers, but the cylinder has only " + std::to_string(nz) +
-                         " (cylinder.length / discretization.spacing): every particle would be fixed");
+    check_fixed_layers(c, "cylinder", fixed_layers, nz);
     SceneSetup<3> s;
     auto& b = s.body;
     // A cubic lattice: points i*dx in the cross-section (the axis is a lattice line) inside
@@ -281,6 +288,57 @@ SceneSetup<3> bending_cylinder(const SceneConfig& c) {
                             return m;
                         }});
     s.probes.push_back({"szz_base", [base](const Solver<3>& sv) { return sv.cauchy_stress(sv.internal(base))(2, 2); }});
+    s.probes.push_back({"min_J", min_J<3>});
+    return s;
+}
+
+/// The twisting column (Lee, Gil, Greto, Kulasegaram & Bonet 2016, and the SPH and peridynamics
+/// papers after it): a square column along z, base at z = 0 held fixed from t = 0, started
+/// rotating about its axis with omega(z) = omega0 sin(pi z / 2L), the first torsion mode's shape.
+SceneSetup<3> twisting_column(const SceneConfig& c) {
+    const double dx = c.settings.spacing;
+    const double L = c.param("length"), a = c.param("side"), omega0 = c.param("omega0");
+    const int fixed_layers = static_cast<int>(std::lround(c.param("fixed_layers")));
+    const int ns = static_cast<int>(std::lround(a / dx)), nz = static_cast<int>(std::lround(L / dx));
+    if (ns < 3 || nz < 3)
+        too_coarse(c, "a column of side " + std::to_string(a) + " m and length " + std::to_string(L) +
+                          " m (need 3 particles across and along)");
+    check_fixed_layers(c, "column", fixed_layers, nz);
+    SceneSetup<3> s;
+    auto& b = s.body;
+    // A cubic lattice centred on the z axis, layers at (k + 1/2) dx so that the base is at z = 0.
+    for (int k = 0; k < nz; ++k)
+        for (int j = 0; j < ns; ++j)
+            for (int i = 0; i < ns; ++i) {
+                const double x = (i + 0.5 - 0.5 * ns) * dx, y = (j + 0.5 - 0.5 * ns) * dx, z = (k + 0.5) * dx;
+                b.position.emplace_back(x, y, z);
+                const double w = k < fixed_layers ? 0.0 : omega0 * std::sin(std::numbers::pi * z / (2.0 * L));
+                b.velocity.emplace_back(-w * y, w * x, 0.0);  // omega e_z x (x, y, z)
+                b.volume.push_back(dx * dx * dx);
+                if (k < fixed_layers) b.fixed.push_back(static_cast<Index>(b.position.size()) - 1);
+            }
+    // The top corner's rotation about the axis, unwrapped across output times (the column may
+    // turn by more than half a turn; between two outputs it turns by far less).
+    const double half = 0.5 * ns * dx;
+    const Index corner = nearest_particle<3>(b, Vec<3>(half, half, L));
+    struct Turn {
+        double angle = 0.0;
+        double last = 0.0;
+    };
+    auto turn = std::make_shared<Turn>();
+    s.probes.push_back({"top_rotation", [corner, turn](const Solver<3>& sv) {
+                            const Index i = sv.internal(corner);
+                            const Vec<3> x = sv.position(i), X = sv.initial_position(i);
+                            const double now = std::atan2(X[0] * x[1] - X[1] * x[0], X[0] * x[0] + X[1] * x[1]);
+                            turn->angle += std::remainder(now - turn->last, 2.0 * std::numbers::pi);
+                            turn->last = now;
+                            return turn->angle;
+                        }});
+    s.probes.push_back({"top_uz", [corner](const Solver<3>& sv) {
+                            const Index i = sv.internal(corner);
+                            return sv.position(i)[2] - sv.initial_position(i)[2];
+                        }});
+    s.probes.push_back({"min_J", min_J<3>});
     return s;
 }
 
@@ -288,6 +346,7 @@ template <int D>
 SceneSetup<D> build_kind(const SceneConfig& config) {
     if constexpr (D == 3) {
         if (config.kind == "bending_cylinder") return bending_cylinder(config);
+        if (config.kind == "twisting_column") return twisting_column(config);
     } else {
         if (config.kind == "rubber_ring") return rubber_ring(config);
         if (config.kind == "punch") return punch(config);
