@@ -225,6 +225,13 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_memory_estimate.py $<TARGET_FILE:ulsph>
       ${PROJECT_SOURCE_DIR}/scenes ${CMAKE_CURRENT_BINARY_DIR}/memory_estimate)
   set_tests_properties("run: the memory estimate bounds the measured peak" PROPERTIES LABELS no_sanitize)
+  # The stability report's quick suite (16 short runs, a few seconds here): too slow and no
+  # different under the sanitizers, whose build runs the same scenes in the tests above.
+  add_test(NAME "tools: stability --quick reports every run, with a message for each that did not complete"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_stability_quick.py ${PROJECT_SOURCE_DIR}/tools
+      $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/stability_quick)
+  set_tests_properties("tools: stability --quick reports every run, with a message for each that did not complete"
+    PROPERTIES LABELS no_sanitize)
 endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
