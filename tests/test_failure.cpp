@@ -58,7 +58,7 @@ TEST_CASE("an unstable time step stops the run with a named particle, step and t
     std::string line;
     std::getline(h, line);
     const auto columns = std::count(line.begin(), line.end(), ',') + 1;
-    CHECK(columns == 9);
+    CHECK(columns == 10);  // time, 3 energies, tip_ux, max_ux, szz_base, min_J, 2 mode indicators
     int rows = 0;
     while (std::getline(h, line)) {
         ++rows;
