@@ -88,6 +88,12 @@ if(TARGET ulsph)
     run ${PROJECT_SOURCE_DIR}/scenes/punch.toml --set punch.half_width=0.04)
   ulsph_cli_test("a clamp longer than the plate is an error" 2 "key 'plate.clamp_length'"
     run ${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml --set plate.clamp_length=0.3)
+  ulsph_cli_test("a twisting column too coarse for its section is an error" 2
+    "key 'discretization.spacing': 0.5.* m is too coarse for a column of side 1"
+    run ${PROJECT_SOURCE_DIR}/scenes/twisting_column.toml --set discretization.spacing=0.5)
+  ulsph_cli_test("a twisting column with every layer fixed is an error" 2
+    "key 'column.fixed_layers': 60 fixed layers, but the column has only 60.*every particle would be fixed"
+    run ${PROJECT_SOURCE_DIR}/scenes/twisting_column.toml --set column.fixed_layers=60)
   ulsph_cli_test("an output folder that cannot be created exits 4" 4 "output error: cannot create the output folder"
     run ${cylinder} --set discretization.spacing=0.08 --out /dev/null/ulsph)
   # A completed but distorted run says so.
@@ -229,6 +235,13 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_memory_estimate.py $<TARGET_FILE:ulsph>
       ${PROJECT_SOURCE_DIR}/scenes ${CMAKE_CURRENT_BINARY_DIR}/memory_estimate)
   set_tests_properties("run: the memory estimate bounds the measured peak" PROPERTIES LABELS no_sanitize)
+  # The stability report's quick suite (16 short runs, a few seconds here): too slow and no
+  # different under the sanitizers, whose build runs the same scenes in the tests above.
+  add_test(NAME "tools: stability --quick reports every run, with a message for each that did not complete"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_stability_quick.py ${PROJECT_SOURCE_DIR}/tools
+      $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/stability_quick)
+  set_tests_properties("tools: stability --quick reports every run, with a message for each that did not complete"
+    PROPERTIES LABELS no_sanitize)
 endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
