@@ -219,6 +219,10 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_memory_estimate.py $<TARGET_FILE:ulsph>
       ${PROJECT_SOURCE_DIR}/scenes ${CMAKE_CURRENT_BINARY_DIR}/memory_estimate)
   set_tests_properties("run: the memory estimate bounds the measured peak" PROPERTIES LABELS no_sanitize)
+  # tools/study's quick grid (4 short plate runs, seconds) through this build's ulsph.
+  add_test(NAME "tools: study plate --quick writes a CSV with every run's status and finite errors, and the figure"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_study.py ${PROJECT_SOURCE_DIR}/tools
+      $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/study_quick)
 endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
