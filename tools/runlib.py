@@ -8,6 +8,7 @@ import datetime
 import json
 import os
 import re
+import resource
 import signal
 import subprocess
 
@@ -108,13 +109,14 @@ def cached_run(cmd, out, wall_limit=None):
     as this one stopped. With wall_limit (s) the run gets SIGINT after that long: the engine ends
     it as 'interrupted' with its outputs complete up to there.
     Returns (ran, record): record has the exit code, the wall limit that stopped the run (or None),
-    the engine's last stderr line and the 1-minute load average at the start and the end, and is
-    kept in out/run.json."""
+    the engine's last stderr line, the run's CPU time (user + system: with one thread, the wall
+    time it takes on an idle core) and the 1-minute load average at its start and end, and is kept
+    in out/run.json."""
     stamp = " ".join(cmd[1:])
     record_path = os.path.join(out, "run.json")
     if os.path.exists(record_path):
         rec = json.load(open(record_path))
-        if rec.get("command") == stamp:
+        if rec.get("command") == stamp and "cpu_seconds" in rec:
             stopped = rec.get("wall_limit")
             if stopped is None or (wall_limit is not None and stopped >= wall_limit):
                 return False, rec
@@ -123,6 +125,7 @@ def cached_run(cmd, out, wall_limit=None):
         if os.path.exists(os.path.join(out, old)):
             os.remove(os.path.join(out, old))
     load = os.getloadavg()[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.Popen(cmd, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         _, err = p.communicate(timeout=wall_limit)
@@ -131,9 +134,11 @@ def cached_run(cmd, out, wall_limit=None):
         p.send_signal(signal.SIGINT)
         _, err = p.communicate()
         limited = True
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # only this child was reaped since `before`
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     lines = [l for l in err.strip().splitlines() if l.strip()]
     rec = {"command": stamp, "exit_code": p.returncode, "wall_limit": wall_limit if limited else None,
-           "stderr": lines[-1] if lines else "", "load_at_start": load, "load_at_end": os.getloadavg()[0]}
+           "stderr": lines[-1] if lines else "", "cpu_seconds": cpu, "load_at_start": load, "load_at_end": os.getloadavg()[0]}
     with open(record_path, "w") as f:
         json.dump(rec, f, indent=1)
     return True, rec
