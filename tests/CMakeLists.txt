@@ -242,6 +242,13 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
       $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/stability_quick)
   set_tests_properties("tools: stability --quick reports every run, with a message for each that did not complete"
     PROPERTIES LABELS no_sanitize)
+  # tools/study's quick grid (4 short plate runs, seconds) through this build's ulsph; like the
+  # stability suite, not rerun under the sanitizers.
+  add_test(NAME "tools: study plate --quick writes a CSV with every run's status and finite errors, and the figure"
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_study.py ${PROJECT_SOURCE_DIR}/tools
+      $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/study_quick)
+  set_tests_properties("tools: study plate --quick writes a CSV with every run's status and finite errors, and the figure"
+    PROPERTIES LABELS no_sanitize)
 endif()
 
 # The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
