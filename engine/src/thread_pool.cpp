@@ -24,12 +24,13 @@ inline void cpu_relax() {
 }
 
 /// How long a thread spins for the next loop (a worker) or for the last chunks (the caller)
-/// before it sleeps on a futex: 64 pause instructions (about a microsecond), enough for loops that
-/// follow each other directly. Longer spins were measured on the 2-D plate at 2 threads on the
-/// shared 2-core machine (load about 12): 5 and 50 us (pause or yield) made the run twice as
-/// slow, since a spinning thread loses the scheduler's preference for threads that wake from
-/// sleep and is then preempted more often, at times while it holds a chunk the caller waits for.
-constexpr int spin_rounds = 64;
+/// before it sleeps on a futex: 4096 pause instructions (some tens of microseconds), longer than
+/// the gaps between the loops of one step, so that a small scene's loops do not each pay a
+/// futex wake-up. Measured on the 2-D plate (4.8k particles, bench_throughput, 2 threads, AMD EPYC,
+/// quiet machine): 20.4 M particle-steps/s with 4096 against 14.3 M/s with 64. On a machine whose
+/// cores are all busy with other processes a long spin costs instead (64 was measured better there
+/// at load 12); docs/PERFORMANCE.md has both.
+constexpr int spin_rounds = 4096;
 
 /// Spins until ready() or spin_rounds pauses; true if ready.
 template <class Ready>
@@ -63,8 +64,10 @@ void wake_all(std::atomic<std::uint32_t>& word) { word.notify_all(); }
 ThreadPool::ThreadPool(int threads) {
     if (threads <= 0) threads = static_cast<int>(std::thread::hardware_concurrency());
     if (threads <= 0) threads = 1;
+    participants_ = threads;
+    tickets_ = std::make_unique<Ticket[]>(static_cast<std::size_t>(threads));
     workers_.reserve(static_cast<std::size_t>(threads - 1));
-    for (int t = 1; t < threads; ++t) workers_.emplace_back([this] { worker_loop(); });
+    for (int t = 1; t < threads; ++t) workers_.emplace_back([this, t] { worker_loop(t); });
 }
 
 ThreadPool::~ThreadPool() {
@@ -86,29 +89,45 @@ void ThreadPool::run_chunk(void* object, void (*call)(void*, Index), Index c) {
     }
 }
 
-void ThreadPool::work_on(std::uint32_t job) {
-    // A seqlock read of the job's task: the caller closes the ticket (tagged with the next job)
-    // before it rewrites the task, so a task read between a ticket of this job and a second
-    // look at the same job is this job's own. Claims then succeed only while the ticket is still
+void ThreadPool::work_on(std::uint32_t job, int me) {
+    // A seqlock read of the job's task: the caller closes every ticket (tagged with the next job)
+    // before it rewrites the task, so a task read between an open ticket of this job and a second
+    // look at the same ticket is this job's own. Claims then succeed only while a ticket is still
     // this job's, that is while the caller waits for it.
-    std::uint64_t t = ticket_.load(std::memory_order_acquire);
-    if ((t >> 32) != job || (t & chunk_mask) == chunk_mask) return;
+    std::atomic<std::uint64_t>& mine = tickets_[static_cast<std::size_t>(me)].value;
+    const std::uint64_t first = mine.load(std::memory_order_acquire);
+    if ((first >> 32) != job || (first & chunk_mask) == chunk_mask) return;
     void* object = task_object_.load(std::memory_order_relaxed);
     void (*call)(void*, Index) = task_call_.load(std::memory_order_relaxed);
     const std::uint32_t chunks = chunks_.load(std::memory_order_relaxed);
     std::atomic_thread_fence(std::memory_order_acquire);
-    if ((ticket_.load(std::memory_order_relaxed) >> 32) != job) return;
-    for (;;) {
-        if ((t >> 32) != job || (t & chunk_mask) >= chunks) return;
-        if (!ticket_.compare_exchange_weak(t, t + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
-        run_chunk(object, call, static_cast<Index>(t & chunk_mask));
+    if ((mine.load(std::memory_order_relaxed) >> 32) != job) return;
+    const auto P = static_cast<std::uint64_t>(participants_);
+    // Finished chunks are counted once, when nothing is left to claim: one shared write per
+    // participant and loop rather than one per chunk.
+    std::uint32_t finished = 0;
+    const auto report = [&] {
         // seq_cst with the caller's store of caller_sleeping_: one of the two sees the other.
-        if (done_.fetch_add(1) + 1 == chunks && caller_sleeping_.load()) wake_all(done_);
-        t = ticket_.load(std::memory_order_acquire);
+        if (finished > 0 && done_.fetch_add(finished) + finished == chunks && caller_sleeping_.load()) wake_all(done_);
+    };
+    for (int k = 0; k < participants_; ++k) {
+        const auto q = static_cast<std::uint64_t>((me + k) % participants_);
+        const auto end = static_cast<std::uint32_t>((q + 1) * chunks / P);
+        std::atomic<std::uint64_t>& ticket = tickets_[q].value;
+        std::uint64_t t = ticket.load(std::memory_order_acquire);
+        for (;;) {
+            if ((t >> 32) != job) return report();  // the job is over: nothing left anywhere
+            if ((t & chunk_mask) >= end) break;  // this block is done (or closed): the next one
+            if (!ticket.compare_exchange_weak(t, t + 1, std::memory_order_acq_rel, std::memory_order_acquire)) continue;
+            run_chunk(object, call, static_cast<Index>(t & chunk_mask));
+            ++finished;
+            t = ticket.load(std::memory_order_acquire);
+        }
     }
+    report();
 }
 
-void ThreadPool::worker_loop() {
+void ThreadPool::worker_loop(int me) {
     std::uint32_t seen = 0;  // not job_'s value now: the first job, or the stop, may come before
     for (;;) {
         if (!spin_until([&] { return job_.load(std::memory_order_acquire) != seen; })) {
@@ -120,7 +139,7 @@ void ThreadPool::worker_loop() {
         }
         seen = job_.load(std::memory_order_acquire);
         if (stop_.load()) return;
-        work_on(seen);
+        work_on(seen, me);
     }
 }
 
@@ -153,17 +172,20 @@ void ThreadPool::run_chunks(Index chunks, ChunkTask task) {
         const std::uint32_t job = job_.load(std::memory_order_relaxed) + 1;  // only this thread writes it
         const auto n = static_cast<std::uint32_t>(chunks);
         // Closed first (no chunk to claim, and a late reader of the task sees the job change),
-        // then the task, then open.
-        ticket_.store(std::uint64_t(job) << 32 | chunk_mask, std::memory_order_relaxed);
+        // then the task, then open, each block at its first chunk.
+        const auto tag = std::uint64_t(job) << 32;
+        for (int p = 0; p < participants_; ++p) tickets_[static_cast<std::size_t>(p)].value.store(tag | chunk_mask, std::memory_order_relaxed);
         std::atomic_thread_fence(std::memory_order_release);
         task_object_.store(task.object(), std::memory_order_relaxed);
         task_call_.store(task.call(), std::memory_order_relaxed);
         chunks_.store(n, std::memory_order_relaxed);
         done_.store(0, std::memory_order_relaxed);
-        ticket_.store(std::uint64_t(job) << 32, std::memory_order_release);
+        const auto P = static_cast<std::uint64_t>(participants_);
+        for (int p = 0; p < participants_; ++p)
+            tickets_[static_cast<std::size_t>(p)].value.store(tag | (std::uint64_t(p) * n / P), std::memory_order_release);
         job_.store(job);
         if (sleeping_workers_.load() > 0) wake_all(job_);
-        work_on(job);
+        work_on(job, 0);
         wait_done(n);
     }
     rethrow_first_error();

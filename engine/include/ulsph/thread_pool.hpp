@@ -120,9 +120,10 @@ public:
 
 private:
     void run_chunks(Index chunks, ChunkTask task);
-    void worker_loop();
-    /// Claims and runs chunks of job `job` until none is left (none at all if it is over).
-    void work_on(std::uint32_t job);
+    void worker_loop(int me);
+    /// Claims and runs chunks of job `job` until none is left (none at all if it is over):
+    /// first from participant `me`'s own block, then from the others'.
+    void work_on(std::uint32_t job, int me);
     /// Runs chunk c, keeping the exception of the lowest failing chunk.
     void run_chunk(void* object, void (*call)(void*, Index), Index c);
     void wait_done(std::uint32_t chunks);
@@ -131,14 +132,21 @@ private:
     Executor* executor_ = nullptr;
     std::vector<std::thread> workers_;
 
-    // The current job. ticket_ holds (job << 32 | next chunk to claim), closed (all ones) while
-    // the task is rewritten; a chunk is claimed by a compare-exchange that also checks the job,
-    // so a worker that wakes late can never run a chunk of a later job with an earlier job's
-    // task (thread_pool.cpp, work_on).
+    // The current job. Chunk c of C belongs to participant floor(c P / C) of P (the caller is 0,
+    // worker k is k): each participant runs its own contiguous block first, so a loop that follows
+    // another touches the data the same core wrote (small scenes live in the cores' caches), then
+    // helps with the others' blocks. Each block has a ticket (job << 32 | next chunk of the block
+    // to claim), on its own cache line, closed (all ones) while the task is rewritten; a chunk is
+    // claimed by a compare-exchange that also checks the job, so a worker that wakes late can
+    // never run a chunk of a later job with an earlier job's task (thread_pool.cpp, work_on).
+    struct alignas(64) Ticket {
+        std::atomic<std::uint64_t> value{0};
+    };
     std::atomic<void*> task_object_{nullptr};
     std::atomic<void (*)(void*, Index)> task_call_{nullptr};
     std::atomic<std::uint32_t> chunks_{0};
-    alignas(64) std::atomic<std::uint64_t> ticket_{0};
+    std::unique_ptr<Ticket[]> tickets_;
+    int participants_ = 1;
     alignas(64) std::atomic<std::uint32_t> done_{0};  ///< chunks of the current job finished
     std::atomic<bool> caller_sleeping_{false};
     alignas(64) std::atomic<std::uint32_t> job_{0};  ///< workers wait for this to change
