@@ -151,7 +151,8 @@ inline double dist2(VecView<D, const double> x, Index i, Index j) {
 // The distance test on `lanes` consecutive slots of the sorted coordinates: bit l of the result
 // is set when slot s + l is closer than sqrt(r2) to p. Same operations, in the same order, as
 // dist2 (d = x_j - x_i; ((d0 d0) + d1 d1) + d2 d2). One body over the widest instruction set
-// compiled for; Ops wraps its intrinsics.
+// compiled for; Ops wraps its intrinsics. Intrinsics, not xsimd as elsewhere: the search needs
+// the comparison as a bit mask, and Debian's xsimd 8 has no public batch_bool-to-bits conversion.
 #if defined(__AVX512F__)
 struct Ops {
     static constexpr Index lanes = 8;
