@@ -25,16 +25,33 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
         Solver<D> sv(setup.body, c.settings, threads);
         for (int k = 0; k < 10; ++k) sv.step();  // warm up caches and pages
         const auto updates_before = sv.reference_updates();
+        const std::vector<StageTiming> stages_before = sv.pipeline().timings();
         const auto t0 = std::chrono::steady_clock::now();
         for (int k = 0; k < steps; ++k) sv.step();
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        // Seconds per stage over the measured steps (a stage run by the solver outside the step,
+        // e.g. the power iteration's Evaluate, counts in its stage); "solver" is the rest.
+        std::string stages;
+        double staged = 0.0;
+        const std::vector<StageTiming> stages_after = sv.pipeline().timings();
+        for (std::size_t k = 0; k < stages_after.size(); ++k) {
+            const double ds = stages_after[k].seconds - stages_before[k].seconds;
+            const long long calls = static_cast<long long>(stages_after[k].calls - stages_before[k].calls);
+            if (calls == 0) continue;
+            staged += ds;
+            char buf[256];
+            std::snprintf(buf, sizeof buf, "%s{\"name\": \"%s\", \"seconds\": %.4f, \"calls\": %lld}",
+                          stages.empty() ? "" : ", ", stages_after[k].name.c_str(), ds, calls);
+            stages += buf;
+        }
         std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"dx\": %.6g, "
                     "\"particles\": %lld, \"neighbors_mean\": %.2f, \"threads\": %d, \"steps\": %d, "
-                    "\"reference_updates\": %lld, \"seconds\": %.4f, \"particle_steps_per_second\": %.6g}\n",
+                    "\"reference_updates\": %lld, \"seconds\": %.4f, \"particle_steps_per_second\": %.6g, "
+                    "\"solver_seconds\": %.4f, \"stages\": [%s]}\n",
                     c.name.c_str(), formulation_name(c.settings.formulation), c.settings.update_every,
                     c.settings.spacing, static_cast<long long>(sv.size()), sv.state().neighbours.mean_neighbours(),
                     threads, steps, static_cast<long long>(sv.reference_updates() - updates_before), s,
-                    double(sv.size()) * steps / s);
+                    double(sv.size()) * steps / s, s - staged, stages.c_str());
         std::fflush(stdout);
     }
 }
