@@ -42,14 +42,28 @@ void Pipeline<D>::provide(Field f) {
 }
 
 template <int D>
+std::vector<Field> Pipeline<D>::writes(Phase phase) const {
+    std::vector<Field> out;
+    for (const auto& e : stages_[static_cast<int>(phase)])
+        for (Field f : e.stage->access().writes)
+            if (std::find(out.begin(), out.end(), f) == out.end()) out.push_back(f);
+    return out;
+}
+
+template <int D>
 void Pipeline<D>::assemble(State<D>& state) const {
     std::vector<bool> available(field_count, false);
     for (Field f : provided_) available[static_cast<std::size_t>(f)] = true;
-    for (const auto& phase : stages_)
-        for (const auto& e : phase) {
+    // The solver runs an Evaluate (with the old reference) right before every Update, so the
+    // Update phase may read what the Evaluate phase writes.
+    std::vector<bool> evaluated(field_count, false);
+    for (Field f : writes(Phase::Evaluate)) evaluated[static_cast<std::size_t>(f)] = true;
+    for (int k = 0; k < phase_count; ++k)
+        for (const auto& e : stages_[k]) {
             const Access acc = e.stage->access();
             for (Field f : acc.reads)
-                if (!available[static_cast<std::size_t>(f)])
+                if (!available[static_cast<std::size_t>(f)] &&
+                    !(k == static_cast<int>(Phase::Update) && evaluated[static_cast<std::size_t>(f)]))
                     throw std::logic_error("pipeline: stage '" + e.stage->name() + "' reads field '" +
                                            field_info(f).name + "', which no earlier stage writes");
             for (Field f : acc.writes) {

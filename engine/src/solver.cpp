@@ -375,14 +375,15 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Setup, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Setup);
-        // The formulation's F stage: the Update phase needs F with the old reference first.
+        // The formulation's F stage. The Update phase needs F with the old reference: the
+        // solver evaluates just before every due update (update_reference() runs this F stage),
+        // so the Update phase reads the F that Evaluate wrote instead of computing it again.
         auto gradient = [&]() -> std::unique_ptr<Stage<D>> {
             if (quad) return std::make_unique<QuadraticStabilizedDeformationGradient<D>>();
             if (stab) return std::make_unique<StabilizedDeformationGradient<D>>();
             return std::make_unique<DeformationGradient<D>>(Field::RefPosition);
         };
         const bool filtered = settings_.reference == ReferenceKind::Filtered;
-        p.add(Phase::Update, gradient());
         if (filtered)
             p.template emplace<FilteredReferenceUpdate<D>>(Phase::Update);
         else
@@ -391,16 +392,14 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Update);
         if (filtered) p.template emplace<ReferenceRebase<D>>(Phase::Update, gradient());
+        gradient_ = &p.add(Phase::Evaluate, gradient());
         if (quad) {
-            p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Evaluate);
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
             p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
         } else if (stab) {
-            p.template emplace<StabilizedDeformationGradient<D>>(Phase::Evaluate);
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
             p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
         } else {
-            p.template emplace<DeformationGradient<D>>(Phase::Evaluate, Field::RefPosition);
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true);
             p.template emplace<InternalForce<D>>(Phase::Evaluate, Field::RefPosition, Field::RefVolume);
         }
@@ -426,11 +425,51 @@ void Solver<D>::update_reference() {
     if (settings_.formulation == Formulation::Total)
         throw std::logic_error("update_reference: a total Lagrangian solver has no reference updates");
     StepContext<D> ctx{state_, *pool_, settings_};
+    // The Update phase reads F with the old reference at the current positions (which a host
+    // may have changed through mutable_state() since the last evaluation).
+    gradient_->run(ctx);
     pipeline_.run(Phase::Update, ctx);
     last_update_step_ = state_.step;
     ++updates_;
     evaluated_ = false;
 }
+
+namespace {
+
+/// A copy of some fields of a state (particle or per-pair), put back bitwise by restore().
+template <int D>
+class SavedFields {
+public:
+    SavedFields(const State<D>& s, const std::vector<Field>& fields) {
+        for (Field f : fields) {
+            if (f == Field::Neighbours) continue;
+            const bool pair = field_info(f).location == Location::Pair;
+            const FieldStore<D>& store = pair ? s.pairs : s.particles;
+            if (!store.has(f)) continue;
+            const std::size_t n = pair ? s.neighbours.indices.size() : static_cast<std::size_t>(s.n);
+            for (int a = 0; a < component_count<D>(field_info(f).shape); ++a) {
+                const double* c = store.component(f, a);
+                saved_.push_back({f, a, std::vector<double>(c, c + n)});
+            }
+        }
+    }
+    void restore(State<D>& s) const {
+        for (const auto& e : saved_) {
+            FieldStore<D>& store = field_info(e.field).location == Location::Pair ? s.pairs : s.particles;
+            std::copy(e.values.begin(), e.values.end(), store.component(e.field, e.component));
+        }
+    }
+
+private:
+    struct Entry {
+        Field field;
+        int component;
+        std::vector<double> values;
+    };
+    std::vector<Entry> saved_;
+};
+
+}  // namespace
 
 template <int D>
 double Solver<D>::max_eigenvalue(int iterations) {
@@ -452,6 +491,7 @@ double Solver<D>::max_eigenvalue(int iterations) {
     VecView<D> v;
     for (int a = 0; a < D; ++a) v.c[a] = power_[a].data();
     StepContext<D> ctx{state_, *pool_, settings_};
+    const SavedFields<D> saved(state_, pipeline_.writes(Phase::Evaluate));
     double lambda = 0.0;
     const auto x = ps.vec(Field::Position);
     const auto f = std::as_const(ps).vec(Field::Force);
@@ -481,7 +521,7 @@ double Solver<D>::max_eigenvalue(int iterations) {
             for (Index i = 0; i < n; ++i) v.c[a][i] /= amax;  // keep the vector of order one
     }
     for (int a = 0; a < D; ++a) std::copy(x0[a].begin(), x0[a].end(), x.c[a]);
-    pipeline_.run(Phase::Evaluate, ctx);
+    saved.restore(state_);  // bitwise what an Evaluate at x0 would write again
     return lambda;
 }
 

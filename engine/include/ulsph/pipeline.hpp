@@ -44,13 +44,18 @@ public:
         return static_cast<S&>(add(phase, std::make_unique<S>(std::forward<Args>(args)...)));
     }
 
-    /// Checks the declared accesses (phase order Setup, Update, Evaluate, Advance) and allocates
-    /// every field a stage writes. Throws std::logic_error naming the stage and the field when
-    /// a stage reads a field that neither the body nor an earlier stage provides.
+    /// Checks the declared accesses (phase order Setup, Update, Evaluate, Advance; the Update phase
+    /// may also read what Evaluate writes, since the solver evaluates with the old reference right
+    /// before every update) and allocates every field a stage writes. Throws std::logic_error
+    /// naming the stage and the field when a stage reads a field that neither the body nor an
+    /// earlier stage provides.
     void assemble(State<D>& state) const;
 
     void run(Phase phase, StepContext<D>& ctx);
     bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
+
+    /// The fields the stages of a phase write, in stage order, each once.
+    std::vector<Field> writes(Phase phase) const;
 
     std::vector<StageTiming> timings() const;
     std::vector<std::string> stage_names(Phase phase) const;

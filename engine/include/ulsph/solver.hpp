@@ -197,6 +197,8 @@ private:
     Pipeline<D> pipeline_;
     std::vector<Constraint<D>*> constraints_;
     Contact<D>* contact_ = nullptr;
+    /// Updated Lagrangian: the Evaluate phase's F stage (update_reference() runs it before the update).
+    Stage<D>* gradient_ = nullptr;
     std::vector<Index> internal_of_original_;
     std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     /// Bounds the highest frequency and sets dt (METHOD.md 6.3); see Settings::dt_control.
