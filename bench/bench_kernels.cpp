@@ -342,6 +342,79 @@ void BM_DeformationGradientSell8(benchmark::State& bs) {
     bs.counters["max_rel_diff"] = worst;
     bs.counters["padded_pairs_fraction"] = padded / double(t.offsets.back());
 }
+
+/// Compact pair data (issue 9, item 4), measured with a bench-only form of the engine's AVX-512 F
+/// kernel: float weights and 16-bit offsets j - i (6 streamed bytes per pair instead of 12), the
+/// same records and arithmetic in double. If the kernel were bandwidth-bound this would be up to
+/// 2x faster; counter max_rel_diff is the float weights' effect on F.
+struct CompactPairs {
+    std::vector<float> w;
+    std::vector<std::int16_t> rel;
+};
+
+const CompactPairs& compact_pairs() {
+    static const std::unique_ptr<CompactPairs> c = [] {
+        const Lattice& t = lattice();
+        auto p = std::make_unique<CompactPairs>();
+        for (Index i = 0; i < t.n; ++i)
+            for (std::int64_t q = t.offsets[i]; q < t.offsets[i + 1]; ++q) {
+                const std::int64_t d = std::int64_t(t.indices[std::size_t(q)]) - i;
+                if (d < -32768 || d > 32767) std::abort();  // the lattice is too wide for 16-bit offsets
+                p->rel.push_back(std::int16_t(d));
+                p->w.push_back(float(t.w[q]));
+            }
+        return p;
+    }();
+    return *c;
+}
+
+void compact_deformation_gradient(const std::int64_t* offsets, const CompactPairs& c, const double* rec,
+                                  k::MatIn<D> L, Index b, Index e, k::MatOut<D> F) {
+    constexpr int S = k::gradient_record::stride;
+    for (Index i = b; i < e; ++i) {
+        const __m512d Ri = _mm512_load_pd(rec + S * i);
+        const double* base = rec + S * i;
+        __m512d acc[2][D];
+        for (int u = 0; u < 2; ++u)
+            for (int a = 0; a < D; ++a) acc[u][a] = _mm512_setzero_pd();
+        auto pair = [&](std::int64_t q, __m512d* ac) {
+            const __m512d d = _mm512_sub_pd(_mm512_load_pd(base + S * std::int64_t(c.rel[std::size_t(q)])), Ri);
+            const __m512d wd = _mm512_mul_pd(_mm512_set1_pd(double(c.w[std::size_t(q)])), d);
+            for (int a = 0; a < D; ++a)
+                ac[a] = _mm512_fmadd_pd(wd, _mm512_permutexvar_pd(_mm512_set1_epi64(4 + a), d), ac[a]);
+        };
+        std::int64_t q = offsets[i];
+        for (; q + 2 <= offsets[i + 1]; q += 2) pair(q, acc[0]), pair(q + 1, acc[1]);
+        if (q < offsets[i + 1]) pair(q, acc[0]);
+        double A[D][D];
+        for (int cc = 0; cc < D; ++cc) {
+            alignas(64) double t[8];
+            _mm512_store_pd(t, _mm512_add_pd(acc[0][cc], acc[1][cc]));
+            for (int a = 0; a < D; ++a) A[a][cc] = -t[a];
+        }
+        for (int a = 0; a < D; ++a)
+            for (int cc = 0; cc < D; ++cc) {
+                double v = 0.0;
+                for (int m = 0; m < D; ++m) v += A[a][m] * L[D * m + cc][i];
+                F[D * a + cc][i] = v;
+            }
+    }
+}
+
+void BM_DeformationGradientCompact(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const CompactPairs& c = compact_pairs();
+    std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
+    run(bs, sizeof(float) + sizeof(std::int16_t), k::PairCost<D>::gradient_record_bytes, k::PairCost<D>::gradient_flops,
+        [&](Index b, Index e) {
+            compact_deformation_gradient(t.offsets.data(), c, t.grad_rec.data(), in<D * D>(t.L), b, e, out<D * D>(F2));
+        });
+    k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.F));
+    double worst = 0.0;
+    for (Index i = 0; i < t.n; ++i)
+        for (int a = 0; a < D * D; ++a) worst = std::max(worst, std::abs(F2[a][i] - t.F[a][i]) / (1e-300 + std::abs(t.F[a][i]) + 1.0));
+    bs.counters["max_rel_diff"] = worst;
+}
 #endif
 
 }  // namespace
@@ -351,6 +424,7 @@ ULSPH_BENCH(BM_PackGradientPositions);
 ULSPH_BENCH(BM_DeformationGradient);
 #if defined(__AVX512F__)
 ULSPH_BENCH(BM_DeformationGradientSell8);
+ULSPH_BENCH(BM_DeformationGradientCompact);
 #endif
 ULSPH_BENCH(BM_Stress);
 ULSPH_BENCH(BM_PackForceStress);
