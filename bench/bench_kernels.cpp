@@ -1,7 +1,9 @@
 // Microbenchmarks of the kernels of kernels/ from plain arrays built here, no scene file: a 3-D
 // jittered lattice (ULSPH_BENCH_SIDE^3 particles, default 50^3 = 125k) with the cubic spline at
 // h = 1.31 spacing (about 74 neighbours, as the cylinder at eta 1.3), its cell-list neighbour
-// lists, pair weights w = V W'(r)/r, and a small random deformation. Ranges go to the engine's
+// lists, pair weights w = V W'(r)/r, and a small random deformation (ULSPH_BENCH_ORDER = lattice
+// | morton: the particles numbered as the lattice, like the engine's cell order, or along a
+// Morton curve). Ranges go to the engine's
 // thread pool as the stages hand them ("threads" = pool size). Items are particles (pairs for
 // the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
@@ -17,10 +19,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <memory>
 #include <random>
+#include <string>
 #include <vector>
 
 #if defined(__AVX512F__)
@@ -73,9 +77,28 @@ const Lattice& lattice() {
         t.V.resize(t.n);
         std::mt19937 rng(1);
         std::uniform_real_distribution<double> u(-1.0, 1.0);
-        // Lattice order is a spatial order (as the engine's sorted particles).
+        // Lattice order (x fastest, then y, then z) is the engine's cell-by-cell order;
+        // ULSPH_BENCH_ORDER=morton numbers the particles along a Morton (Z-order) curve instead.
+        std::vector<Index> site(static_cast<std::size_t>(t.n));
+        for (Index i = 0; i < t.n; ++i) site[std::size_t(i)] = i;
+        const char* order = std::getenv("ULSPH_BENCH_ORDER");
+        if (order && std::string(order) == "morton") {
+            auto morton = [&](Index l) {
+                const std::uint64_t c[3] = {std::uint64_t(l % side), std::uint64_t((l / side) % side),
+                                            std::uint64_t(l / (Index(side) * side))};
+                std::uint64_t m = 0;
+                for (int bit = 0; bit < 21; ++bit)
+                    for (int a = 0; a < 3; ++a) m |= ((c[a] >> bit) & 1u) << (3 * bit + a);
+                return m;
+            };
+            std::sort(site.begin(), site.end(), [&](Index a, Index b) { return morton(a) < morton(b); });
+        } else if (order && std::string(order) != "lattice") {
+            std::fprintf(stderr, "bench_kernels: ULSPH_BENCH_ORDER is '%s': expected lattice or morton\n", order);
+            std::exit(2);
+        }
         for (Index i = 0; i < t.n; ++i) {
-            const Index c[3] = {i % side, (i / side) % side, i / (Index(side) * side)};
+            const Index l = site[std::size_t(i)];
+            const Index c[3] = {l % side, (l / side) % side, l / (Index(side) * side)};
             for (int a = 0; a < D; ++a) {
                 t.X[a][i] = dx * (double(c[a]) + 0.05 * u(rng));
                 t.x[a][i] = t.X[a][i] * (1.0 + 0.01 * a) + 0.01 * dx * u(rng);
@@ -350,6 +373,7 @@ void BM_DeformationGradientSell8(benchmark::State& bs) {
 struct CompactPairs {
     std::vector<float> w;
     std::vector<std::int16_t> rel;
+    bool fits = true;  ///< every j - i fits in 16 bits (a Morton order's far octant jumps do not)
 };
 
 const CompactPairs& compact_pairs() {
@@ -359,7 +383,7 @@ const CompactPairs& compact_pairs() {
         for (Index i = 0; i < t.n; ++i)
             for (std::int64_t q = t.offsets[i]; q < t.offsets[i + 1]; ++q) {
                 const std::int64_t d = std::int64_t(t.indices[std::size_t(q)]) - i;
-                if (d < -32768 || d > 32767) std::abort();  // the lattice is too wide for 16-bit offsets
+                p->fits = p->fits && d >= -32768 && d <= 32767;
                 p->rel.push_back(std::int16_t(d));
                 p->w.push_back(float(t.w[q]));
             }
@@ -404,6 +428,10 @@ void compact_deformation_gradient(const std::int64_t* offsets, const CompactPair
 void BM_DeformationGradientCompact(benchmark::State& bs) {
     Lattice& t = mutable_lattice();
     const CompactPairs& c = compact_pairs();
+    if (!c.fits) {
+        bs.SkipWithError("some neighbour offset j - i does not fit in 16 bits in this particle order");
+        return;
+    }
     std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
     run(bs, sizeof(float) + sizeof(std::int16_t), k::PairCost<D>::gradient_record_bytes, k::PairCost<D>::gradient_flops,
         [&](Index b, Index e) {
