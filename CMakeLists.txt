@@ -65,11 +65,15 @@ target_compile_options(ulsph_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-ma
 configure_file(cmake/config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp @ONLY)
 
 # Hot code is compiled in the libraries, so the host's flags do not decide the engine's speed.
+# The libraries' optimization in Release and RelWithDebInfo builds. tools/build --sanitize sets
+# -O1 (and CMAKE_CXX_FLAGS_RELEASE to -O1): AddressSanitizer's recommended level, and it halves
+# the sanitizer build's compile time, the longest part of CI.
+set(ULSPH_LIBRARY_OPTIMIZATION "-O3" CACHE STRING "optimization flag of the ulsph libraries in Release builds")
 function(ulsph_library_options target)
   set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_compile_features(${target} PUBLIC cxx_std_20)
   target_link_libraries(${target} PRIVATE $<BUILD_INTERFACE:ulsph_warnings>)
-  target_compile_options(${target} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3> ${ULSPH_ISA_FLAGS})
+  target_compile_options(${target} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:${ULSPH_LIBRARY_OPTIMIZATION}> ${ULSPH_ISA_FLAGS})
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
