@@ -88,6 +88,7 @@ add_library(ulsph_engine
   engine/src/contact.cpp
   engine/src/solver.cpp
   kernels/src/total_lagrangian.cpp
+  kernels/src/stabilized.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -5,10 +5,12 @@
 // thread pool as the stages hand them ("threads" = pool size). Items are particles (pairs for
 // the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
-// bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak.
+// bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak. The
+// stabilized passes (BM_Stabilized*) run on the same lattice with random Hessian inputs.
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/radial_simd.hpp"
 #include "ulsph/kernels/smoothing.hpp"
+#include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
@@ -203,6 +205,80 @@ void BM_InternalForce(benchmark::State& bs) {
         k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {b, e}, out<D>(t.f));
     });
 }
+/// The stabilized passes' extra inputs on the same lattice: wa per pair, l, Ah, the self term,
+/// F^r, P (random, of the sizes the cylinder has) and the three gather records, packed once.
+struct StabilizedInputs {
+    AlignedBuffer wa;
+    std::vector<AlignedBuffer> l, self, Ah, Fr, P;
+    AlignedBuffer grad_rec, q_rec, force_rec;
+    double eta = 1.0, hc = 1.31;
+};
+
+const StabilizedInputs& stabilized_inputs() {
+    static const std::unique_ptr<StabilizedInputs> in_ = [] {
+        const Lattice& t = lattice();
+        auto p = std::make_unique<StabilizedInputs>();
+        StabilizedInputs& s = *p;
+        std::mt19937 rng(2);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        s.wa.resize(t.offsets.back());
+        for (Index q = 0; q < t.offsets.back(); ++q) s.wa[q] = 0.1 * t.w[q] * (1.0 + 0.1 * u(rng));
+        auto field = [&](int comps) { return std::vector<AlignedBuffer>(comps, AlignedBuffer(t.n)); };
+        s.l = field(D), s.self = field(D), s.Ah = field(D * D), s.Fr = field(D * D), s.P = field(D * D);
+        for (Index i = 0; i < t.n; ++i) {
+            for (int a = 0; a < D; ++a) s.l[a][i] = 1.31 * (1.0 + 0.01 * u(rng)), s.self[a][i] = 0.01 * u(rng);
+            for (int a = 0; a < D * D; ++a) {
+                const double I = a % (D + 1) == 0 ? 1.0 : 0.0;
+                s.Ah[a][i] = 0.01 * u(rng);
+                s.Fr[a][i] = I + 0.01 * u(rng);
+                s.P[a][i] = 1e4 * u(rng);
+            }
+        }
+        s.grad_rec.resize(k::stabilized_gradient_record::stride * t.n);
+        s.q_rec.resize(k::stabilized_stress_record::stride * t.n);
+        s.force_rec.resize(k::stabilized_force_record::stride * t.n);
+        k::stabilized_gradient_record::pack_reference<D>(in<D>(t.X), t.V.data(), {0, t.n}, s.grad_rec.data());
+        k::stabilized_gradient_record::pack_positions<D>(in<D>(t.x), {0, t.n}, s.grad_rec.data());
+        k::stabilized_gradient_record::pack_increment<D>(in<D * D>(t.F), {0, t.n}, s.grad_rec.data());
+        k::stabilized_stress_record::pack_reference<D>(in<D>(t.X), in<D>(s.l), {0, t.n}, s.q_rec.data());
+        k::stabilized_stress_record::pack_stress<D>(in<D * D>(s.P), {0, t.n}, s.q_rec.data());
+        k::stabilized_force_record::pack_reference<D>(in<D>(t.X), {0, t.n}, s.force_rec.data());
+        k::stabilized_stress_factor<D>(t.pairs(), t.w.data(), s.q_rec.data(), in<D>(t.beta), in<D * D>(t.L),
+                                       in<D * D>(s.Ah), t.V.data(), s.eta, {0, t.n}, s.force_rec.data());
+        return p;
+    }();
+    return *in_;
+}
+
+using SPC = k::StabilizedPairCost;
+/// The stabilized F's second pass (its first is BM_DeformationGradient), F = f F^r.
+void BM_StabilizedGradient(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const StabilizedInputs& s = stabilized_inputs();
+    run(bs, SPC::stream_bytes, SPC::gradient_record_bytes, SPC::gradient_flops, [&](Index b, Index e) {
+        k::stabilized_gradient<D>(t.pairs(), t.w.data(), s.wa.data(), s.grad_rec.data(), in<D>(s.l), in<D * D>(s.Ah),
+                                  in<D * D>(s.Fr), s.eta, s.hc, {b, e}, out<D * D>(t.F));
+    });
+}
+/// The stabilized force's Q pass: Lambda', Gamma into the pass-2 records.
+void BM_StabilizedStressFactor(benchmark::State& bs) {
+    const Lattice& t = lattice();
+    auto& s = const_cast<StabilizedInputs&>(stabilized_inputs());
+    run(bs, SPC::q_stream_bytes, SPC::q_record_bytes, SPC::q_flops, [&](Index b, Index e) {
+        k::stabilized_stress_factor<D>(t.pairs(), t.w.data(), s.q_rec.data(), in<D>(t.beta), in<D * D>(t.L),
+                                       in<D * D>(s.Ah), t.V.data(), s.eta, {b, e}, s.force_rec.data());
+    });
+}
+/// The stabilized force's second pass.
+void BM_StabilizedForce(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const StabilizedInputs& s = stabilized_inputs();
+    run(bs, SPC::stream_bytes, SPC::force_record_bytes, SPC::force_flops, [&](Index b, Index e) {
+        k::stabilized_force<D>(t.pairs(), t.w.data(), s.wa.data(), s.force_rec.data(), in<D>(t.beta), in<D>(s.self),
+                               t.V.data(), s.eta, s.hc, {b, e}, out<D>(t.f));
+    });
+}
+
 /// The smoothing kernel's c = W'/r and W'' over the pair distances, xsimd batches (as the
 /// corrections use it); items are pairs.
 void BM_RadialDerivatives(benchmark::State& bs) {
@@ -356,5 +432,8 @@ ULSPH_BENCH(BM_Stress);
 ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_GradientAndStressFused);
 ULSPH_BENCH(BM_InternalForce);
+ULSPH_BENCH(BM_StabilizedGradient);
+ULSPH_BENCH(BM_StabilizedStressFactor);
+ULSPH_BENCH(BM_StabilizedForce);
 ULSPH_BENCH(BM_RadialDerivatives);
 BENCHMARK_MAIN();

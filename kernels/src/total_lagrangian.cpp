@@ -8,6 +8,7 @@
 // sums run as a portable loop.
 #include "ulsph/kernels/total_lagrangian.hpp"
 
+#include "records.hpp"
 #include "ulsph/kernels/material.hpp"
 
 #include <cmath>
@@ -25,11 +26,7 @@ namespace ulsph::kernels {
 namespace gradient_record {
 template <int D>
 void pack_reference(VecIn<D> X, ParticleRange r, double* rec) {
-    for (std::int64_t i = r.begin; i < r.end; ++i) {
-        double* q = rec + stride * i;
-        for (int a = 0; a < stride; ++a) q[a] = 0.0;
-        for (int a = 0; a < D; ++a) q[4 + a] = X[a][i];
-    }
+    detail::pack_zeroed<D>(X, stride, 4, r, rec);
 }
 template <int D>
 void pack_positions(VecIn<D> x, ParticleRange r, double* rec) {
@@ -41,11 +38,7 @@ void pack_positions(VecIn<D> x, ParticleRange r, double* rec) {
 namespace force_record {
 template <int D>
 void pack_reference(VecIn<D> X, ParticleRange r, double* rec) {
-    for (std::int64_t i = r.begin; i < r.end; ++i) {
-        double* q = rec + stride * i;
-        for (int a = 0; a < stride; ++a) q[a] = 0.0;
-        for (int a = 0; a < D; ++a) q[12 + a] = X[a][i];
-    }
+    detail::pack_zeroed<D>(X, stride, 12, r, rec);
 }
 template <int D>
 void pack_stress(MatIn<D> Lambda, ParticleRange r, double* rec) {
@@ -171,7 +164,7 @@ void deformation_gradient(PairLists pl, const double* w, const double* rec, MatI
 
 template <int D, class Law>
 std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState<D>& ref, ParticleRange r,
-                    MatOut<D> Lambda, MatOut<D> P, double* force_rec) {
+                    MatOut<D> Lambda, MatOut<D> P, double* force_rec, StressRecord what) {
     using M = Mat<D>;
     auto get = [](MatIn<D> m, std::int64_t i) {
         M v;
@@ -184,7 +177,7 @@ std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState
             for (int c = 0; c < D; ++c) {
                 Lambda[D * a + c][i] = lam(a, c);
                 if (P[0]) P[D * a + c][i] = p(a, c);
-                if (force_rec) force_rec[force_record::stride * i + 4 * a + c] = lam(a, c);
+                if (force_rec) force_rec[force_record::stride * i + 4 * a + c] = what == StressRecord::Piola ? p(a, c) : lam(a, c);
             }
     };
     std::int64_t first = -1;
@@ -290,10 +283,10 @@ void internal_force(PairLists pl, const double* w, const double* rec, VecIn<D> b
                                           ParticleRange, MatOut<D>);                                              \
     template std::int64_t stress<D, NearlyIncompressibleNeoHookean>(                                              \
         const NearlyIncompressibleNeoHookean&, MatIn<D>, MatIn<D>, const ReferenceState<D>&, ParticleRange,       \
-        MatOut<D>, MatOut<D>, double*);                                                                           \
+        MatOut<D>, MatOut<D>, double*, StressRecord);                                                             \
     template std::int64_t stress<D, CompressibleNeoHookean>(const CompressibleNeoHookean&, MatIn<D>, MatIn<D>,    \
                                                             const ReferenceState<D>&, ParticleRange, MatOut<D>,   \
-                                                            MatOut<D>, double*);                                  \
+                                                            MatOut<D>, double*, StressRecord);                    \
     template void internal_force<D>(PairLists, const double*, const double*, VecIn<D>, const double*,             \
                                     ParticleRange, VecOut<D>);
 ULSPH_INSTANTIATE(2)

@@ -69,14 +69,18 @@ struct ReferenceState {
     const double* Vr = nullptr;
 };
 
+/// What stress() writes into the records it is given: Lambda (force_record, the total and plain
+/// updated Lagrangian force) or P (stabilized_stress_record of stabilized.hpp, the same layout).
+enum class StressRecord { Lambda, Piola };
+
 /// First Piola stress and Lambda_i = P_i L_i (METHOD.md section 7); updated Lagrangian:
-/// P^r = (V^0 / V^r) P(F) F^rT. Writes Lambda (and P when P.c[0] is given, and Lambda into the
-/// force records when force_rec is given). A particle with J <= 0 or a non-finite F gets zero
+/// P^r = (V^0 / V^r) P(F) F^rT. Writes Lambda (and P when P.c[0] is given, and Lambda, or P with
+/// StressRecord::Piola, into the records when force_rec is given). A particle with J <= 0 or a non-finite F gets zero
 /// stress; the return value is the first such particle of the range, or -1.
 /// Law is NearlyIncompressibleNeoHookean or CompressibleNeoHookean (material.hpp).
 template <int D, class Law>
 std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState<D>& ref, ParticleRange r,
-                    MatOut<D> Lambda, MatOut<D> P, double* force_rec);
+                    MatOut<D> Lambda, MatOut<D> P, double* force_rec, StressRecord what = StressRecord::Lambda);
 
 /// Internal force in gather form (METHOD.md sections 4-5):
 /// -T_i = V_i [sum_j w_ij Lambda_j dX_ij + Lambda_i beta_i]. `rec` holds force records (Lambda_i
