@@ -113,6 +113,58 @@ TEST_CASE("updated and stabilized runs are bitwise identical with 1 and 2 thread
     }
 }
 
+TEST_CASE("stabilized: the stages' once-per-reference records equal records packed afresh, after updates") {
+    // 11 steps with an update every 3: the pipeline's stages packed x^r, V^r and l at the last
+    // update and reused them since; stages made now pack everything from the state. Same bits.
+    const double dx = 0.01;
+    auto body = test::block<3>({8, 7, 6}, dx, 0.2);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<3>(10.0 * x[2], 0.0, -10.0 * x[0]));
+    Solver<3> solver(body, test::settings(dx, Formulation::Stabilized), 2);
+    for (int k = 0; k < 11; ++k) solver.step();
+    solver.evaluate();
+    CHECK(solver.state().reference_generation == 4);  // set-up and the updates at steps 3, 6, 9
+    State<3> fresh = solver.state();
+    fresh.piola_record = AlignedBuffer();
+    ThreadPool pool(1);
+    StepContext<3> ctx{fresh, pool, solver.settings()};
+    StabilizedDeformationGradient<3>().run(ctx);
+    StressUpdate<3>(make_material(solver.settings().material), true, true).run(ctx);
+    StabilizedForce<3>().run(ctx);
+    for (Field f : {Field::DefGrad, Field::Piola, Field::Force}) {
+        const int comps = f == Field::Force ? 3 : 9;
+        for (int a = 0; a < comps; ++a)
+            CHECK(std::memcmp(fresh.particles.component(f, a), solver.state().particles.component(f, a),
+                              sizeof(double) * std::size_t(fresh.n)) == 0);
+    }
+}
+
+TEST_CASE("stabilized: the first evaluation after an update takes F = F^r exactly, and sees positions moved by hand") {
+    const double dx = 0.01;
+    auto body = test::block<3>({7, 6, 6}, dx, 0.2);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<3>(0.0, 5.0 * x[0], 0.0));
+    Solver<3> solver(body, test::settings(dx, Formulation::Stabilized), 2);
+    for (int k = 0; k < 4; ++k) solver.step();
+    solver.update_reference();
+    solver.evaluate();
+    const auto& ps = solver.state().particles;
+    auto same = [&](Field a, Field b) {
+        for (int k = 0; k < 9; ++k)
+            if (std::memcmp(ps.component(a, k), ps.component(b, k), sizeof(double) * std::size_t(solver.size())) != 0)
+                return false;
+        return true;
+    };
+    CHECK(solver.state().positions_at_reference);
+    CHECK(same(Field::DefGrad, Field::RefDefGrad));
+    CHECK(ps.mat(Field::IncDefGrad0).get(5) == Mat<3>::Identity());
+    // Moving one particle without a drift (as the time-step bound does): the passes run again.
+    solver.mutable_state().particles.vec(Field::Position).c[1][7] += 1e-6 * dx;
+    ThreadPool pool(1);
+    StepContext<3> ctx{solver.mutable_state(), pool, solver.settings()};
+    StabilizedDeformationGradient<3>().run(ctx);
+    CHECK(!same(Field::DefGrad, Field::RefDefGrad));
+    CHECK(ps.mat(Field::IncDefGrad0).get(5) != Mat<3>::Identity());
+}
+
 TEST_CASE("an updated Lagrangian reference that loses its neighbours is reported, not used") {
     const double dx = 0.01;
     auto body = test::block<3>({5, 5, 5}, dx);

@@ -76,6 +76,8 @@ void FilteredReferenceUpdate<D>::run(StepContext<D>& ctx) {
             Vr_out[i] = Fi.determinant() * V0[i];
         }
     });
+    ++s.reference_generation;
+    s.positions_at_reference = false;  // x^r is the filtered x
 }
 
 template <int D>

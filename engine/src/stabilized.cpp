@@ -6,6 +6,9 @@
 //   Hhat_j(x_i) h = wa_ij (dX_ij . h) dX_ij + w_ij h + V_j Ah_i dX_ij   (j != i).
 #include "ulsph/stages.hpp"
 
+#include "loop_helpers.hpp"
+#include "ulsph/kernels/stabilized.hpp"
+
 #include <sstream>
 #include <utility>
 
@@ -24,6 +27,8 @@ void ReferenceInit<D>::run(StepContext<D>& ctx) {
         Fr.set(i, Mat<D>::Identity());
         Vr[i] = V[i];
     }
+    ++ctx.state.reference_generation;
+    ctx.state.positions_at_reference = true;
 }
 
 template <int D>
@@ -44,194 +49,129 @@ void ReferenceUpdate<D>::run(StepContext<D>& ctx) {
             Vr[i] = Fi.determinant() * V[i];
         }
     });
+    ++s.reference_generation;
+    s.positions_at_reference = true;
 }
+
+namespace {
+
+/// x_i == x^r_i bit for bit for every particle.
+template <int D>
+bool positions_equal_reference(StepContext<D>& ctx) {
+    const auto& ps = std::as_const(ctx.state.particles);
+    const auto x = ps.vec(Field::Position);
+    const auto xr = ps.vec(Field::RefPosition);
+    return detail::first_failure(ctx.pool, ctx.state.n, [&](Index i) {
+               for (int a = 0; a < D; ++a)
+                   if (x.c[a][i] != xr.c[a][i]) return true;
+               return false;
+           }) < 0;
+}
+
+}  // namespace
 
 template <int D>
 void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
-    const auto& nl = s.neighbours;
     const auto& cps = s.particles;
-    const auto x = cps.vec(Field::Position);
-    const auto X = cps.vec(Field::RefPosition);
-    const double* V = cps.scalar(Field::RefVolume);
-    const auto ell = cps.vec(Field::CorrectedH);
-    const auto Ah = cps.mat(Field::HessianA);
-    const auto Fr = cps.mat(Field::RefDefGrad);
-    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const double* wa = std::as_const(s.pairs).scalar(Field::HessianPairWeight);
-    const NeighbourIndex* idx = nl.indices.data();
-    const Index* off = nl.offsets.data();
     const auto f0 = s.particles.mat(Field::IncDefGrad0);
     const auto F = s.particles.mat(Field::DefGrad);
+    const auto Fr = cps.mat(Field::RefDefGrad);
+    // The first evaluation after a reference update, x = x^r exactly (checked bit for bit, the
+    // flag is only a hint): the incremental gradient of a zero displacement is f0 = f = I, so
+    // F = F^r. Computing it would give I only to round-off, so results differ at round-off from
+    // the full passes.
+    if (s.positions_at_reference && positions_equal_reference(ctx)) {
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i) {
+                f0.set(i, Mat<D>::Identity());
+                F.set(i, Fr.get(i));
+            }
+        });
+        return;
+    }
+    const auto x = detail::in<D>(cps.vec(Field::Position));
+    const auto Xr = detail::in<D>(cps.vec(Field::RefPosition));
+    const double* Vr = cps.scalar(Field::RefVolume);
+    const auto ell = detail::in<D>(cps.vec(Field::CorrectedH));
+    const auto Ah = detail::in<D>(cps.mat(Field::HessianA));
+    const auto L = detail::in<D>(cps.mat(Field::Correction));
+    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
+    const double* wa = std::as_const(s.pairs).scalar(Field::HessianPairWeight);
+    const auto pl = detail::pair_lists(s.neighbours);
     const double eta = ctx.settings.eta;
     const double hc = ctx.settings.stabilization_component();
-
-    // Pass 1: f0_i = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i, the plain incremental gradient.
-    incremental_gradient<D>(ctx, Field::RefPosition, false, f0, pack1_);
-    // Pass 2: f_i = f0_i + eta [sum_j (x_j - x_i) (x) Hhat_j(x_i) h - sum_j (f0_j - f0_i) (g_j(x_i).h)]
-    // (the self weights drop out of both sums because sum_j Hhat_j = 0 and sum_j g_j = 0).
-    // Neighbour data is gathered from a per-particle cache [x, x^r, V, f0] (one or two lines).
-    constexpr int S = 2 * D + 1 + D * D;
-    if (pack_.size() != S * s.n) pack_.resize(S * s.n);
-    double* pk = pack_.data();
-    const auto f0c = std::as_const(s.particles).mat(Field::IncDefGrad0);
+    namespace gr = kernels::gradient_record;
+    namespace sr = kernels::stabilized_gradient_record;
+    // x^r and V^r are packed once per reference; x and f0 every step.
+    const bool repack = packed_generation_ != s.reference_generation || pack_.size() != sr::stride * s.n;
+    if (repack) {
+        pack1_.resize(gr::stride * s.n);
+        pack_.resize(sr::stride * s.n);
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            gr::pack_reference<D>(Xr, {b, e}, pack1_.data());
+            sr::pack_reference<D>(Xr, Vr, {b, e}, pack_.data());
+        });
+        packed_generation_ = s.reference_generation;
+    }
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            double* q = pk + S * i;
-            for (int a = 0; a < D; ++a) {
-                q[a] = x.c[a][i];
-                q[D + a] = X.c[a][i];
-            }
-            q[2 * D] = V[i];
-            for (int a = 0; a < D * D; ++a) q[2 * D + 1 + a] = f0c.c[a][i];
-        }
+        gr::pack_positions<D>(x, {b, e}, pack1_.data());
+        sr::pack_positions<D>(x, {b, e}, pack_.data());
     });
+    // Pass 1: f0_i = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i, into the field and the pass-2 records.
+    const auto f0in = detail::in<D>(cps.mat(Field::IncDefGrad0));
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            const double* qi = pk + S * i;
-            double Ahi[D][D], li[D], acc[D][D] = {};
-            for (int a = 0; a < D; ++a) {
-                li[a] = ell.c[a][i];
-                for (int c = 0; c < D; ++c) Ahi[a][c] = Ah.c[D * a + c][i];
-            }
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* qj = pk + S * static_cast<Index>(idx[p]);
-                double dX[D], dx[D], sumdX = 0.0, dXl = 0.0;
-                for (int a = 0; a < D; ++a) {
-                    dX[a] = qi[D + a] - qj[D + a];
-                    dx[a] = qj[a] - qi[a];
-                    sumdX += dX[a];
-                    dXl += dX[a] * li[a];
-                }
-                const double wh = w[p] * hc, wadh = wa[p] * sumdX * hc, Vj = qj[2 * D];
-                const double gh = w[p] * dXl;
-                double Hh[D];
-                for (int a = 0; a < D; ++a) {
-                    double t = 0.0;
-                    for (int c = 0; c < D; ++c) t += Ahi[a][c] * dX[c];
-                    Hh[a] = wadh * dX[a] + wh + Vj * t;
-                }
-                for (int a = 0; a < D; ++a)
-                    for (int c = 0; c < D; ++c)
-                        acc[a][c] += dx[a] * Hh[c] - gh * (qj[2 * D + 1 + D * a + c] - qi[2 * D + 1 + D * a + c]);
-            }
-            double fi[D][D];
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) fi[a][c] = qi[2 * D + 1 + D * a + c] + eta * acc[a][c];
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) {
-                    double v = 0.0;
-                    for (int k = 0; k < D; ++k) v += fi[a][k] * Fr.c[D * k + c][i];
-                    F.c[D * a + c][i] = v;
-                }
-        }
+        kernels::deformation_gradient<D>(pl, w, pack1_.data(), L, {}, {b, e}, f0.c);
+        sr::pack_increment<D>(f0in, {b, e}, pack_.data());
+    });
+    // Pass 2 (kernels/stabilized.hpp): f = f0 + eta [...], F = f F^r.
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+        kernels::stabilized_gradient<D>(pl, w, wa, pack_.data(), ell, Ah, detail::in<D>(Fr), eta, hc, {b, e}, F.c);
     });
 }
 
 template <int D>
 void StabilizedForce<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
-    const auto& nl = s.neighbours;
     const auto& cps = s.particles;
-    const auto X = cps.vec(Field::RefPosition);
-    const double* V = cps.scalar(Field::RefVolume);
-    const auto P = cps.mat(Field::Piola);
-    const auto L = cps.mat(Field::Correction);
-    const auto ell = cps.vec(Field::CorrectedH);
-    const auto Ah = cps.mat(Field::HessianA);
-    const auto self = cps.vec(Field::HessianSelf);
-    const auto beta = cps.vec(Field::GradSum);
+    const auto Xr = detail::in<D>(cps.vec(Field::RefPosition));
+    const double* Vr = cps.scalar(Field::RefVolume);
+    const auto P = detail::in<D>(cps.mat(Field::Piola));
+    const auto L = detail::in<D>(cps.mat(Field::Correction));
+    const auto ell = detail::in<D>(cps.vec(Field::CorrectedH));
+    const auto Ah = detail::in<D>(cps.mat(Field::HessianA));
+    const auto self = detail::in<D>(cps.vec(Field::HessianSelf));
+    const auto beta = detail::in<D>(cps.vec(Field::GradSum));
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const double* wa = std::as_const(s.pairs).scalar(Field::HessianPairWeight);
-    const NeighbourIndex* idx = nl.indices.data();
-    const Index* off = nl.offsets.data();
-    const auto f = s.particles.vec(Field::Force);
+    const auto pl = detail::pair_lists(s.neighbours);
+    const auto f = s.particles.vec(Field::Force).c;
     const double eta = ctx.settings.eta;
     const double hc = ctx.settings.stabilization_component();
-    // Gather caches: [P, l, x^r] for the Q pass, [Lambda', P, Gamma, x^r] for pass 2.
-    constexpr int SQ = D * D + 2 * D;
-    constexpr int ST = 3 * D * D + D;
-    if (lambda_.size() != SQ * s.n) lambda_.resize(SQ * s.n);
-    if (gamma_.size() != ST * s.n) gamma_.resize(ST * s.n);
-    double* pq = lambda_.data();
-    double* pt = gamma_.data();
+    namespace qr = kernels::stabilized_stress_record;
+    namespace fr = kernels::stabilized_force_record;
+    // Q records [P, l, x^r] live in the state, where StressUpdate writes P; l and x^r (and x^r of
+    // the pass-2 records) are packed once per reference, P here only then (the stress wrote it
+    // on the steps between, and wrote nothing before these records existed).
+    if (packed_generation_ != s.reference_generation || s.piola_record.size() != qr::stride * s.n ||
+        records_.size() != fr::stride * s.n) {
+        s.piola_record.resize(qr::stride * s.n);
+        records_.resize(fr::stride * s.n);
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            qr::pack_reference<D>(Xr, ell, {b, e}, s.piola_record.data());
+            qr::pack_stress<D>(P, {b, e}, s.piola_record.data());
+            fr::pack_reference<D>(Xr, {b, e}, records_.data());
+        });
+        packed_generation_ = s.reference_generation;
+    }
+    // Q pass: Lambda'_i = (P_i + eta Qs_i) L_i and Gamma_i = V_i P_i Ah_i, into the pass-2 records.
+    const double* qrec = s.piola_record.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            double* q = pq + SQ * i;
-            for (int a = 0; a < D * D; ++a) q[a] = P.c[a][i];
-            for (int a = 0; a < D; ++a) {
-                q[D * D + a] = ell.c[a][i];
-                q[D * D + D + a] = X.c[a][i];
-            }
-        }
-    });
-    // Q pass: Lambda'_i = (P_i + eta Qs_i) L_i, Qs_i = sum_j w_ij (dX_ij . l_j) P_j + (beta_i . l_i) P_i;
-    // Gamma_i = V_i P_i Ah_i.
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            const double* qi = pq + SQ * i;
-            double bl = 0.0;
-            for (int a = 0; a < D; ++a) bl += beta.c[a][i] * ell.c[a][i];
-            double Qs[D * D];
-            for (int a = 0; a < D * D; ++a) Qs[a] = bl * qi[a];
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* qj = pq + SQ * static_cast<Index>(idx[p]);
-                double t = 0.0;
-                for (int a = 0; a < D; ++a) t += (qi[D * D + D + a] - qj[D * D + D + a]) * qj[D * D + a];
-                const double c = w[p] * t;
-                for (int a = 0; a < D * D; ++a) Qs[a] += c * qj[a];
-            }
-            double* o = pt + ST * i;
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) {
-                    double lam = 0.0, gam = 0.0;
-                    for (int k = 0; k < D; ++k) {
-                        lam += (qi[D * a + k] + eta * Qs[D * a + k]) * L.c[D * k + c][i];
-                        gam += qi[D * a + k] * Ah.c[D * k + c][i];
-                    }
-                    o[D * a + c] = lam;
-                    o[D * D + D * a + c] = qi[D * a + c];
-                    o[2 * D * D + D * a + c] = V[i] * gam;
-                }
-            for (int a = 0; a < D; ++a) o[3 * D * D + a] = X.c[a][i];
-        }
+        kernels::stabilized_stress_factor<D>(pl, w, qrec, beta, L, Ah, Vr, eta, {b, e}, records_.data());
     });
     // Pass 2.
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            const double* qi = pt + ST * i;
-            double plain[D], stab[D];
-            for (int a = 0; a < D; ++a) {
-                double u = 0.0, v = 0.0;
-                for (int c = 0; c < D; ++c) {
-                    u += qi[D * a + c] * beta.c[c][i];
-                    v += qi[D * D + D * a + c] * self.c[c][i];
-                }
-                plain[a] = u;
-                stab[a] = v;
-            }
-            for (Index p = off[i]; p < off[i + 1]; ++p) {
-                const double* qj = pt + ST * static_cast<Index>(idx[p]);
-                double dX[D], sumdX = 0.0;
-                for (int a = 0; a < D; ++a) {
-                    dX[a] = qi[3 * D * D + a] - qj[3 * D * D + a];
-                    sumdX += dX[a];
-                }
-                const double wij = w[p], wadh = wa[p] * sumdX * hc, wh = wij * hc;
-                double hv[D];
-                for (int a = 0; a < D; ++a) hv[a] = wadh * dX[a] + wh;
-                for (int a = 0; a < D; ++a) {
-                    double u = 0.0, v = 0.0;
-                    for (int c = 0; c < D; ++c) {
-                        u += qj[D * a + c] * dX[c];
-                        v += qj[D * D + D * a + c] * hv[c] - qj[2 * D * D + D * a + c] * dX[c];
-                    }
-                    plain[a] += wij * u;
-                    stab[a] += v;
-                }
-            }
-            for (int a = 0; a < D; ++a) f.c[a][i] = V[i] * (plain[a] - eta * stab[a]);
-        }
+        kernels::stabilized_force<D>(pl, w, wa, records_.data(), beta, self, Vr, eta, hc, {b, e}, f);
     });
 }
 

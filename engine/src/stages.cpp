@@ -1,6 +1,7 @@
 #include "ulsph/stages.hpp"
 
 #include "loop_helpers.hpp"
+#include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <Eigen/Eigenvalues>
@@ -29,19 +30,8 @@ void NeighbourSearch<D>::run(StepContext<D>& ctx) {
         builder_.build(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
 }
 
-namespace {
-
-template <int D>
-kernels::PairLists pair_lists(const NeighbourList& nl) {
-    static_assert(sizeof(NeighbourIndex) == sizeof(std::uint32_t) && sizeof(Index) == sizeof(std::int64_t));
-    return {nl.offsets.data(), nl.indices.data()};
-}
-template <int D>
-kernels::VecIn<D> in(VecView<D, const double> v) { return v.c; }
-template <int D>
-kernels::MatIn<D> in(MatView<D, const double> m) { return m.c; }
-
-}  // namespace
+using detail::in;
+using detail::pair_lists;
 
 template <int D>
 void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F, MatView<D> out, AlignedBuffer& pack) {
@@ -52,7 +42,7 @@ void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F
     const auto L = in<D>(cps.mat(Field::Correction));
     const auto Fr = times_ref_F ? in<D>(cps.mat(Field::RefDefGrad)) : kernels::MatIn<D>{};
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const auto pl = pair_lists<D>(s.neighbours);
+    const auto pl = pair_lists(s.neighbours);
     // Gather records: a neighbour's [x_j, X_j] in one cache line, one vector register.
     constexpr int stride = kernels::gradient_record::stride;
     if (pack.size() != stride * s.n) pack.resize(stride * s.n);
@@ -81,11 +71,17 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     if (updated_) ref = {in<D>(cps.mat(Field::RefDefGrad)), cps.scalar(Field::Volume), cps.scalar(Field::RefVolume)};
     const auto Lambda = s.particles.mat(Field::StressCorrection).c;
     const auto Pout = store_piola_ ? s.particles.mat(Field::Piola).c : kernels::MatOut<D>{};
+    // The stabilized force's Q-pass records take P^r straight from here once that stage has made them.
+    double* prec = store_piola_ && s.piola_record.size() == kernels::stabilized_stress_record::stride * s.n
+                       ? s.piola_record.data()
+                       : nullptr;
     const Index bad = std::visit(
         [&](const auto& law) {
             return ctx.pool.template reduce<Index>(
                 s.n, Index(-1),
-                [&](Index b, Index e) { return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, nullptr); },
+                [&](Index b, Index e) {
+                    return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, kernels::StressRecord::Piola);
+                },
                 [](Index acc, Index part) { return acc >= 0 ? acc : part; });
         },
         material_);
@@ -109,7 +105,7 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
     const auto beta = in<D>(cps.vec(Field::GradSum));
     const double* V = cps.scalar(vol_);
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const auto pl = pair_lists<D>(s.neighbours);
+    const auto pl = pair_lists(s.neighbours);
     const auto f = s.particles.vec(Field::Force).c;
     if (pack_.size() != pack_stride * s.n) pack_.resize(pack_stride * s.n);
     double* rec = pack_.data();
@@ -155,6 +151,7 @@ void Drift<D>::run(StepContext<D>& ctx) {
         for (int a = 0; a < D; ++a)
             for (Index i = b; i < e; ++i) x.c[a][i] += dt * v.c[a][i];
     });
+    s.positions_at_reference = false;
 }
 
 template <int D>

@@ -232,8 +232,9 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer pack1_;  ///< pass-1 gather cache (as DeformationGradient's)
-    AlignedBuffer pack_;   ///< per particle [x, x^r, V^r, f0]: the pass-2 gather cache
+    AlignedBuffer pack1_;  ///< pass-1 gather records [x, x^r] (kernels::gradient_record)
+    AlignedBuffer pack_;   ///< pass-2 gather records [x, V^r, x^r, f0] (kernels::stabilized_gradient_record)
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r lanes
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
@@ -257,8 +258,10 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer lambda_;  ///< Q-pass gather cache [P, l, x^r] per particle
-    AlignedBuffer gamma_;   ///< pass-2 gather cache [Lambda', P, Gamma = V P Ah, x^r] per particle
+    /// Pass-2 gather records [Lambda' | P 1, x^r, Gamma = V P Ah, P] (kernels::stabilized_force_record);
+    /// the Q pass reads State::piola_record.
+    AlignedBuffer records_;
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
 };
 
 /// Quadratic-exact Hessian-difference weights (METHOD.md section 6.2), at every reference update:

@@ -29,6 +29,17 @@ struct State {
     double time_base = 0.0;
     std::int64_t step_base = 0;
     double time_at(std::int64_t k) const { return time_base + static_cast<double>(k - step_base) * dt; }
+    /// Bumped by every stage that sets the reference configuration (ReferenceInit, ReferenceUpdate,
+    /// FilteredReferenceUpdate): stages keep what depends on the reference alone (x^r, V^r and
+    /// the corrections rebuilt after it) packed until it changes.
+    std::uint64_t reference_generation = 0;
+    /// Set when x^r was just made a copy of x (ReferenceInit, ReferenceUpdate), cleared by Drift. A
+    /// hint only: positions can also be moved by the solver's time-step bound or by a host, so a
+    /// stage that relies on x = x^r checks it exactly before it does.
+    bool positions_at_reference = false;
+    /// The stabilized force's Q-pass gather records (kernels::stabilized_stress_record), owned here
+    /// so that StressUpdate writes P^r straight into them: empty unless StabilizedForce has run.
+    AlignedBuffer piola_record;
 };
 
 /// What a stage needs from the solver besides the state.
