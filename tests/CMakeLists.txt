@@ -17,6 +17,28 @@ foreach(name IN LISTS ULSPH_TESTS)
   target_compile_definitions(test_${name} PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
 endforeach()
+# The pair kernels' other SIMD forms: the same tests compiled with the kernels for AVX2 + FMA
+# (x86-64-v3, when this machine runs it) and without either (x86-64-v2, the portable loops).
+include(CheckCXXSourceRuns)
+check_cxx_source_runs("int main() { return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\") ? 0 : 1; }"
+                      ULSPH_HOST_RUNS_X86_64_V3)
+set(ulsph_kernel_isas x86-64-v2)
+if(ULSPH_HOST_RUNS_X86_64_V3)
+  list(APPEND ulsph_kernel_isas x86-64-v3)
+endif()
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  foreach(isa IN LISTS ulsph_kernel_isas)
+    string(REPLACE "-" "_" tag ${isa})
+    add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp)
+    target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
+      ${PROJECT_SOURCE_DIR}/kernels/reference)
+    target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen ulsph_test_main ulsph_warnings)
+    target_compile_options(test_pair_kernels_${tag} PRIVATE -march=${isa})
+    doctest_discover_tests(test_pair_kernels_${tag} TEST_PREFIX "pair_kernels ${isa}: ")
+  endforeach()
+endif()
+
 # The C API through libulsph_c.so, as C hosts link it (the engine inside it is its own copy).
 target_link_libraries(test_c_api PRIVATE ulsph::c)
 # Out of memory is status 4, under a virtual-memory limit as the CLI's exit 5 is (and not under

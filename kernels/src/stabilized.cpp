@@ -4,13 +4,17 @@
 // outer products and matrix-vector products from FMAs lane by lane; the parts linear in a
 // per-particle matrix (Ah_i dX in F) are accumulated as moments and contracted once per particle.
 // Each particle's pairs are summed in `chains` interleaved chains combined in a fixed order.
-// Without AVX-512 the same sums run as a portable loop over the same records (no AVX2 form yet).
+// With AVX2 and FMA (x86-64-v3) a record row is one 4-wide register and the pair's scalars are
+// formed in scalar registers; otherwise the same sums run as a portable loop over the same records.
 #include "ulsph/kernels/stabilized.hpp"
 
 #include "records.hpp"
 
 #if defined(__AVX512F__)
 #define ULSPH_STAB_AVX512 1
+#include <immintrin.h>
+#elif defined(__AVX2__) && defined(__FMA__)
+#define ULSPH_STAB_AVX2 1
 #include <immintrin.h>
 #endif
 
@@ -58,16 +62,8 @@ void pack_reference(VecIn<D> Xr, ParticleRange r, double* rec) {
 
 namespace {
 
-#if ULSPH_STAB_AVX512
+#if ULSPH_STAB_AVX512 || ULSPH_STAB_AVX2
 inline constexpr int chains = 2;
-inline __m512d lane(__m512d v, int k) { return _mm512_permutexvar_pd(_mm512_set1_epi64(k), v); }
-/// Lanes 4..7 copied to both halves.
-inline __m512d upper_twice(__m512d v) { return _mm512_permutexvar_pd(_mm512_set_epi64(7, 6, 5, 4, 7, 6, 5, 4), v); }
-/// Every lane of each 256-bit half holds (v0 + v1) + (v2 + v3) of that half.
-inline __m512d half_sums(__m512d v) {
-    const __m512d t = _mm512_add_pd(v, _mm512_permute_pd(v, 0x55));
-    return _mm512_add_pd(t, _mm512_permutex_pd(t, 0x4E));
-}
 /// Pairs [b, e) split into `chains` interleaved chains (pair p in chain (p - b) mod chains).
 template <class Pair>
 inline void over_pairs(std::int64_t b, std::int64_t e, Pair&& pair) {
@@ -75,6 +71,23 @@ inline void over_pairs(std::int64_t b, std::int64_t e, Pair&& pair) {
     for (; p + chains <= e; p += chains)
         for (int u = 0; u < chains; ++u) pair(p + u, u);
     for (int u = 0; p < e; ++p, ++u) pair(p, u);
+}
+/// Sums the chains' accumulators acc[0..chains) of register type R with add, in chain order.
+template <class R, class Add>
+inline R chain_sum(const R* acc, Add&& add) {
+    R s = acc[0];
+    for (int u = 1; u < chains; ++u) s = add(s, acc[u]);
+    return s;
+}
+#endif
+#if ULSPH_STAB_AVX512
+inline __m512d lane(__m512d v, int k) { return _mm512_permutexvar_pd(_mm512_set1_epi64(k), v); }
+/// Lanes 4..7 copied to both halves.
+inline __m512d upper_twice(__m512d v) { return _mm512_permutexvar_pd(_mm512_set_epi64(7, 6, 5, 4, 7, 6, 5, 4), v); }
+/// Every lane of each 256-bit half holds (v0 + v1) + (v2 + v3) of that half.
+inline __m512d half_sums(__m512d v) {
+    const __m512d t = _mm512_add_pd(v, _mm512_permute_pd(v, 0x55));
+    return _mm512_add_pd(t, _mm512_permutex_pd(t, 0x4E));
 }
 #endif
 
@@ -150,6 +163,63 @@ void stabilized_gradient(PairLists pl, const double* w, const double* wa, const 
                 const int k = D * a + c;
                 acc[a][c] = hc * (tM[c][a] + tw[a]) + v + (k < 8 ? tG[k] : tG[8 + 7]);
             }
+#elif ULSPH_STAB_AVX2
+        // Rows of 4 lanes: dXv = [dX, f0_8,i - f0_8,j], dxv = [dx, *]; per pair the scalars
+        // s1 = wa (dX . 1), s2 = w (dX . l_i), then row a of M += (s1 dX) dx_a, of MV += (V_j dX) dx_a,
+        // G += s2 (f0_i - f0_j) over the f0 lanes.
+        const __m256d Xi = _mm256_load_pd(qi + 4), xi4 = _mm256_load_pd(qi);
+        const __m256d fi0 = _mm256_load_pd(qi + 8), fi1 = _mm256_load_pd(qi + 12);
+        __m256d xi[D];
+        double li[D];
+        for (int a = 0; a < D; ++a) xi[a] = _mm256_set1_pd(qi[a]), li[a] = l[a][i];
+        __m256d M[chains][D], MV[chains][D], mw[chains], G0[chains], G1[chains], G8[chains];
+        for (int u = 0; u < chains; ++u) {
+            for (int a = 0; a < D; ++a) M[u][a] = MV[u][a] = _mm256_setzero_pd();
+            mw[u] = G0[u] = G1[u] = G8[u] = _mm256_setzero_pd();
+        }
+        over_pairs(b, e, [&](std::int64_t q, int u) {
+            const double* rj = rec + S * std::int64_t(pl.indices[q]);
+            double sumdX = 0.0, dXl = 0.0;
+            for (int c = 0; c < D; ++c) {
+                const double d = qi[4 + c] - rj[4 + c];
+                sumdX += d;
+                dXl += d * li[c];
+            }
+            const __m256d dXv = _mm256_sub_pd(Xi, _mm256_load_pd(rj + 4));
+            const __m256d s2 = _mm256_set1_pd(w[q] * dXl);
+            const __m256d us = _mm256_mul_pd(_mm256_set1_pd(wa[q] * sumdX), dXv);
+            const __m256d uV = _mm256_mul_pd(_mm256_broadcast_sd(rj + 3), dXv);
+            for (int a = 0; a < D; ++a) {
+                const __m256d dxa = _mm256_sub_pd(_mm256_broadcast_sd(rj + a), xi[a]);
+                M[u][a] = _mm256_fmadd_pd(dxa, us, M[u][a]);
+                MV[u][a] = _mm256_fmadd_pd(dxa, uV, MV[u][a]);
+            }
+            mw[u] = _mm256_fmadd_pd(_mm256_broadcast_sd(w + q), _mm256_sub_pd(_mm256_load_pd(rj), xi4), mw[u]);
+            G0[u] = _mm256_fmadd_pd(s2, _mm256_sub_pd(fi0, _mm256_load_pd(rj + 8)), G0[u]);
+            if constexpr (D == 3) {
+                G1[u] = _mm256_fmadd_pd(s2, _mm256_sub_pd(fi1, _mm256_load_pd(rj + 12)), G1[u]);
+                G8[u] = _mm256_fmadd_pd(s2, dXv, G8[u]);
+            }
+        });
+        const auto add = [](__m256d x, __m256d y) { return _mm256_add_pd(x, y); };
+        alignas(32) double tM[D][4], tV[D][4], tw[4], tG[12];
+        for (int a = 0; a < D; ++a) {
+            __m256d m = M[0][a], v = MV[0][a];
+            for (int u = 1; u < chains; ++u) m = _mm256_add_pd(m, M[u][a]), v = _mm256_add_pd(v, MV[u][a]);
+            _mm256_store_pd(tM[a], m);
+            _mm256_store_pd(tV[a], v);
+        }
+        _mm256_store_pd(tw, chain_sum(mw, add));
+        _mm256_store_pd(tG, chain_sum(G0, add));
+        _mm256_store_pd(tG + 4, chain_sum(G1, add));
+        _mm256_store_pd(tG + 8, chain_sum(G8, add));
+        for (int a = 0; a < D; ++a)
+            for (int c = 0; c < D; ++c) {
+                double v = 0.0;
+                for (int k = 0; k < D; ++k) v += Ah[D * c + k][i] * tV[a][k];
+                const int k = D * a + c;
+                acc[a][c] = hc * (tM[a][c] + tw[a]) + v + (k < 8 ? tG[k] : tG[8 + 3]);
+            }
 #else
         double M[D][D] = {}, MV[D][D] = {}, mw[D] = {}, G[D][D] = {};
         for (std::int64_t p = b; p < e; ++p) {
@@ -224,6 +294,25 @@ void stabilized_stress_factor(PairLists pl, const double* w, const double* rec, 
         _mm512_store_pd(t + 8, s2);
         for (int a = 0; a < D; ++a)
             for (int c = 0; c < D; ++c) Q[a][c] = t[4 * a + c];
+#elif ULSPH_STAB_AVX2
+        // c = w (dX . l_j) as a scalar, then row a of Q += c P_j row a (4 lanes, lane 3 unused).
+        __m256d qa[chains][D];
+        for (int u = 0; u < chains; ++u)
+            for (int a = 0; a < D; ++a) qa[u][a] = _mm256_setzero_pd();
+        over_pairs(b, e, [&](std::int64_t q, int u) {
+            const double* rj = rec + S * std::int64_t(pl.indices[q]);
+            double t = 0.0;
+            for (int a = 0; a < D; ++a) t += (qi[12 + a] - rj[12 + a]) * rj[4 * a + 3];
+            const __m256d c = _mm256_set1_pd(w[q] * t);
+            for (int a = 0; a < D; ++a) qa[u][a] = _mm256_fmadd_pd(c, _mm256_load_pd(rj + 4 * a), qa[u][a]);
+        });
+        for (int a = 0; a < D; ++a) {
+            __m256d sum = qa[0][a];
+            for (int u = 1; u < chains; ++u) sum = _mm256_add_pd(sum, qa[u][a]);
+            alignas(32) double t[4];
+            _mm256_store_pd(t, sum);
+            for (int c = 0; c < D; ++c) Q[a][c] = t[c];
+        }
 #else
         for (int a = 0; a < D; ++a)
             for (int c = 0; c < D; ++c) Q[a][c] = 0.0;
@@ -309,6 +398,42 @@ void stabilized_force(PairLists pl, const double* w, const double* wa, const dou
             const double* ta = t + fr::a_row + 4 * a;
             const double* tg = t + fr::gamma_row + 4 * a;
             const double* tp = t + fr::piola_row + 4 * a;
+            double x = ta[0], y = tg[0], z = tp[0];
+            for (int c = 1; c < D; ++c) x += ta[c], y += tg[c], z += tp[c];
+            plain[a] = x;
+            rsum[a] = ta[3];
+            gd[a] = y;
+            pd[a] = z;
+        }
+#elif ULSPH_STAB_AVX2
+        // Rows of 4 lanes: v = [dX, 0], v1 = [dX, 1]; row a of A += (w v1) A_j, of G += v Gamma_j,
+        // of P += (s v) P_j, s = wa (dX . 1); rows are summed per particle.
+        const __m256d Xi = _mm256_load_pd(qi + fr::position);
+        const __m256d one3 = _mm256_set_pd(1.0, 0.0, 0.0, 0.0);
+        __m256d ra[chains][D], rg[chains][D], rp[chains][D];
+        for (int u = 0; u < chains; ++u)
+            for (int a = 0; a < D; ++a) ra[u][a] = rg[u][a] = rp[u][a] = _mm256_setzero_pd();
+        over_pairs(b, e, [&](std::int64_t q, int u) {
+            const double* rj = rec + S * std::int64_t(pl.indices[q]);
+            double sumdX = 0.0;
+            for (int c = 0; c < D; ++c) sumdX += qi[fr::position + c] - rj[fr::position + c];
+            const __m256d v = _mm256_sub_pd(Xi, _mm256_load_pd(rj + fr::position));
+            const __m256d wv1 = _mm256_mul_pd(_mm256_broadcast_sd(w + q), _mm256_add_pd(v, one3));
+            const __m256d sv = _mm256_mul_pd(_mm256_set1_pd(wa[q] * sumdX), v);
+            for (int a = 0; a < D; ++a) {
+                ra[u][a] = _mm256_fmadd_pd(_mm256_load_pd(rj + fr::a_row + 4 * a), wv1, ra[u][a]);
+                rg[u][a] = _mm256_fmadd_pd(_mm256_load_pd(rj + fr::gamma_row + 4 * a), v, rg[u][a]);
+                rp[u][a] = _mm256_fmadd_pd(_mm256_load_pd(rj + fr::piola_row + 4 * a), sv, rp[u][a]);
+            }
+        });
+        for (int a = 0; a < D; ++a) {
+            __m256d sa = ra[0][a], sg = rg[0][a], sp = rp[0][a];
+            for (int u = 1; u < chains; ++u)
+                sa = _mm256_add_pd(sa, ra[u][a]), sg = _mm256_add_pd(sg, rg[u][a]), sp = _mm256_add_pd(sp, rp[u][a]);
+            alignas(32) double ta[4], tg[4], tp[4];
+            _mm256_store_pd(ta, sa);
+            _mm256_store_pd(tg, sg);
+            _mm256_store_pd(tp, sp);
             double x = ta[0], y = tg[0], z = tp[0];
             for (int c = 1; c < D; ++c) x += ta[c], y += tg[c], z += tp[c];
             plain[a] = x;
