@@ -124,7 +124,7 @@ TEST_CASE("stabilized: the stages' once-per-reference records equal records pack
     solver.evaluate();
     CHECK(solver.state().reference_generation == 4);  // set-up and the updates at steps 3, 6, 9
     State<3> fresh = solver.state();
-    fresh.piola_record = AlignedBuffer();
+    fresh.stress_record = AlignedBuffer();
     ThreadPool pool(1);
     StepContext<3> ctx{fresh, pool, solver.settings()};
     StabilizedDeformationGradient<3>().run(ctx);

@@ -153,19 +153,19 @@ void StabilizedForce<D>::run(StepContext<D>& ctx) {
     // Q records [P, l, x^r] live in the state, where StressUpdate writes P; l and x^r (and x^r of
     // the pass-2 records) are packed once per reference, P here only then (the stress wrote it
     // on the steps between, and wrote nothing before these records existed).
-    if (packed_generation_ != s.reference_generation || s.piola_record.size() != qr::stride * s.n ||
+    if (packed_generation_ != s.reference_generation || s.stress_record.size() != qr::stride * s.n ||
         records_.size() != fr::stride * s.n) {
-        s.piola_record.resize(qr::stride * s.n);
+        s.stress_record.resize(qr::stride * s.n);
         records_.resize(fr::stride * s.n);
         ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-            qr::pack_reference<D>(Xr, ell, {b, e}, s.piola_record.data());
-            qr::pack_stress<D>(P, {b, e}, s.piola_record.data());
+            qr::pack_reference<D>(Xr, ell, {b, e}, s.stress_record.data());
+            qr::pack_stress<D>(P, {b, e}, s.stress_record.data());
             fr::pack_reference<D>(Xr, {b, e}, records_.data());
         });
         packed_generation_ = s.reference_generation;
     }
     // Q pass: Lambda'_i = (P_i + eta Qs_i) L_i and Gamma_i = V_i P_i Ah_i, into the pass-2 records.
-    const double* qrec = s.piola_record.data();
+    const double* qrec = s.stress_record.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         kernels::stabilized_stress_factor<D>(pl, w, qrec, beta, L, Ah, Vr, eta, {b, e}, records_.data());
     });

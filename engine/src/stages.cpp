@@ -71,16 +71,15 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     if (updated_) ref = {in<D>(cps.mat(Field::RefDefGrad)), cps.scalar(Field::Volume), cps.scalar(Field::RefVolume)};
     const auto Lambda = s.particles.mat(Field::StressCorrection).c;
     const auto Pout = store_piola_ ? s.particles.mat(Field::Piola).c : kernels::MatOut<D>{};
-    // The stabilized force's Q-pass records take P^r straight from here once that stage has made them.
-    double* prec = store_piola_ && s.piola_record.size() == kernels::stabilized_stress_record::stride * s.n
-                       ? s.piola_record.data()
-                       : nullptr;
+    // The force stage's records take Lambda (or P^r, stabilized) straight from here once it has made them.
+    double* prec = s.stress_record.size() == kernels::force_record::stride * s.n ? s.stress_record.data() : nullptr;
+    const auto what = store_piola_ ? kernels::StressRecord::Piola : kernels::StressRecord::Lambda;
     const Index bad = std::visit(
         [&](const auto& law) {
             return ctx.pool.template reduce<Index>(
                 s.n, Index(-1),
                 [&](Index b, Index e) {
-                    return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, kernels::StressRecord::Piola);
+                    return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what);
                 },
                 [](Index acc, Index part) { return acc >= 0 ? acc : part; });
         },
@@ -107,12 +106,16 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const auto pl = pair_lists(s.neighbours);
     const auto f = s.particles.vec(Field::Force).c;
-    if (pack_.size() != pack_stride * s.n) pack_.resize(pack_stride * s.n);
-    double* rec = pack_.data();
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        kernels::force_record::pack_reference<D>(X, {b, e}, rec);
-        kernels::force_record::pack_stress<D>(Lam, {b, e}, rec);
-    });
+    // X is packed once per reference, Lambda then too; StressUpdate writes Lambda on the other steps.
+    if (packed_generation_ != s.reference_generation || s.stress_record.size() != pack_stride * s.n) {
+        s.stress_record.resize(pack_stride * s.n);
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            kernels::force_record::pack_reference<D>(X, {b, e}, s.stress_record.data());
+            kernels::force_record::pack_stress<D>(Lam, {b, e}, s.stress_record.data());
+        });
+        packed_generation_ = s.reference_generation;
+    }
+    const double* rec = s.stress_record.data();
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) { kernels::internal_force<D>(pl, w, rec, beta, V, {b, e}, f); });
 }
 

@@ -148,7 +148,9 @@ public:
 
 private:
     Field ref_, vol_;
-    AlignedBuffer pack_;  ///< force gather records [Lambda_j by columns, X_j] (kernels/total_lagrangian.hpp)
+    /// State::reference_generation of the X lanes of State::stress_record (the force gather records
+    /// [Lambda_j by rows, X_j] of kernels/total_lagrangian.hpp).
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
@@ -259,7 +261,7 @@ public:
 
 private:
     /// Pass-2 gather records [Lambda' | P 1, x^r, Gamma = V P Ah, P] (kernels::stabilized_force_record);
-    /// the Q pass reads State::piola_record.
+    /// the Q pass reads State::stress_record.
     AlignedBuffer records_;
     std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
 };

@@ -37,9 +37,10 @@ struct State {
     /// hint only: positions can also be moved by the solver's time-step bound or by a host, so a
     /// stage that relies on x = x^r checks it exactly before it does.
     bool positions_at_reference = false;
-    /// The stabilized force's Q-pass gather records (kernels::stabilized_stress_record), owned here
-    /// so that StressUpdate writes P^r straight into them: empty unless StabilizedForce has run.
-    AlignedBuffer piola_record;
+    /// The force stage's gather records of the stress, owned here so that StressUpdate writes into
+    /// them: Lambda for InternalForce (kernels::force_record), P^r for StabilizedForce's Q pass
+    /// (kernels::stabilized_stress_record, the same layout). Empty until the force stage has run.
+    AlignedBuffer stress_record;
 };
 
 /// What a stage needs from the solver besides the state.
