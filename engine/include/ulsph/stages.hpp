@@ -222,6 +222,8 @@ private:
 ///   f0_k = sum_j x_j (x) g_j(x_k);
 ///   f_i  = f0_i + eta [ sum_j x_j (x) (Hhat_j(x_i) h) - sum_k f0_k (g_k(x_i) . h) ];
 /// F = f F^r. The stabilized weights s_j reach neighbours of neighbours and are never stored.
+/// Pass 2 is kernels::stabilized_gradient. Right after a reference update, with x = x^r bit for
+/// bit, it takes f0 = I and F = F^r without the passes (equal to them up to round-off).
 template <int D>
 class StabilizedDeformationGradient final : public Stage<D> {
 public:
@@ -247,6 +249,7 @@ private:
 ///                  - eta V_i [sum_j (P_j (wa_ij (dX_ij . h) dX_ij + w_ij h) - Gamma_j dX_ij)
 ///                             + P_i Hhat_i(x_i) h],   Gamma_j = V_j P_j Ah_j,
 ///           the last bracket being sum_i V_i P_i Hhat_j(x_i) h gathered at j. Writes only particle i.
+/// The passes are kernels::stabilized_stress_factor and kernels::stabilized_force.
 template <int D>
 class StabilizedForce final : public Stage<D> {
 public:
