@@ -148,7 +148,9 @@ public:
 
 private:
     Field ref_, vol_;
-    AlignedBuffer pack_;  ///< force gather records [Lambda_j by columns, X_j] (kernels/total_lagrangian.hpp)
+    /// State::reference_generation of the X lanes of State::stress_record (the force gather records
+    /// [Lambda_j by rows, X_j] of kernels/total_lagrangian.hpp).
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
@@ -220,6 +222,8 @@ private:
 ///   f0_k = sum_j x_j (x) g_j(x_k);
 ///   f_i  = f0_i + eta [ sum_j x_j (x) (Hhat_j(x_i) h) - sum_k f0_k (g_k(x_i) . h) ];
 /// F = f F^r. The stabilized weights s_j reach neighbours of neighbours and are never stored.
+/// Pass 2 is kernels::stabilized_gradient. Right after a reference update, with x = x^r bit for
+/// bit, it takes f0 = I and F = F^r without the passes (equal to them up to round-off).
 template <int D>
 class StabilizedDeformationGradient final : public Stage<D> {
 public:
@@ -232,8 +236,9 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer pack1_;  ///< pass-1 gather cache (as DeformationGradient's)
-    AlignedBuffer pack_;   ///< per particle [x, x^r, V^r, f0]: the pass-2 gather cache
+    AlignedBuffer pack1_;  ///< pass-1 gather records [x, x^r] (kernels::gradient_record)
+    AlignedBuffer pack_;   ///< pass-2 gather records [x, V^r, x^r, f0] (kernels::stabilized_gradient_record)
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r lanes
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
@@ -244,6 +249,7 @@ private:
 ///                  - eta V_i [sum_j (P_j (wa_ij (dX_ij . h) dX_ij + w_ij h) - Gamma_j dX_ij)
 ///                             + P_i Hhat_i(x_i) h],   Gamma_j = V_j P_j Ah_j,
 ///           the last bracket being sum_i V_i P_i Hhat_j(x_i) h gathered at j. Writes only particle i.
+/// The passes are kernels::stabilized_stress_factor and kernels::stabilized_force.
 template <int D>
 class StabilizedForce final : public Stage<D> {
 public:
@@ -257,8 +263,10 @@ public:
     void run(StepContext<D>& ctx) override;
 
 private:
-    AlignedBuffer lambda_;  ///< Q-pass gather cache [P, l, x^r] per particle
-    AlignedBuffer gamma_;   ///< pass-2 gather cache [Lambda', P, Gamma = V P Ah, x^r] per particle
+    /// Pass-2 gather records [Lambda' | P 1, x^r, Gamma = V P Ah, P] (kernels::stabilized_force_record);
+    /// the Q pass reads State::stress_record.
+    AlignedBuffer records_;
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
 };
 
 /// Quadratic-exact Hessian-difference weights (METHOD.md section 6.2), at every reference update:

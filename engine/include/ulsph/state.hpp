@@ -29,6 +29,18 @@ struct State {
     double time_base = 0.0;
     std::int64_t step_base = 0;
     double time_at(std::int64_t k) const { return time_base + static_cast<double>(k - step_base) * dt; }
+    /// Bumped by every stage that sets the reference configuration (ReferenceInit, ReferenceUpdate,
+    /// FilteredReferenceUpdate): stages keep what depends on the reference alone (x^r, V^r and
+    /// the corrections rebuilt after it) packed until it changes.
+    std::uint64_t reference_generation = 0;
+    /// Set when x^r was just made a copy of x (ReferenceInit, ReferenceUpdate), cleared by Drift. A
+    /// hint only: positions can also be moved by the solver's time-step bound or by a host, so a
+    /// stage that relies on x = x^r checks it exactly before it does.
+    bool positions_at_reference = false;
+    /// The force stage's gather records of the stress, owned here so that StressUpdate writes into
+    /// them: Lambda for InternalForce (kernels::force_record), P^r for StabilizedForce's Q pass
+    /// (kernels::stabilized_stress_record, the same layout). Empty until the force stage has run.
+    AlignedBuffer stress_record;
 };
 
 /// What a stage needs from the solver besides the state.
