@@ -3,7 +3,10 @@
 // neighbours in 2-D, 74 in 3-D), in the engine's own order (spatial_order with cells of the
 // radius, as the solver applies at set-up), at 1 and 2 threads. "Fresh" builds as the solver's
 // set-up does (new scratch memory each time); "Reused" keeps the scratch, as the Verlet builder
-// does. Counter ns_per_particle is wall time per particle.
+// does. "Filter" is the Verlet builder's filter alone (filter_neighbours: candidates within 1.25
+// radius, built once, filtered to the radius; SIMD or the scalar loop), "VerletUpdate" a whole
+// NeighbourBuilder::build without a candidate rebuild (the rebuild check plus the filter), as at
+// a reference update. Counter ns_per_particle is wall time per particle.
 #include "ulsph/neighbours.hpp"
 
 #include <benchmark/benchmark.h>
@@ -62,11 +65,52 @@ void BM_Build(benchmark::State& state) {
         static_cast<double>(lattice.n) * 1e-9, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
+template <int D, bool simd>
+void BM_Filter(benchmark::State& state) {
+    static const Lattice<D> lattice(130000);
+    ulsph::ThreadPool pool(static_cast<int>(state.range(0)));
+    ulsph::NeighbourList candidates, out;
+    ulsph::build_neighbours<D>(lattice.view(), lattice.n, 1.25 * lattice.radius, pool, candidates);
+    std::vector<ulsph::NeighbourIndex, ulsph::HugePageAllocator<ulsph::NeighbourIndex>> scratch;
+    for (auto _ : state) {
+        ulsph::filter_neighbours<D>(lattice.view(), candidates, lattice.radius, pool, out, scratch, simd);
+        benchmark::DoNotOptimize(out.indices.data());
+    }
+    state.counters["candidates"] = candidates.mean_neighbours();
+    state.counters["neighbours"] = out.mean_neighbours();
+    state.counters["ns_per_particle"] = benchmark::Counter(
+        static_cast<double>(lattice.n) * 1e-9, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
+template <int D>
+void BM_VerletUpdate(benchmark::State& state) {
+    static const Lattice<D> lattice(130000);
+    ulsph::ThreadPool pool(static_cast<int>(state.range(0)));
+    ulsph::NeighbourBuilder<D> builder;
+    ulsph::NeighbourList out;
+    builder.build(lattice.view(), lattice.n, lattice.radius, pool, out);
+    for (auto _ : state) {
+        builder.build(lattice.view(), lattice.n, lattice.radius, pool, out);
+        benchmark::DoNotOptimize(out.indices.data());
+    }
+    if (builder.candidate_builds() != 1) state.SkipWithError("the candidates were rebuilt");
+    state.counters["neighbours"] = out.mean_neighbours();
+    state.counters["ns_per_particle"] = benchmark::Counter(
+        static_cast<double>(lattice.n) * 1e-9, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
 }  // namespace
 
 BENCHMARK(BM_Build<2, false>)->Name("BM_BuildFresh2D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Build<2, true>)->Name("BM_BuildReused2D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Build<3, false>)->Name("BM_BuildFresh3D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Build<3, true>)->Name("BM_BuildReused3D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+BENCHMARK(BM_Filter<2, true>)->Name("BM_Filter2D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Filter<2, false>)->Name("BM_FilterScalar2D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Filter<3, true>)->Name("BM_Filter3D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Filter<3, false>)->Name("BM_FilterScalar3D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_VerletUpdate<2>)->Name("BM_VerletUpdate2D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_VerletUpdate<3>)->Name("BM_VerletUpdate3D")->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

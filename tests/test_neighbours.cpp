@@ -140,6 +140,105 @@ TEST_CASE("the Verlet builder gives the exact lists as points move, rebuilding c
     CHECK(builder.candidate_builds() <= 6);
 }
 
+namespace {
+
+void require_equal(const NeighbourList& fast, const NeighbourList& ref) {
+    REQUIRE(fast.offsets == ref.offsets);
+    REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), fast.indices.begin()));
+}
+
+/// One Verlet build of the points of s, which must give the brute-force lists.
+template <int D>
+void build_and_check(NeighbourBuilder<D>& builder, const FieldStore<D>& s, Index n, double radius, ThreadPool& pool) {
+    NeighbourList fast;
+    builder.build(s.vec(Field::Position), n, radius, pool, fast);
+    require_equal(fast, brute_force_neighbours<D>(s.vec(Field::Position), n, radius));
+}
+
+template <int D>
+void check_filter(unsigned seed) {
+    auto p = random_points<D>(2000, 1.0, seed);
+    // Pairs at about the radius (one coordinate shifted by it) test the rounding at the cutoff.
+    for (int k = 0; k < 40; ++k) {
+        Vec<D> q = p[static_cast<std::size_t>(k)];
+        q[k % D] += 0.125;
+        p.push_back(q);
+    }
+    const FieldStore<D> s = points<D>(p);
+    const Index n = static_cast<Index>(p.size());
+    const double radius = 0.125;
+    for (int threads : {1, 2}) {
+        ThreadPool pool(threads);
+        NeighbourList candidates, simd, scalar;
+        build_neighbours<D>(s.vec(Field::Position), n, 1.3 * radius, pool, candidates);
+        std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch;
+        filter_neighbours<D>(s.vec(Field::Position), candidates, radius, pool, simd, scratch, true);
+        filter_neighbours<D>(s.vec(Field::Position), candidates, radius, pool, scalar, scratch, false);
+        const NeighbourList ref = brute_force_neighbours<D>(s.vec(Field::Position), n, radius);
+        require_equal(simd, ref);
+        require_equal(scalar, ref);
+        CHECK(simd.indices.size() == static_cast<std::size_t>(padded_size(ref.pairs())));
+    }
+}
+
+}  // namespace
+
+TEST_CASE("the SIMD Verlet filter gives the brute-force lists, as the scalar loop does, 2-D and 3-D") {
+    check_filter<2>(4);
+    check_filter<3>(5);
+}
+
+TEST_CASE("a rigid translation by several skins rebuilds no candidates and keeps the exact lists") {
+    auto p = random_points<3>(3000, 1.0, 9);
+    FieldStore<3> s = points<3>(p);
+    const Index n = 3000;
+    const double radius = 0.12;  // skin 0.25: candidates rebuilt past a relative move of 0.015
+    for (int threads : {1, 2}) {
+        CAPTURE(threads);
+        FieldStore<3> moving = s;
+        ThreadPool pool(threads);
+        NeighbourBuilder<3> builder(0.25);
+        auto x = moving.vec(Field::Position);
+        for (int round = 0; round < 6; ++round) {
+            build_and_check<3>(builder, moving, n, radius, pool);
+            // Each round moves every point by about 7 skins, 28 in all.
+            const Vec<3> t(0.11, -0.09, 0.17);
+            for (Index i = 0; i < n; ++i)
+                for (int a = 0; a < 3; ++a) x.c[a][i] += t[a];
+        }
+        CHECK(builder.candidate_builds() == 1);
+        // A uniform stretch of 5% moves the points far from the centre by about 0.04 relative to
+        // it, more than half the skin (0.015): the candidates are rebuilt.
+        for (Index i = 0; i < n; ++i)
+            for (int a = 0; a < 3; ++a) x.c[a][i] *= 1.05;
+        build_and_check<3>(builder, moving, n, radius, pool);
+        CHECK(builder.candidate_builds() == 2);
+    }
+}
+
+TEST_CASE("two bodies each moved rigidly towards the other rebuild candidates and miss no pair") {
+    // Two slabs 2 radii apart (no candidate pair between them at first), moved rigidly towards
+    // each other, 0.2 skins each per round: pairs across the gap appear and must all be found.
+    std::vector<Vec<2>> p;
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int k = 0; k < 1500; ++k) p.push_back(Vec<2>(u(rng), 0.5 * u(rng)));
+    for (int k = 0; k < 1500; ++k) p.push_back(Vec<2>(u(rng), 0.74 + 0.5 * u(rng)));
+    FieldStore<2> s = points<2>(p);
+    const Index n = 3000;
+    const double radius = 0.12, skin = 0.25;
+    ThreadPool pool(2);
+    NeighbourBuilder<2> builder(skin);
+    auto x = s.vec(Field::Position);
+    for (int round = 0; round < 12; ++round) {
+        build_and_check<2>(builder, s, n, radius, pool);
+        for (Index i = 0; i < n; ++i) x.c[1][i] += (i < 1500 ? 0.2 : -0.2) * skin * radius;
+    }
+    MESSAGE("candidate builds: " << builder.candidate_builds());
+    // |u_i - c| grows by 0.2 skin radius per round and passes half a skin at the third: rounds 0, 3, 6, 9.
+    CHECK(builder.candidate_builds() == 4);
+}
+
 TEST_CASE("neighbour lists equal brute force on irregular sets: duplicates, clusters, far from the origin, shuffled lattices") {
     for (int threads : {1, 2}) {
         // Coincident points (distance 0 is a neighbour, the point itself is not) and points

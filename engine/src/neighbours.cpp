@@ -407,52 +407,97 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     std::fill(out.indices.begin() + pairs, out.indices.end(), 0);
 }
 
+namespace {
+
+/// Per axis, the smallest and largest displacement x - x0, and the largest |coordinate| seen (the
+/// scale of the rounding margin). min and max drop NaN: the second pass catches it.
 template <int D>
-void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
-                                NeighbourList& out) {
-    // Largest displacement since the candidates were built (exact, so deterministic).
-    double moved2 = std::numeric_limits<double>::infinity();
-    if (candidates_.particles == n && radius_ == radius && !x0_.empty()) {
-        moved2 = pool.reduce<double>(
-            n, 0.0,
-            [&](Index b, Index e) {
-                double m = 0.0;
-                for (Index i = b; i < e; ++i) {
-                    double d2 = 0.0;
-                    for (int a = 0; a < D; ++a) {
-                        const double d = x.c[a][i] - x0_[static_cast<std::size_t>(D * i + a)];
-                        d2 += d * d;
-                    }
-                    m = std::max(m, d2);
-                }
-                return m;
-            },
-            [](double a, double b) { return std::max(a, b); });
+struct Drift {
+    std::array<double, D> lo, hi;
+    double scale;
+};
+
+template <int D>
+Drift<D> drift_of(VecView<D, const double> x, const std::array<std::vector<double>, D>& x0, Index b, Index e) {
+    Drift<D> d;
+    d.lo.fill(std::numeric_limits<double>::infinity());
+    d.hi.fill(-std::numeric_limits<double>::infinity());
+    d.scale = 0.0;
+    for (int a = 0; a < D; ++a) {
+        const double* xa = x.c[a];
+        const double* x0a = x0[static_cast<std::size_t>(a)].data();
+        double lo = d.lo[a], hi = d.hi[a], s = d.scale;
+        for (Index i = b; i < e; ++i) {
+            const double u = xa[i] - x0a[i];
+            lo = std::min(lo, u);
+            hi = std::max(hi, u);
+            s = std::max({s, std::abs(xa[i]), std::abs(x0a[i])});
+        }
+        d.lo[a] = lo;
+        d.hi[a] = hi;
+        d.scale = s;
     }
-    const double half_skin = 0.5 * skin_ * radius;
-    if (!(moved2 <= half_skin * half_skin)) {
-        build_neighbours<D>(x, n, radius * (1.0 + skin_), pool, candidates_, &grid_scratch_);
-        x0_.resize(static_cast<std::size_t>(D * n));
-        for (Index i = 0; i < n; ++i)
-            for (int a = 0; a < D; ++a) x0_[static_cast<std::size_t>(D * i + a)] = x.c[a][i];
-        radius_ = radius;
-        ++candidate_builds_;
-    }
+    return d;
+}
+
+}  // namespace
+
+template <int D>
+void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidates, double radius, ThreadPool& pool,
+                       NeighbourList& out, std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>& scratch,
+                       bool simd) {
+    const auto& c = candidates;
+    const Index n = c.particles;
     const double r2 = radius * radius;
     out.particles = n;
     out.radius = radius;
     out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
-    const auto& c = candidates_;
-    scratch_.resize(c.indices.size());
-    // One branch-free distance pass into the candidates' slots, then a compaction.
+    scratch.resize(c.indices.size());
+    // One distance pass into the candidates' slots (kept in order: candidates are sorted, so is the
+    // result), then a compaction. The SIMD test gathers lanes candidates' coordinates and rounds
+    // exactly as dist2 does.
     pool.for_ranges(n, [&](Index b, Index e) {
+        const std::array<const double*, D> xc = x.c;
         for (Index i = b; i < e; ++i) {
-            NeighbourIndex* dst = scratch_.data() + c.begin(i);
+            NeighbourIndex* dst = scratch.data() + c.begin(i);
+            const NeighbourIndex* cand = c.indices.data();
+            const Index p0 = c.begin(i), p1 = c.end(i);
             Index k = 0;
-            for (Index p = c.begin(i); p < c.end(i); ++p) {
-                const NeighbourIndex j = c.indices[static_cast<std::size_t>(p)];
+            Index p = p0;
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+            __m512d xi[D];
+            for (int a = 0; a < D; ++a) xi[a] = _mm512_set1_pd(xc[a][i]);
+            const __m512d rr = _mm512_set1_pd(r2);
+            for (; simd && p < p1; p += 8) {
+                // The last vector of a list loads and gathers its own lanes only.
+                const __mmask8 live = p1 - p < 8 ? static_cast<__mmask8>((1u << (p1 - p)) - 1u) : __mmask8(0xff);
+                const __m256i j = _mm256_maskz_loadu_epi32(live, cand + p);
+                const __m512d zero = _mm512_setzero_pd();
+                __m512d d = _mm512_sub_pd(_mm512_mask_i32gather_pd(zero, live, j, xc[0], 8), xi[0]);
+                __m512d s = _mm512_mul_pd(d, d);
+                for (int a = 1; a < D; ++a) {
+                    d = _mm512_sub_pd(_mm512_mask_i32gather_pd(zero, live, j, xc[a], 8), xi[a]);
+                    s = _mm512_add_pd(s, _mm512_mul_pd(d, d));
+                }
+                const __mmask8 m = _mm512_mask_cmp_pd_mask(live, s, rr, _CMP_LT_OQ);
+                // A masked store of the accepted lanes only: a full one could overwrite the first
+                // slots of the next particle's list, which another thread may have written.
+                const int taken = std::popcount(static_cast<unsigned>(m));
+                _mm256_mask_storeu_epi32(dst + k, static_cast<__mmask8>((1u << taken) - 1u), _mm256_maskz_compress_epi32(m, j));
+                k += taken;
+            }
+#else
+            static_cast<void>(simd);
+#endif
+            for (; p < p1; ++p) {
+                const NeighbourIndex j = cand[p];
                 dst[k] = j;
-                k += dist2<D>(x, i, j) < r2;  // candidates are sorted, so is the result
+                double s = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    const double d = xc[a][j] - xc[a][i];
+                    s += d * d;
+                }
+                k += s < r2;
             }
             out.offsets[static_cast<std::size_t>(i + 1)] = k;
         }
@@ -461,11 +506,69 @@ void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radi
     out.indices.resize(static_cast<std::size_t>(padded_size(out.pairs())));
     pool.for_ranges(n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const NeighbourIndex* src = scratch_.data() + c.begin(i);
+            const NeighbourIndex* src = scratch.data() + c.begin(i);
             std::copy(src, src + (out.end(i) - out.begin(i)), out.indices.data() + out.begin(i));
         }
     });
     std::fill(out.indices.begin() + out.pairs(), out.indices.end(), 0);
+}
+
+template <int D>
+void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
+                                NeighbourList& out) {
+    // The candidates hold every pair closer than radius (1 + skin) at x0. Write u_i = x_i - x0_i and
+    // take any vector c: |x_i - x_j| >= |x0_i - x0_j| - |u_i - c| - |u_j - c|, so while every
+    // |u_i - c| <= skin radius / 2 no pair outside the candidates can be closer than radius. With c
+    // the centre of the displacements' bounding box, a rigid translation (however far) moves no
+    // |u_i - c|, and triggers no rebuild. Exact min/max reductions: the decision is deterministic.
+    bool rebuild = !(candidates_.particles == n && radius_ == radius && !x0_[0].empty());
+    if (!rebuild) {
+        Drift<D> init;
+        init.lo.fill(std::numeric_limits<double>::infinity());
+        init.hi.fill(-std::numeric_limits<double>::infinity());
+        init.scale = 0.0;
+        const Drift<D> box = pool.reduce<Drift<D>>(
+            n, init, [&](Index b, Index e) { return drift_of<D>(x, x0_, b, e); },
+            [](Drift<D> acc, const Drift<D>& part) {
+                for (int a = 0; a < D; ++a) {
+                    acc.lo[a] = std::min(acc.lo[a], part.lo[a]);
+                    acc.hi[a] = std::max(acc.hi[a], part.hi[a]);
+                }
+                acc.scale = std::max(acc.scale, part.scale);
+                return acc;
+            },
+            4096);
+        std::array<double, D> centre;
+        for (int a = 0; a < D; ++a) centre[a] = 0.5 * (box.lo[a] + box.hi[a]);
+        constexpr double infinity = std::numeric_limits<double>::infinity();
+        const double moved2 = pool.reduce<double>(
+            n, 0.0,
+            [&](Index b, Index e) {
+                double m = 0.0;
+                for (Index i = b; i < e; ++i) {
+                    double d2 = 0.0;
+                    for (int a = 0; a < D; ++a) {
+                        const double d = (x.c[a][i] - x0_[static_cast<std::size_t>(a)][static_cast<std::size_t>(i)]) - centre[a];
+                        d2 += d * d;
+                    }
+                    m = std::max(m, d2);
+                    if (!(d2 < infinity)) return infinity;  // a non-finite point: rebuild (and fail there)
+                }
+                return m;
+            },
+            [](double a, double b) { return std::max(a, b); }, 4096);
+        // Rounding margin: the distances of both builds and the displacements are rounded at the
+        // scale of the coordinates; a rebuild too many costs time, a pair too few would be wrong.
+        const double limit = 0.5 * skin_ * radius * (1.0 - 1e-9) - 1e-12 * (radius + box.scale);
+        rebuild = !(moved2 <= limit * limit) || !(limit > 0.0);
+    }
+    if (rebuild) {
+        build_neighbours<D>(x, n, radius * (1.0 + skin_), pool, candidates_, &grid_scratch_);
+        for (int a = 0; a < D; ++a) x0_[static_cast<std::size_t>(a)].assign(x.c[a], x.c[a] + n);
+        radius_ = radius;
+        ++candidate_builds_;
+    }
+    filter_neighbours<D>(x, candidates_, radius, pool, out, scratch_, true);
 }
 
 template <int D>
@@ -507,6 +610,10 @@ template void build_neighbours<2>(VecView<2, const double>, Index, double, Threa
                                   NeighbourScratch*);
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,
                                   NeighbourScratch*);
+template void filter_neighbours<2>(VecView<2, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
+                                   std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>&, bool);
+template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
+                                   std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>&, bool);
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);

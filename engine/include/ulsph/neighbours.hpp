@@ -4,6 +4,7 @@
 #include "ulsph/fields.hpp"
 #include "ulsph/thread_pool.hpp"
 
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -56,10 +57,22 @@ template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
                       NeighbourScratch* scratch = nullptr);
 
+/// The pairs of `candidates` (lists sorted, indices padded as build_neighbours leaves them) closer
+/// than radius at x, into out: exactly build_neighbours(x, radius) when every such pair is a
+/// candidate. One SIMD distance test per 8 candidates (AVX-512 gathers; scalar elsewhere), rounded
+/// as the brute force does; `simd = false` runs the scalar loop alone (the same lists, for tests and
+/// benchmarks). `scratch` is reused memory.
+template <int D>
+void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidates, double radius, ThreadPool& pool,
+                       NeighbourList& out, std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>& scratch,
+                       bool simd = true);
+
 /// Repeated neighbour builds of slowly moving points (the updated Lagrangian reference) through a
 /// Verlet candidate list: candidates within radius (1 + skin) come from the cell list, and are
-/// rebuilt only when some point has moved more than skin * radius / 2 since; each build then
-/// filters the candidates. The lists are exactly those of build_neighbours.
+/// rebuilt only when the points have moved relative to one another: when some |u_i - c| exceeds
+/// skin * radius / 2, u_i the displacement since the candidate build and c the centre of the
+/// displacements' bounding box (a rigid translation rebuilds nothing). Each build then filters the
+/// candidates. The lists are exactly those of build_neighbours.
 template <int D>
 class NeighbourBuilder {
 public:
@@ -72,7 +85,7 @@ private:
     double radius_ = 0.0;
     int candidate_builds_ = 0;
     NeighbourList candidates_;
-    std::vector<double> x0_;  ///< positions at the last candidate build, point-major
+    std::array<std::vector<double>, D> x0_;  ///< positions at the last candidate build, per axis
     std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_;
     NeighbourScratch grid_scratch_;
 };
