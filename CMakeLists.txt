@@ -73,7 +73,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside correction.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -88,6 +88,7 @@ add_library(ulsph_engine
   engine/src/contact.cpp
   engine/src/solver.cpp
   kernels/src/total_lagrangian.cpp
+  kernels/src/correction.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)
@@ -98,6 +99,8 @@ target_include_directories(ulsph_engine PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_engine PUBLIC Eigen3::Eigen Threads::Threads PRIVATE $<BUILD_INTERFACE:xsimd>)
+# The corrections' scalar reference (KernelCorrection's simd = false path): built in, not installed.
+target_include_directories(ulsph_engine PRIVATE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/kernels/reference>)
 # The SIMD and scalar distance tests must round alike (see the file's head): no fused multiply-add.
 set_source_files_properties(engine/src/neighbours.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 

@@ -6,6 +6,7 @@
 // the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
 // bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak.
+#include "ulsph/kernels/correction.hpp"
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/radial_simd.hpp"
 #include "ulsph/kernels/smoothing.hpp"
@@ -229,6 +230,47 @@ void BM_RadialDerivatives(benchmark::State& bs) {
     bs.counters["bytes_per_second"] = benchmark::Counter(double(bs.iterations()) * double(m) * 24.0, benchmark::Counter::kIsRate);
 }
 
+/// Outputs and scratch of the corrections (one set for both benchmarks).
+struct CorrectionBuffers {
+    std::vector<AlignedBuffer> dX, L, beta, Ah, Lh, self;
+    AlignedBuffer vj, w, wa, condition;
+};
+
+CorrectionBuffers& correction_buffers() {
+    static const std::unique_ptr<CorrectionBuffers> c = [] {
+        const Lattice& t = lattice();
+        const Index pairs = t.offsets.back();
+        auto p = std::make_unique<CorrectionBuffers>();
+        p->dX.assign(D, AlignedBuffer(pairs));
+        p->vj.resize(pairs), p->w.resize(pairs), p->wa.resize(pairs);
+        p->L.assign(D * D, AlignedBuffer(t.n)), p->Ah.assign(D * D, AlignedBuffer(t.n));
+        p->beta.assign(D, AlignedBuffer(t.n)), p->Lh.assign(D, AlignedBuffer(t.n)), p->self.assign(D, AlignedBuffer(t.n));
+        p->condition.resize(t.n);
+        return p;
+    }();
+    return *c;
+}
+
+/// The kernel correction of kernels/correction.hpp (with `hessian`, the Hessian correction too)
+/// as KernelCorrection runs it at each reference update: w (and wa) per pair, L, beta (and the
+/// Hessian terms) per particle. Counters: bytes and flops per pair without the radial formula.
+template <bool hessian>
+void BM_KernelCorrection(benchmark::State& bs) {
+    const Lattice& t = lattice();
+    CorrectionBuffers& c = correction_buffers();
+    const k::Kernel<D> kernel(k::KernelKind::CubicSpline, 1.31);
+    const k::CorrectionOptions o{hessian, 0.5, 1e-8};
+    k::CorrectionScratch<D> scratch{{c.dX[0].data(), c.dX[1].data(), c.dX[2].data()}, c.vj.data()};
+    k::CorrectionOutputs<D> res{out<D * D>(c.L), out<D>(c.beta), out<D * D>(c.Ah), out<D>(c.Lh), out<D>(c.self),
+                                c.condition.data()};
+    using Cost = k::CorrectionPairCost<D>;
+    run(bs, Cost::stream_bytes, 8.0 * (D + 1), Cost::gradient_flops + (hessian ? Cost::hessian_flops : 0.0),
+        [&](Index b, Index e) {
+            k::kernel_correction<D>(kernel, t.pairs(), in<D>(t.X), t.V.data(), o, {b, e}, scratch, c.w.data(),
+                                    c.wa.data(), res);
+        });
+}
+
 #if defined(__AVX512F__)
 /// Route (b) of issue 9 item 2, measured here only (not in the engine): F by SIMD over 8
 /// consecutive particles with SELL-8 padded pair lists (sigma = 1: the lattice's counts are
@@ -357,4 +399,6 @@ ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_GradientAndStressFused);
 ULSPH_BENCH(BM_InternalForce);
 ULSPH_BENCH(BM_RadialDerivatives);
+ULSPH_BENCH(BM_KernelCorrection<false>)->Name("BM_KernelCorrection");
+ULSPH_BENCH(BM_KernelCorrection<true>)->Name("BM_KernelAndHessianCorrection");
 BENCHMARK_MAIN();

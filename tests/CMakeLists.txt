@@ -9,7 +9,7 @@ add_library(ulsph_reference STATIC reference/reference.cpp)
 target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
-set(ULSPH_TESTS kernels pair_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)

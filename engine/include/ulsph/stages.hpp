@@ -37,10 +37,9 @@ private:
 /// of section 6 (A and B corrections) in the factored form the stabilized stages use. Fails
 /// on a singular or ill-conditioned moment matrix, naming the particle.
 ///
-/// The default path is SIMD (xsimd): neighbour data is gathered once into per-pair SoA
-/// scratch, then the kernel derivatives run as a flat vector loop over pairs and the moment
-/// sums as vector loops over each particle's contiguous pairs. `simd = false` selects the
-/// scalar reference (Eigen, pair by pair) that the tests compare against.
+/// The stage hands particle ranges to the pure kernel kernels::kernel_correction
+/// (kernels/correction.hpp: SIMD over pairs, xsimd). `simd = false` selects its scalar reference
+/// (kernels/reference/, Eigen, pair by pair) that the tests compare against.
 template <int D>
 class KernelCorrection final : public Stage<D> {
 public:
@@ -65,13 +64,7 @@ public:
     static constexpr double min_condition_ratio = 1e-8;
 
 private:
-    void run_reference(StepContext<D>& ctx, std::vector<double>& condition);
-    void run_simd(StepContext<D>& ctx, std::vector<double>& condition);
-    /// Dense per-particle algebra shared by both paths: L, beta, and the Hessian terms.
-    struct Moments;
-    void finish_particle(StepContext<D>& ctx, Index i, const Moments& m, std::vector<double>& condition) const;
     Options o_;
-    double w0_ = 0.0;                  ///< W''(0), set once per run
     std::array<AlignedBuffer, D> dX_;  ///< per-pair scratch (SIMD path)
     AlignedBuffer vj_;
 };
