@@ -71,7 +71,7 @@ void BM_Filter(benchmark::State& state) {
     ulsph::ThreadPool pool(static_cast<int>(state.range(0)));
     ulsph::NeighbourList candidates, out;
     ulsph::build_neighbours<D>(lattice.view(), lattice.n, 1.25 * lattice.radius, pool, candidates);
-    std::vector<ulsph::NeighbourIndex, ulsph::HugePageAllocator<ulsph::NeighbourIndex>> scratch;
+    ulsph::FilterScratch scratch;
     for (auto _ : state) {
         ulsph::filter_neighbours<D>(lattice.view(), candidates, lattice.radius, pool, out, scratch, simd);
         benchmark::DoNotOptimize(out.indices.data());

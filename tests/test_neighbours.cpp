@@ -171,7 +171,7 @@ void check_filter(unsigned seed) {
         ThreadPool pool(threads);
         NeighbourList candidates, simd, scalar;
         build_neighbours<D>(s.vec(Field::Position), n, 1.3 * radius, pool, candidates);
-        std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch;
+        FilterScratch scratch;
         filter_neighbours<D>(s.vec(Field::Position), candidates, radius, pool, simd, scratch, true);
         filter_neighbours<D>(s.vec(Field::Position), candidates, radius, pool, scalar, scratch, false);
         const NeighbourList ref = brute_force_neighbours<D>(s.vec(Field::Position), n, radius);

@@ -442,52 +442,83 @@ Drift<D> drift_of(VecView<D, const double> x, const std::array<std::vector<doubl
 
 }  // namespace
 
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+// GCC 12 warns inside its own AVX-512 headers (their _mm512_undefined_pd pass-through operands).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+/// Bit k of the result is set when candidate j[k] is closer than sqrt(r2) to the point whose
+/// record is broadcast in xi (x, y, z, 0, x, y, z, 0). Each candidate's record is one 256-bit load;
+/// the squares are summed as ((d0 d0 + d1 d1) + d2 d2) + 0, which rounds as dist2 does.
+inline unsigned closer_records(const double* rec, const NeighbourIndex* j, __m512d xi, __m512d r2) {
+    __m512d s[4];
+    for (int k = 0; k < 4; ++k) {
+        const __m512d two = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_load_pd(rec + 4 * std::size_t(j[2 * k]))),
+                                               _mm256_load_pd(rec + 4 * std::size_t(j[2 * k + 1])), 1);
+        const __m512d d = _mm512_sub_pd(two, xi);
+        s[k] = _mm512_mul_pd(d, d);  // [x0 y0 z0 0 | x1 y1 z1 0] squared, candidates 2k and 2k + 1
+    }
+    // Per 128-bit lane: (x x', z z') and (y y', 0 0) of two records, summed: (x + y, z + 0).
+    __m512d v[2];
+    for (int h = 0; h < 2; ++h) {
+        const __m512d t = _mm512_add_pd(_mm512_unpacklo_pd(s[2 * h], s[2 * h + 1]), _mm512_unpackhi_pd(s[2 * h], s[2 * h + 1]));
+        v[h] = _mm512_add_pd(t, _mm512_permutex_pd(t, 0x4E));  // (x + y) + z, twice per 256-bit half
+    }
+    // v[0] = [c0 c2 c0 c2 c1 c3 c1 c3], v[1] the same for c4..c7: blend to [c0 c2 c4 c6 c1 c3 c5 c7].
+    const __m512d all = _mm512_mask_blend_pd(0xCC, v[0], v[1]);
+    const unsigned m = _mm512_cmp_pd_mask(all, r2, _CMP_LT_OQ);
+    return static_cast<unsigned>(_pdep_u32(m & 0xFu, 0x55u) | _pdep_u32(m >> 4, 0xAAu));
+}
+#pragma GCC diagnostic pop
+#endif
+
 template <int D>
 void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidates, double radius, ThreadPool& pool,
-                       NeighbourList& out, std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>& scratch,
-                       bool simd) {
+                       NeighbourList& out, FilterScratch& scratch, bool simd) {
     const auto& c = candidates;
     const Index n = c.particles;
     const double r2 = radius * radius;
     out.particles = n;
     out.radius = radius;
     out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
-    scratch.resize(c.indices.size());
+    scratch.slots.resize(c.indices.size());
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+    const bool records = simd && D == 3;
+    if (records) {
+        scratch.records.resize_for_overwrite(4 * n);
+        double* rec = scratch.records.data();
+        pool.for_ranges(n, [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i) {
+                for (int a = 0; a < D; ++a) rec[4 * i + a] = x.c[a][i];
+                rec[4 * i + 3] = 0.0;
+            }
+        }, 4096);
+    }
+#else
+    static_cast<void>(simd);
+#endif
     // One distance pass into the candidates' slots (kept in order: candidates are sorted, so is the
-    // result), then a compaction. The SIMD test gathers lanes candidates' coordinates and rounds
-    // exactly as dist2 does.
+    // result), then a compaction.
     pool.for_ranges(n, [&](Index b, Index e) {
         const std::array<const double*, D> xc = x.c;
         for (Index i = b; i < e; ++i) {
-            NeighbourIndex* dst = scratch.data() + c.begin(i);
+            NeighbourIndex* dst = scratch.slots.data() + c.begin(i);
             const NeighbourIndex* cand = c.indices.data();
-            const Index p0 = c.begin(i), p1 = c.end(i);
+            const Index p1 = c.end(i);
             Index k = 0;
-            Index p = p0;
-#if defined(__AVX512F__) && defined(__AVX512VL__)
-            __m512d xi[D];
-            for (int a = 0; a < D; ++a) xi[a] = _mm512_set1_pd(xc[a][i]);
-            const __m512d rr = _mm512_set1_pd(r2);
-            for (; simd && p < p1; p += 8) {
-                // The last vector of a list loads and gathers its own lanes only.
-                const __mmask8 live = p1 - p < 8 ? static_cast<__mmask8>((1u << (p1 - p)) - 1u) : __mmask8(0xff);
-                const __m256i j = _mm256_maskz_loadu_epi32(live, cand + p);
-                const __m512d zero = _mm512_setzero_pd();
-                __m512d d = _mm512_sub_pd(_mm512_mask_i32gather_pd(zero, live, j, xc[0], 8), xi[0]);
-                __m512d s = _mm512_mul_pd(d, d);
-                for (int a = 1; a < D; ++a) {
-                    d = _mm512_sub_pd(_mm512_mask_i32gather_pd(zero, live, j, xc[a], 8), xi[a]);
-                    s = _mm512_add_pd(s, _mm512_mul_pd(d, d));
+            Index p = c.begin(i);
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+            if (records) {
+                const double* rec = scratch.records.data();
+                const __m512d xi = _mm512_broadcast_f64x4(_mm256_load_pd(rec + 4 * i));
+                const __m512d rr = _mm512_set1_pd(r2);
+                for (; p + 8 <= p1; p += 8) {
+                    const unsigned m = closer_records(rec, cand + p, xi, rr);
+                    const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(cand + p));
+                    // A full store stays inside this particle's slots (k <= p - begin and p + 8 <= p1).
+                    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst + k), _mm256_maskz_compress_epi32(static_cast<__mmask8>(m), j));
+                    k += std::popcount(m);
                 }
-                const __mmask8 m = _mm512_mask_cmp_pd_mask(live, s, rr, _CMP_LT_OQ);
-                // A masked store of the accepted lanes only: a full one could overwrite the first
-                // slots of the next particle's list, which another thread may have written.
-                const int taken = std::popcount(static_cast<unsigned>(m));
-                _mm256_mask_storeu_epi32(dst + k, static_cast<__mmask8>((1u << taken) - 1u), _mm256_maskz_compress_epi32(m, j));
-                k += taken;
             }
-#else
-            static_cast<void>(simd);
 #endif
             for (; p < p1; ++p) {
                 const NeighbourIndex j = cand[p];
@@ -506,7 +537,7 @@ void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidat
     out.indices.resize(static_cast<std::size_t>(padded_size(out.pairs())));
     pool.for_ranges(n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const NeighbourIndex* src = scratch.data() + c.begin(i);
+            const NeighbourIndex* src = scratch.slots.data() + c.begin(i);
             std::copy(src, src + (out.end(i) - out.begin(i)), out.indices.data() + out.begin(i));
         }
     });
@@ -611,9 +642,9 @@ template void build_neighbours<2>(VecView<2, const double>, Index, double, Threa
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,
                                   NeighbourScratch*);
 template void filter_neighbours<2>(VecView<2, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
-                                   std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>&, bool);
+                                   FilterScratch&, bool);
 template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
-                                   std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>&, bool);
+                                   FilterScratch&, bool);
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);

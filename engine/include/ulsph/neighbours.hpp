@@ -57,15 +57,20 @@ template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
                       NeighbourScratch* scratch = nullptr);
 
-/// The pairs of `candidates` (lists sorted, indices padded as build_neighbours leaves them) closer
-/// than radius at x, into out: exactly build_neighbours(x, radius) when every such pair is a
-/// candidate. One SIMD distance test per 8 candidates (AVX-512 gathers; scalar elsewhere), rounded
-/// as the brute force does; `simd = false` runs the scalar loop alone (the same lists, for tests and
-/// benchmarks). `scratch` is reused memory.
+/// Memory that repeated filter_neighbours calls reuse.
+struct FilterScratch {
+    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> slots;  ///< accepted indices in the candidates' slots
+    AlignedBuffer records;                                                ///< per particle (x, y, z, 0)
+};
+
+/// The pairs of `candidates` (lists sorted) closer than radius at x, into out: exactly
+/// build_neighbours(x, radius) when every such pair is a candidate. With AVX-512, 8 candidates per
+/// step from packed (x, y, z, 0) records, no gathers, rounded as the brute force does (3-D; 2-D
+/// and other instruction sets run the scalar loop); `simd = false` runs the scalar loop alone
+/// (the same lists, for tests and benchmarks).
 template <int D>
 void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidates, double radius, ThreadPool& pool,
-                       NeighbourList& out, std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>& scratch,
-                       bool simd = true);
+                       NeighbourList& out, FilterScratch& scratch, bool simd = true);
 
 /// Repeated neighbour builds of slowly moving points (the updated Lagrangian reference) through a
 /// Verlet candidate list: candidates within radius (1 + skin) come from the cell list, and are
@@ -86,7 +91,7 @@ private:
     int candidate_builds_ = 0;
     NeighbourList candidates_;
     std::array<std::vector<double>, D> x0_;  ///< positions at the last candidate build, per axis
-    std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>> scratch_;
+    FilterScratch scratch_;
     NeighbourScratch grid_scratch_;
 };
 
