@@ -230,10 +230,10 @@ void BM_RadialDerivatives(benchmark::State& bs) {
     bs.counters["bytes_per_second"] = benchmark::Counter(double(bs.iterations()) * double(m) * 24.0, benchmark::Counter::kIsRate);
 }
 
-/// Outputs and scratch of the corrections (one set for both benchmarks).
+/// Outputs of the corrections (one set for both benchmarks).
 struct CorrectionBuffers {
-    std::vector<AlignedBuffer> dX, L, beta, Ah, Lh, self;
-    AlignedBuffer vj, w, wa, condition;
+    std::vector<AlignedBuffer> L, beta, Ah, Lh, self;
+    AlignedBuffer w, wa, condition;
 };
 
 CorrectionBuffers& correction_buffers() {
@@ -241,8 +241,7 @@ CorrectionBuffers& correction_buffers() {
         const Lattice& t = lattice();
         const Index pairs = t.offsets.back();
         auto p = std::make_unique<CorrectionBuffers>();
-        p->dX.assign(D, AlignedBuffer(pairs));
-        p->vj.resize(pairs), p->w.resize(pairs), p->wa.resize(pairs);
+        p->w.resize(pairs), p->wa.resize(pairs);
         p->L.assign(D * D, AlignedBuffer(t.n)), p->Ah.assign(D * D, AlignedBuffer(t.n));
         p->beta.assign(D, AlignedBuffer(t.n)), p->Lh.assign(D, AlignedBuffer(t.n)), p->self.assign(D, AlignedBuffer(t.n));
         p->condition.resize(t.n);
@@ -260,13 +259,12 @@ void BM_KernelCorrection(benchmark::State& bs) {
     CorrectionBuffers& c = correction_buffers();
     const k::Kernel<D> kernel(k::KernelKind::CubicSpline, 1.31);
     const k::CorrectionOptions o{hessian, 0.5, 1e-8};
-    k::CorrectionScratch<D> scratch{{c.dX[0].data(), c.dX[1].data(), c.dX[2].data()}, c.vj.data()};
     k::CorrectionOutputs<D> res{out<D * D>(c.L), out<D>(c.beta), out<D * D>(c.Ah), out<D>(c.Lh), out<D>(c.self),
                                 c.condition.data()};
     using Cost = k::CorrectionPairCost<D>;
     run(bs, Cost::stream_bytes, 8.0 * (D + 1), Cost::gradient_flops + (hessian ? Cost::hessian_flops : 0.0),
         [&](Index b, Index e) {
-            k::kernel_correction<D>(kernel, t.pairs(), in<D>(t.X), t.V.data(), o, {b, e}, scratch, c.w.data(),
+            k::kernel_correction<D>(kernel, t.pairs(), in<D>(t.X), t.V.data(), o, {b, e}, c.w.data(),
                                     c.wa.data(), res);
         });
 }

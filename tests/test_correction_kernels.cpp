@@ -94,18 +94,13 @@ void check_correction(KernelKind kind, bool hessian) {
     const std::int64_t pairs = lat.offsets.back();
     const Kernel<D> kernel(kind, lat.h);
     const CorrectionOptions o{hessian, 0.5 * lat.dx, 1e-8};
-    std::vector<std::vector<double>> dX(D, std::vector<double>(static_cast<std::size_t>(pairs)));
-    std::vector<double> vj(static_cast<std::size_t>(pairs));
-    CorrectionScratch<D> scratch;
-    for (int a = 0; a < D; ++a) scratch.dX[a] = dX[a].data();
-    scratch.vj = vj.data();
 
     Result<D> simd(lat.n, pairs), split(lat.n, pairs), ref(lat.n, pairs);
-    kernel_correction<D>(kernel, lat.pairs(), lat.positions(), lat.V.data(), o, {0, lat.n}, scratch, simd.w.data(),
+    kernel_correction<D>(kernel, lat.pairs(), lat.positions(), lat.V.data(), o, {0, lat.n}, simd.w.data(),
                          simd.wa.data(), simd.out);
     for (std::int64_t b = 0; b < lat.n; b += 37)
         kernel_correction<D>(kernel, lat.pairs(), lat.positions(), lat.V.data(), o, {b, std::min(lat.n, b + 37)},
-                             scratch, split.w.data(), split.wa.data(), split.out);
+                             split.w.data(), split.wa.data(), split.out);
     reference::kernel_correction<D>(kernel, lat.pairs(), lat.positions(), lat.V.data(), o, {0, lat.n}, ref.w.data(),
                                     ref.wa.data(), ref.out);
     // The same bits whatever the ranges.

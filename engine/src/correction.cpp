@@ -37,16 +37,9 @@ void KernelCorrection<D>::run(StepContext<D>& ctx) {
         out.self = ps.vec(Field::HessianSelf).c;
     }
     out.condition = condition.data();
-    kernels::CorrectionScratch<D> scratch;
-    if (o_.simd) {
-        for (auto& b : dX_) b.resize_for_overwrite(nl.pairs());
-        vj_.resize_for_overwrite(nl.pairs());
-        for (int a = 0; a < D; ++a) scratch.dX[a] = dX_[a].data();
-        scratch.vj = vj_.data();
-    }
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
         if (o_.simd)
-            kernels::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, scratch, w, wa, out);
+            kernels::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, w, wa, out);
         else
             kernels::reference::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, w, wa, out);
     });

@@ -10,6 +10,9 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include <algorithm>
+#include <vector>
+
 
 namespace ulsph::kernels {
 
@@ -91,29 +94,34 @@ void finish_correction(const CorrectionMoments<D>& m, double Vi, double w0, cons
     out.condition[i] = ratio;
 }
 
+namespace {
+
+/// The particles [b, e): their pairs' dX and V_j in `scratch` (indexed from the block's first pair
+/// q0, (D + 1) arrays of `stride`), then the radial loop, then the moments.
 template <int D>
-void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const double* V, const CorrectionOptions& o,
-                       ParticleRange r, CorrectionScratch<D> scratch, double* w, double* wa,
-                       const CorrectionOutputs<D>& out) {
+void correction_block(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const double* V, const CorrectionOptions& o,
+                      std::int64_t b, std::int64_t e, double* scratch, std::int64_t stride, double* w, double* wa,
+                      const CorrectionOutputs<D>& out) {
     using batch = xsimd::batch<double>;
     constexpr std::int64_t W = static_cast<std::int64_t>(batch::size);
     constexpr Sym<D> sym;
-    const std::array<double*, D> dX = scratch.dX;
-    double* vj = scratch.vj;
+    const std::int64_t q0 = pl.offsets[b];
+    std::array<double*, D> dX;
+    for (int a = 0; a < D; ++a) dX[a] = scratch + a * stride;
+    double* vj = scratch + D * stride;
     const bool hess = o.hessian;
     const double w0 = kernel.radial(0.0).d2;
-    const std::int64_t b = r.begin, e = r.end;
 
-    // 1. Gather the neighbours' data once into per-pair SoA arrays.
+    // 1. Gather the neighbours' data once into per-pair SoA arrays (cache-resident: one block).
     for (std::int64_t i = b; i < e; ++i)
         for (std::int64_t p = pl.offsets[i]; p < pl.offsets[i + 1]; ++p) {
             const std::int64_t j = pl.indices[p];
-            for (int a = 0; a < D; ++a) dX[a][p] = X[a][i] - X[a][j];
-            vj[p] = V[j];
+            for (int a = 0; a < D; ++a) dX[a][p - q0] = X[a][i] - X[a][j];
+            vj[p - q0] = V[j];
         }
-    // 2. Kernel derivatives: a flat vector loop over this range's pairs. The last partial vector
-    // goes through the same batch code (padded), so a pair's bits do not depend on the ranges.
-    const std::int64_t p0 = pl.offsets[b], p1 = pl.offsets[e];
+    // 2. Kernel derivatives: a flat vector loop over the block's pairs. The last partial vector
+    // goes through the same batch code (padded), so a pair's bits do not depend on the blocks.
+    const std::int64_t p1 = pl.offsets[e];
     const auto block = [&](const std::array<const double*, D>& d, const double* vol, double* wo, double* wao) {
         batch r2(0.0);
         for (int a = 0; a < D; ++a) {
@@ -127,18 +135,18 @@ void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const 
         (v * c).store_unaligned(wo);
         if (hess) (v * (d2 - c) / r2).store_unaligned(wao);
     };
-    std::int64_t p = p0;
+    std::int64_t p = q0;
     for (; p + W <= p1; p += W) {
         std::array<const double*, D> d;
-        for (int a = 0; a < D; ++a) d[a] = dX[a] + p;
-        block(d, vj + p, w + p, wa + p);
+        for (int a = 0; a < D; ++a) d[a] = dX[a] + (p - q0);
+        block(d, vj + (p - q0), w + p, wa + p);
     }
     if (p < p1) {
         alignas(64) double dt[D][W], vt[W], wt[W], wat[W];
         const std::int64_t m = p1 - p;
         for (std::int64_t l = 0; l < W; ++l) {
-            for (int a = 0; a < D; ++a) dt[a][l] = l < m ? dX[a][p + l] : 1.0;  // padding: r > 0, weight 0
-            vt[l] = l < m ? vj[p + l] : 0.0;
+            for (int a = 0; a < D; ++a) dt[a][l] = l < m ? dX[a][p - q0 + l] : 1.0;  // padding: r > 0, weight 0
+            vt[l] = l < m ? vj[p - q0 + l] : 0.0;
         }
         std::array<const double*, D> d;
         for (int a = 0; a < D; ++a) d[a] = dt[a];
@@ -161,11 +169,11 @@ void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const 
         be.fill(batch(0.0));
         m0.fill(batch(0.0));
         batch sw(0.0);
-        const std::int64_t q0 = pl.offsets[i], q1 = pl.offsets[i + 1];
-        std::int64_t q = q0;
+        const std::int64_t q1 = pl.offsets[i + 1];
+        std::int64_t q = pl.offsets[i];
         for (; q + W <= q1; q += W) {
             std::array<batch, D> d;
-            for (int a = 0; a < D; ++a) d[a] = batch::load_unaligned(dX[a] + q);
+            for (int a = 0; a < D; ++a) d[a] = batch::load_unaligned(dX[a] + (q - q0));
             const batch wq = batch::load_unaligned(w + q);
             sw += wq;
             for (int a = 0; a < D; ++a) be[a] = xsimd::fma(wq, d[a], be[a]);
@@ -174,7 +182,7 @@ void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const 
                 M2[t] = xsimd::fma(wq * d[u], d[v], M2[t]);
             }
             if (hess) {
-                const batch vq = batch::load_unaligned(vj + q);
+                const batch vq = batch::load_unaligned(vj + (q - q0));
                 const batch aq = batch::load_unaligned(wa + q);
                 for (int a = 0; a < D; ++a) m0[a] = xsimd::fma(vq, d[a], m0[a]);
                 for (int t = 0; t < Sym<D>::n2; ++t) {
@@ -202,19 +210,19 @@ void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const 
         m.sw = xsimd::hadd(sw);
         for (; q < q1; ++q) {
             double d[D];
-            for (int a = 0; a < D; ++a) d[a] = dX[a][q];
+            for (int a = 0; a < D; ++a) d[a] = dX[a][q - q0];
             m.sw += w[q];
             for (int a = 0; a < D; ++a) m.beta[a] += w[q] * d[a];
             for (int t = 0; t < Sym<D>::n2; ++t) {
                 const auto [u, v] = sym.two[static_cast<std::size_t>(t)];
                 m.M2[t] += w[q] * d[u] * d[v];
                 if (hess) {
-                    m.Mx[t] += vj[q] * d[u] * d[v];
+                    m.Mx[t] += vj[q - q0] * d[u] * d[v];
                     m.S2[t] += wa[q] * d[u] * d[v];
                 }
             }
             if (hess) {
-                for (int a = 0; a < D; ++a) m.m0[a] += vj[q] * d[a];
+                for (int a = 0; a < D; ++a) m.m0[a] += vj[q - q0] * d[a];
                 for (int t = 0; t < Sym<D>::n3; ++t) {
                     const auto [u, v, z] = sym.three[static_cast<std::size_t>(t)];
                     m.S3[t] += wa[q] * d[u] * d[v] * d[z];
@@ -225,13 +233,32 @@ void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const 
     }
 }
 
+}  // namespace
+
+template <int D>
+void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const double* V, const CorrectionOptions& o,
+                       ParticleRange r, double* w, double* wa, const CorrectionOutputs<D>& out) {
+    // Blocks of particles whose per-pair scratch stays in L2 (64 particles of ~75 pairs: 150 kB
+    // in 3-D). Scratch for the whole range (one array per pair field, as before) was written out
+    // to memory and read back: about 40% of the Hessian correction's time by perf.
+    constexpr std::int64_t block = 64;
+    thread_local std::vector<double> scratch;
+    for (std::int64_t bb = r.begin; bb < r.end; bb += block) {
+        const std::int64_t be = std::min(r.end, bb + block);
+        const std::int64_t stride = (pl.offsets[be] - pl.offsets[bb] + 7) / 8 * 8;
+        const auto need = static_cast<std::size_t>((D + 1) * stride);
+        if (scratch.size() < need) scratch.resize(need);
+        correction_block<D>(kernel, pl, X, V, o, bb, be, scratch.data(), stride, w, wa, out);
+    }
+}
+
 template void finish_correction<2>(const CorrectionMoments<2>&, double, double, const CorrectionOptions&, std::int64_t,
                                    const CorrectionOutputs<2>&);
 template void finish_correction<3>(const CorrectionMoments<3>&, double, double, const CorrectionOptions&, std::int64_t,
                                    const CorrectionOutputs<3>&);
 template void kernel_correction<2>(const Kernel<2>&, PairLists, VecIn<2>, const double*, const CorrectionOptions&,
-                                   ParticleRange, CorrectionScratch<2>, double*, double*, const CorrectionOutputs<2>&);
+                                   ParticleRange, double*, double*, const CorrectionOutputs<2>&);
 template void kernel_correction<3>(const Kernel<3>&, PairLists, VecIn<3>, const double*, const CorrectionOptions&,
-                                   ParticleRange, CorrectionScratch<3>, double*, double*, const CorrectionOutputs<3>&);
+                                   ParticleRange, double*, double*, const CorrectionOutputs<3>&);
 
 }  // namespace ulsph::kernels

@@ -65,8 +65,6 @@ public:
 
 private:
     Options o_;
-    std::array<AlignedBuffer, D> dX_;  ///< per-pair scratch (SIMD path)
-    AlignedBuffer vj_;
 };
 
 /// Deformation gradient (METHOD.md sections 4 and 5, paper eq. 9): the incremental gradient

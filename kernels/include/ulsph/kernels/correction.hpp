@@ -71,21 +71,14 @@ template <int D>
 void finish_correction(const CorrectionMoments<D>& m, double Vi, double w0, const CorrectionOptions& o,
                        std::int64_t i, const CorrectionOutputs<D>& out);
 
-/// Per-pair scratch the SIMD kernel fills, indexed like the pairs: dX per axis and V_j.
-template <int D>
-struct CorrectionScratch {
-    std::array<double*, D> dX{};
-    double* vj{};
-};
-
 /// The kernel (and with o.hessian the Hessian) correction of the particles of r: writes w (and wa)
-/// for their pairs and `out` for the particles. The neighbours' data are gathered once into
-/// `scratch`, the kernel derivatives are a flat SIMD loop over the range's pairs, the moment sums
-/// SIMD loops over each particle's contiguous pairs.
+/// for their pairs and `out` for the particles. Block by block of particles, the neighbours' data
+/// are gathered once into per-pair scratch (thread-local, kept between calls), the kernel
+/// derivatives are a flat SIMD loop over the block's pairs, the moment sums SIMD loops over each
+/// particle's contiguous pairs.
 template <int D>
 void kernel_correction(const Kernel<D>& kernel, PairLists pl, VecIn<D> X, const double* V, const CorrectionOptions& o,
-                       ParticleRange r, CorrectionScratch<D> scratch, double* w, double* wa,
-                       const CorrectionOutputs<D>& out);
+                       ParticleRange r, double* w, double* wa, const CorrectionOutputs<D>& out);
 
 /// Useful flops of one pair of kernel_correction (the counters of bench_kernels), without the
 /// kernel's radial formula: gradient (dX, r^2, w dX, the M2 and beta sums) and the Hessian's extra sums.
@@ -93,7 +86,7 @@ template <int D>
 struct CorrectionPairCost {
     static constexpr double gradient_flops = 3.0 * D + 1 + 2.0 * (Sym<D>::n2 + D + 1);
     static constexpr double hessian_flops = 2.0 * (2 * Sym<D>::n2 + Sym<D>::n3 + D) + Sym<D>::n2 + Sym<D>::n3;
-    static constexpr double stream_bytes = 4 + 8 * (D + 1) * 2 + 8 * 2;  // index, scratch written and read, w and wa
+    static constexpr double stream_bytes = 4 + 8 * 2;  // the index, w and wa written (the scratch stays in cache)
 };
 
 }  // namespace ulsph::kernels
