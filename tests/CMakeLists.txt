@@ -104,7 +104,7 @@ if(TARGET ulsph)
   # address space and aborts instead of throwing.
   add_test(NAME "cli: out of memory exits 5"
     COMMAND ${CMAKE_COMMAND} -DPROGRAM=/bin/sh -DEXPECT_CODE=5 "-DEXPECT_TEXT=out of memory"
-      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.02 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
+      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.016 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
 endif()
