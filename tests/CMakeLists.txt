@@ -9,7 +9,7 @@ add_library(ulsph_reference STATIC reference/reference.cpp)
 target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
-set(ULSPH_TESTS kernels pair_kernels stabilized_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -126,7 +126,7 @@ if(TARGET ulsph)
   # address space and aborts instead of throwing.
   add_test(NAME "cli: out of memory exits 5"
     COMMAND ${CMAKE_COMMAND} -DPROGRAM=/bin/sh -DEXPECT_CODE=5 "-DEXPECT_TEXT=out of memory"
-      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.02 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
+      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.016 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
 endif()

@@ -407,52 +407,128 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     std::fill(out.indices.begin() + pairs, out.indices.end(), 0);
 }
 
+namespace {
+
+/// Per axis, the smallest and largest displacement x - x0, and the largest |coordinate| seen (the
+/// scale of the rounding margin). min and max drop NaN: the second pass catches it.
 template <int D>
-void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
-                                NeighbourList& out) {
-    // Largest displacement since the candidates were built (exact, so deterministic).
-    double moved2 = std::numeric_limits<double>::infinity();
-    if (candidates_.particles == n && radius_ == radius && !x0_.empty()) {
-        moved2 = pool.reduce<double>(
-            n, 0.0,
-            [&](Index b, Index e) {
-                double m = 0.0;
-                for (Index i = b; i < e; ++i) {
-                    double d2 = 0.0;
-                    for (int a = 0; a < D; ++a) {
-                        const double d = x.c[a][i] - x0_[static_cast<std::size_t>(D * i + a)];
-                        d2 += d * d;
-                    }
-                    m = std::max(m, d2);
-                }
-                return m;
-            },
-            [](double a, double b) { return std::max(a, b); });
+struct Drift {
+    std::array<double, D> lo, hi;
+    double scale;
+};
+
+template <int D>
+Drift<D> drift_of(VecView<D, const double> x, const std::array<std::vector<double>, D>& x0, Index b, Index e) {
+    Drift<D> d;
+    d.lo.fill(std::numeric_limits<double>::infinity());
+    d.hi.fill(-std::numeric_limits<double>::infinity());
+    d.scale = 0.0;
+    for (int a = 0; a < D; ++a) {
+        const double* xa = x.c[a];
+        const double* x0a = x0[static_cast<std::size_t>(a)].data();
+        double lo = d.lo[a], hi = d.hi[a], s = d.scale;
+        for (Index i = b; i < e; ++i) {
+            const double u = xa[i] - x0a[i];
+            lo = std::min(lo, u);
+            hi = std::max(hi, u);
+            s = std::max({s, std::abs(xa[i]), std::abs(x0a[i])});
+        }
+        d.lo[a] = lo;
+        d.hi[a] = hi;
+        d.scale = s;
     }
-    const double half_skin = 0.5 * skin_ * radius;
-    if (!(moved2 <= half_skin * half_skin)) {
-        build_neighbours<D>(x, n, radius * (1.0 + skin_), pool, candidates_, &grid_scratch_);
-        x0_.resize(static_cast<std::size_t>(D * n));
-        for (Index i = 0; i < n; ++i)
-            for (int a = 0; a < D; ++a) x0_[static_cast<std::size_t>(D * i + a)] = x.c[a][i];
-        radius_ = radius;
-        ++candidate_builds_;
+    return d;
+}
+
+}  // namespace
+
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+// GCC 12 warns inside its own AVX-512 headers (their _mm512_undefined_pd pass-through operands).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+/// Bit k of the result is set when candidate j[k] is closer than sqrt(r2) to the point whose
+/// record is broadcast in xi (x, y, z, 0, x, y, z, 0). Each candidate's record is one 256-bit load;
+/// the squares are summed as ((d0 d0 + d1 d1) + d2 d2) + 0, which rounds as dist2 does.
+inline unsigned closer_records(const double* rec, const NeighbourIndex* j, __m512d xi, __m512d r2) {
+    __m512d s[4];
+    for (int k = 0; k < 4; ++k) {
+        const __m512d two = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_load_pd(rec + 4 * std::size_t(j[2 * k]))),
+                                               _mm256_load_pd(rec + 4 * std::size_t(j[2 * k + 1])), 1);
+        const __m512d d = _mm512_sub_pd(two, xi);
+        s[k] = _mm512_mul_pd(d, d);  // [x0 y0 z0 0 | x1 y1 z1 0] squared, candidates 2k and 2k + 1
     }
+    // Per 128-bit lane: (x x', z z') and (y y', 0 0) of two records, summed: (x + y, z + 0).
+    __m512d v[2];
+    for (int h = 0; h < 2; ++h) {
+        const __m512d t = _mm512_add_pd(_mm512_unpacklo_pd(s[2 * h], s[2 * h + 1]), _mm512_unpackhi_pd(s[2 * h], s[2 * h + 1]));
+        v[h] = _mm512_add_pd(t, _mm512_permutex_pd(t, 0x4E));  // (x + y) + z, twice per 256-bit half
+    }
+    // v[0] = [c0 c2 c0 c2 c1 c3 c1 c3], v[1] the same for c4..c7: blend to [c0 c2 c4 c6 c1 c3 c5 c7].
+    const __m512d all = _mm512_mask_blend_pd(0xCC, v[0], v[1]);
+    const unsigned m = _mm512_cmp_pd_mask(all, r2, _CMP_LT_OQ);
+    return static_cast<unsigned>(_pdep_u32(m & 0xFu, 0x55u) | _pdep_u32(m >> 4, 0xAAu));
+}
+#pragma GCC diagnostic pop
+#endif
+
+template <int D>
+void filter_neighbours(VecView<D, const double> x, const NeighbourList& candidates, double radius, ThreadPool& pool,
+                       NeighbourList& out, FilterScratch& scratch, bool simd) {
+    const auto& c = candidates;
+    const Index n = c.particles;
     const double r2 = radius * radius;
     out.particles = n;
     out.radius = radius;
     out.offsets.assign(static_cast<std::size_t>(n + 1), 0);
-    const auto& c = candidates_;
-    scratch_.resize(c.indices.size());
-    // One branch-free distance pass into the candidates' slots, then a compaction.
+    scratch.slots.resize(c.indices.size());
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+    const bool records = simd && D == 3;
+    if (records) {
+        scratch.records.resize_for_overwrite(4 * n);
+        double* rec = scratch.records.data();
+        pool.for_ranges(n, [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i) {
+                for (int a = 0; a < D; ++a) rec[4 * i + a] = x.c[a][i];
+                rec[4 * i + 3] = 0.0;
+            }
+        }, 4096);
+    }
+#else
+    static_cast<void>(simd);
+#endif
+    // One distance pass into the candidates' slots (kept in order: candidates are sorted, so is the
+    // result), then a compaction.
     pool.for_ranges(n, [&](Index b, Index e) {
+        const std::array<const double*, D> xc = x.c;
         for (Index i = b; i < e; ++i) {
-            NeighbourIndex* dst = scratch_.data() + c.begin(i);
+            NeighbourIndex* dst = scratch.slots.data() + c.begin(i);
+            const NeighbourIndex* cand = c.indices.data();
+            const Index p1 = c.end(i);
             Index k = 0;
-            for (Index p = c.begin(i); p < c.end(i); ++p) {
-                const NeighbourIndex j = c.indices[static_cast<std::size_t>(p)];
+            Index p = c.begin(i);
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__BMI2__)
+            if (records) {
+                const double* rec = scratch.records.data();
+                const __m512d xi = _mm512_broadcast_f64x4(_mm256_load_pd(rec + 4 * i));
+                const __m512d rr = _mm512_set1_pd(r2);
+                for (; p + 8 <= p1; p += 8) {
+                    const unsigned m = closer_records(rec, cand + p, xi, rr);
+                    const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(cand + p));
+                    // A full store stays inside this particle's slots (k <= p - begin and p + 8 <= p1).
+                    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst + k), _mm256_maskz_compress_epi32(static_cast<__mmask8>(m), j));
+                    k += std::popcount(m);
+                }
+            }
+#endif
+            for (; p < p1; ++p) {
+                const NeighbourIndex j = cand[p];
                 dst[k] = j;
-                k += dist2<D>(x, i, j) < r2;  // candidates are sorted, so is the result
+                double s = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    const double d = xc[a][j] - xc[a][i];
+                    s += d * d;
+                }
+                k += s < r2;
             }
             out.offsets[static_cast<std::size_t>(i + 1)] = k;
         }
@@ -461,11 +537,69 @@ void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radi
     out.indices.resize(static_cast<std::size_t>(padded_size(out.pairs())));
     pool.for_ranges(n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            const NeighbourIndex* src = scratch_.data() + c.begin(i);
+            const NeighbourIndex* src = scratch.slots.data() + c.begin(i);
             std::copy(src, src + (out.end(i) - out.begin(i)), out.indices.data() + out.begin(i));
         }
     });
     std::fill(out.indices.begin() + out.pairs(), out.indices.end(), 0);
+}
+
+template <int D>
+void NeighbourBuilder<D>::build(VecView<D, const double> x, Index n, double radius, ThreadPool& pool,
+                                NeighbourList& out) {
+    // The candidates hold every pair closer than radius (1 + skin) at x0. Write u_i = x_i - x0_i and
+    // take any vector c: |x_i - x_j| >= |x0_i - x0_j| - |u_i - c| - |u_j - c|, so while every
+    // |u_i - c| <= skin radius / 2 no pair outside the candidates can be closer than radius. With c
+    // the centre of the displacements' bounding box, a rigid translation (however far) moves no
+    // |u_i - c|, and triggers no rebuild. Exact min/max reductions: the decision is deterministic.
+    bool rebuild = !(candidates_.particles == n && radius_ == radius && !x0_[0].empty());
+    if (!rebuild) {
+        Drift<D> init;
+        init.lo.fill(std::numeric_limits<double>::infinity());
+        init.hi.fill(-std::numeric_limits<double>::infinity());
+        init.scale = 0.0;
+        const Drift<D> box = pool.reduce<Drift<D>>(
+            n, init, [&](Index b, Index e) { return drift_of<D>(x, x0_, b, e); },
+            [](Drift<D> acc, const Drift<D>& part) {
+                for (int a = 0; a < D; ++a) {
+                    acc.lo[a] = std::min(acc.lo[a], part.lo[a]);
+                    acc.hi[a] = std::max(acc.hi[a], part.hi[a]);
+                }
+                acc.scale = std::max(acc.scale, part.scale);
+                return acc;
+            },
+            4096);
+        std::array<double, D> centre;
+        for (int a = 0; a < D; ++a) centre[a] = 0.5 * (box.lo[a] + box.hi[a]);
+        constexpr double infinity = std::numeric_limits<double>::infinity();
+        const double moved2 = pool.reduce<double>(
+            n, 0.0,
+            [&](Index b, Index e) {
+                double m = 0.0;
+                for (Index i = b; i < e; ++i) {
+                    double d2 = 0.0;
+                    for (int a = 0; a < D; ++a) {
+                        const double d = (x.c[a][i] - x0_[static_cast<std::size_t>(a)][static_cast<std::size_t>(i)]) - centre[a];
+                        d2 += d * d;
+                    }
+                    m = std::max(m, d2);
+                    if (!(d2 < infinity)) return infinity;  // a non-finite point: rebuild (and fail there)
+                }
+                return m;
+            },
+            [](double a, double b) { return std::max(a, b); }, 4096);
+        // Rounding margin: the distances of both builds and the displacements are rounded at the
+        // scale of the coordinates; a rebuild too many costs time, a pair too few would be wrong.
+        const double limit = 0.5 * skin_ * radius * (1.0 - 1e-9) - 1e-12 * (radius + box.scale);
+        rebuild = !(moved2 <= limit * limit) || !(limit > 0.0);
+    }
+    if (rebuild) {
+        build_neighbours<D>(x, n, radius * (1.0 + skin_), pool, candidates_, &grid_scratch_);
+        for (int a = 0; a < D; ++a) x0_[static_cast<std::size_t>(a)].assign(x.c[a], x.c[a] + n);
+        radius_ = radius;
+        ++candidate_builds_;
+    }
+    filter_neighbours<D>(x, candidates_, radius, pool, out, scratch_, true);
 }
 
 template <int D>
@@ -507,6 +641,10 @@ template void build_neighbours<2>(VecView<2, const double>, Index, double, Threa
                                   NeighbourScratch*);
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,
                                   NeighbourScratch*);
+template void filter_neighbours<2>(VecView<2, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
+                                   FilterScratch&, bool);
+template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
+                                   FilterScratch&, bool);
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);
