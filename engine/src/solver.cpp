@@ -436,37 +436,54 @@ void Solver<D>::update_reference() {
 
 namespace {
 
-/// A copy of some fields of a state (particle or per-pair), put back bitwise by restore().
+/// A copy of some fields of a state (particle or per-pair) into reused buffers (no page faults
+/// after the first use), put back bitwise by restore(). Copies run on the pool.
 template <int D>
 class SavedFields {
 public:
-    SavedFields(const State<D>& s, const std::vector<Field>& fields) {
+    SavedFields(const State<D>& s, const std::vector<Field>& fields, std::vector<std::vector<double>>& store,
+                ThreadPool& pool)
+        : store_(store), pool_(pool) {
+        std::size_t k = 0;
         for (Field f : fields) {
             if (f == Field::Neighbours) continue;
             const bool pair = field_info(f).location == Location::Pair;
-            const FieldStore<D>& store = pair ? s.pairs : s.particles;
-            if (!store.has(f)) continue;
-            const std::size_t n = pair ? s.neighbours.indices.size() : static_cast<std::size_t>(s.n);
-            for (int a = 0; a < component_count<D>(field_info(f).shape); ++a) {
-                const double* c = store.component(f, a);
-                saved_.push_back({f, a, std::vector<double>(c, c + n)});
+            const FieldStore<D>& fs = pair ? s.pairs : s.particles;
+            if (!fs.has(f)) continue;
+            const auto n = static_cast<Index>(pair ? s.neighbours.indices.size() : static_cast<std::size_t>(s.n));
+            for (int a = 0; a < component_count<D>(field_info(f).shape); ++a, ++k) {
+                if (store_.size() <= k) store_.emplace_back();
+                store_[k].resize(static_cast<std::size_t>(n));
+                copy(fs.component(f, a), store_[k].data(), n);
+                entries_.push_back({f, a, n});
             }
         }
     }
     void restore(State<D>& s) const {
-        for (const auto& e : saved_) {
-            FieldStore<D>& store = field_info(e.field).location == Location::Pair ? s.pairs : s.particles;
-            std::copy(e.values.begin(), e.values.end(), store.component(e.field, e.component));
+        for (std::size_t k = 0; k < entries_.size(); ++k) {
+            const Entry& e = entries_[k];
+            FieldStore<D>& fs = field_info(e.field).location == Location::Pair ? s.pairs : s.particles;
+            copy(store_[k].data(), fs.component(e.field, e.component), e.n);
         }
     }
 
 private:
+    void copy(const double* from, double* to, Index n) const {
+        pool_.for_ranges(n, [&](Index b, Index e) { std::copy(from + b, from + e, to + b); }, 4096);
+    }
     struct Entry {
         Field field;
         int component;
-        std::vector<double> values;
+        Index n;
     };
-    std::vector<Entry> saved_;
+    std::vector<std::vector<double>>& store_;
+    ThreadPool& pool_;
+    std::vector<Entry> entries_;
+};
+
+/// The power iteration's sums over particles of one iteration.
+struct PowerSums {
+    double num = 0.0, den = 0.0, amax = 0.0;
 };
 
 }  // namespace
@@ -476,11 +493,13 @@ double Solver<D>::max_eigenvalue(int iterations) {
     evaluate();
     const Index n = state_.n;
     auto& ps = state_.particles;
+    ThreadPool& pool = *pool_;
     const double* m = ps.scalar(Field::Mass);
-    std::array<std::vector<double>, D> x0, f0;
+    const auto x = ps.vec(Field::Position);
+    const auto f = std::as_const(ps).vec(Field::Force);
     for (int a = 0; a < D; ++a) {
-        x0[a].assign(ps.vec(Field::Position).c[a], ps.vec(Field::Position).c[a] + n);
-        f0[a].assign(ps.vec(Field::Force).c[a], ps.vec(Field::Force).c[a] + n);
+        power_x0_[a].resize(static_cast<std::size_t>(n));
+        power_f0_[a].resize(static_cast<std::size_t>(n));
         if (power_[a].size() != static_cast<std::size_t>(n)) {
             // A deterministic start with content at every wavelength.
             power_[a].resize(static_cast<std::size_t>(n));
@@ -488,39 +507,71 @@ double Solver<D>::max_eigenvalue(int iterations) {
                 power_[a][static_cast<std::size_t>(i)] = std::sin(0.7 * double(i) + 1.9 * double(a) + 0.3 * double(i % 7));
         }
     }
+    std::array<double*, D> x0, f0;
+    for (int a = 0; a < D; ++a) x0[a] = power_x0_[a].data(), f0[a] = power_f0_[a].data();
+    pool.for_ranges(n, [&](Index b, Index e) {
+        for (int a = 0; a < D; ++a) {
+            std::copy(x.c[a] + b, x.c[a] + e, x0[a] + b);
+            std::copy(f.c[a] + b, f.c[a] + e, f0[a] + b);
+        }
+    });
     VecView<D> v;
     for (int a = 0; a < D; ++a) v.c[a] = power_[a].data();
-    StepContext<D> ctx{state_, *pool_, settings_};
-    const SavedFields<D> saved(state_, pipeline_.writes(Phase::Evaluate));
+    StepContext<D> ctx{state_, pool, settings_};
+    const SavedFields<D> saved(state_, pipeline_.writes(Phase::Evaluate), power_saved_, pool);
+    auto largest = [](double p, double q) { return std::max(p, q); };
     double lambda = 0.0;
-    const auto x = ps.vec(Field::Position);
-    const auto f = std::as_const(ps).vec(Field::Force);
     for (int it = 0; it < iterations; ++it) {
         for (auto* c : constraints_) c->constrain(v);
-        double vmax = 0.0;
-        for (int a = 0; a < D; ++a)
-            for (Index i = 0; i < n; ++i) vmax = std::max(vmax, std::abs(v.c[a][i]));
+        const double vmax = pool.template reduce<double>(
+            n, 0.0,
+            [&](Index b, Index e) {
+                double mx = 0.0;
+                for (int a = 0; a < D; ++a)
+                    for (Index i = b; i < e; ++i) mx = std::max(mx, std::abs(v.c[a][i]));
+                return mx;
+            },
+            largest);
         if (!(vmax > 0.0)) break;
         // A perturbation of 1e-6 dx keeps the difference linear and far above round-off.
         const double eps = 1e-6 * settings_.spacing / vmax;
-        for (int a = 0; a < D; ++a)
-            for (Index i = 0; i < n; ++i) x.c[a][i] = x0[a][static_cast<std::size_t>(i)] + eps * v.c[a][i];
+        pool.for_ranges(n, [&](Index b, Index e) {
+            for (int a = 0; a < D; ++a)
+                for (Index i = b; i < e; ++i) x.c[a][i] = x0[a][i] + eps * v.c[a][i];
+        });
         pipeline_.run(Phase::Evaluate, ctx);
-        double num = 0.0, den = 0.0, amax = 0.0;
-        for (Index i = 0; i < n; ++i)
-            for (int a = 0; a < D; ++a) {
-                const double Av = -(f.c[a][i] - f0[a][static_cast<std::size_t>(i)]) / (eps * m[i]);
-                den += m[i] * v.c[a][i] * v.c[a][i];
-                num += m[i] * Av * Av;
-                v.c[a][i] = Av;
-                amax = std::max(amax, std::abs(Av));
-            }
-        lambda = den > 0.0 ? std::sqrt(num / den) : 0.0;
-        if (!(amax > 0.0) || !std::isfinite(amax)) break;
-        for (int a = 0; a < D; ++a)
-            for (Index i = 0; i < n; ++i) v.c[a][i] /= amax;  // keep the vector of order one
+        // v <- A v = -(f(x0 + eps v) - f(x0)) / (eps m); lambda^2 = |A v|^2_m / |v|^2_m.
+        const PowerSums sums = pool.template reduce<PowerSums>(
+            n, PowerSums{},
+            [&](Index b, Index e) {
+                PowerSums p;
+                for (Index i = b; i < e; ++i)
+                    for (int a = 0; a < D; ++a) {
+                        const double Av = -(f.c[a][i] - f0[a][i]) / (eps * m[i]);
+                        p.den += m[i] * v.c[a][i] * v.c[a][i];
+                        p.num += m[i] * Av * Av;
+                        v.c[a][i] = Av;
+                        p.amax = std::max(p.amax, std::abs(Av));
+                    }
+                return p;
+            },
+            [](PowerSums acc, const PowerSums& p) {
+                acc.num += p.num;
+                acc.den += p.den;
+                acc.amax = std::max(acc.amax, p.amax);
+                return acc;
+            });
+        lambda = sums.den > 0.0 ? std::sqrt(sums.num / sums.den) : 0.0;
+        if (!(sums.amax > 0.0) || !std::isfinite(sums.amax)) break;
+        const double scale = 1.0 / sums.amax;  // keep the vector of order one
+        pool.for_ranges(n, [&](Index b, Index e) {
+            for (int a = 0; a < D; ++a)
+                for (Index i = b; i < e; ++i) v.c[a][i] *= scale;
+        });
     }
-    for (int a = 0; a < D; ++a) std::copy(x0[a].begin(), x0[a].end(), x.c[a]);
+    pool.for_ranges(n, [&](Index b, Index e) {
+        for (int a = 0; a < D; ++a) std::copy(x0[a] + b, x0[a] + e, x.c[a] + b);
+    });
     saved.restore(state_);  // bitwise what an Evaluate at x0 would write again
     return lambda;
 }
@@ -681,16 +732,27 @@ Energies Solver<D>::energies() const {
     const auto v = synchronized_velocity();
     const double* m = state_.particles.scalar(Field::Mass);
     const double* V = state_.particles.scalar(Field::Volume);
-    Energies e;
-    for (Index i = 0; i < state_.n; ++i) e.kinetic += 0.5 * m[i] * v[static_cast<std::size_t>(i)].squaredNorm();
-    if (state_.particles.has(Field::DefGrad) && evaluated_) {
-        std::visit(
-            [&](const auto& law) {
-                for (Index i = 0; i < state_.n; ++i) e.strain += V[i] * law.template energy<D>(deformation_gradient(i));
-            },
-            material_);
-    }
-    return e;
+    const bool strain = state_.particles.has(Field::DefGrad) && evaluated_;
+    // Sums over chunks combined in chunk order: the same bits at any thread count.
+    return std::visit(
+        [&](const auto& law) {
+            return pool_->template reduce<Energies>(
+                state_.n, Energies{},
+                [&](Index b, Index end) {
+                    Energies e;
+                    for (Index i = b; i < end; ++i) {
+                        e.kinetic += 0.5 * m[i] * v[static_cast<std::size_t>(i)].squaredNorm();
+                        if (strain) e.strain += V[i] * law.template energy<D>(deformation_gradient(i));
+                    }
+                    return e;
+                },
+                [](Energies acc, const Energies& e) {
+                    acc.kinetic += e.kinetic;
+                    acc.strain += e.strain;
+                    return acc;
+                });
+        },
+        material_);
 }
 
 template <int D>

@@ -216,6 +216,10 @@ private:
     double dt_stable_min_ = 0.0;
     double dt_factor_min_ = 1.0;
     std::array<std::vector<double>, D> power_;  ///< power-iteration vector, per component
+    /// The power iteration's unperturbed positions and forces, and its copy of the fields the
+    /// Evaluate phase writes (kept between calls: no page faults at every update).
+    std::array<std::vector<double>, D> power_x0_, power_f0_;
+    std::vector<std::vector<double>> power_saved_;
 };
 
 }  // namespace ulsph
