@@ -4,7 +4,10 @@
 #include "ulsph/fields.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
 #include "ulsph/neighbours.hpp"
+#include "ulsph/state.hpp"
 #include "ulsph/thread_pool.hpp"
+
+#include <utility>
 
 namespace ulsph::detail {
 
@@ -29,6 +32,19 @@ Index first_failure(ThreadPool& pool, Index n, Check&& check) {
             return Index(-1);
         },
         [](Index acc, Index part) { return acc >= 0 ? acc : part; });
+}
+
+/// x_i == x^r_i bit for bit for every particle (after a reference update, before any drift).
+template <int D>
+bool positions_equal_reference(StepContext<D>& ctx) {
+    const auto& ps = std::as_const(ctx.state.particles);
+    const auto x = ps.vec(Field::Position);
+    const auto xr = ps.vec(Field::RefPosition);
+    return first_failure(ctx.pool, ctx.state.n, [&](Index i) {
+               for (int a = 0; a < D; ++a)
+                   if (x.c[a][i] != xr.c[a][i]) return true;
+               return false;
+           }) < 0;
 }
 
 }  // namespace ulsph::detail

@@ -53,23 +53,6 @@ void ReferenceUpdate<D>::run(StepContext<D>& ctx) {
     s.positions_at_reference = true;
 }
 
-namespace {
-
-/// x_i == x^r_i bit for bit for every particle.
-template <int D>
-bool positions_equal_reference(StepContext<D>& ctx) {
-    const auto& ps = std::as_const(ctx.state.particles);
-    const auto x = ps.vec(Field::Position);
-    const auto xr = ps.vec(Field::RefPosition);
-    return detail::first_failure(ctx.pool, ctx.state.n, [&](Index i) {
-               for (int a = 0; a < D; ++a)
-                   if (x.c[a][i] != xr.c[a][i]) return true;
-               return false;
-           }) < 0;
-}
-
-}  // namespace
-
 template <int D>
 void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
@@ -81,7 +64,7 @@ void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
     // flag is only a hint): the incremental gradient of a zero displacement is f0 = f = I, so
     // F = F^r. Computing it would give I only to round-off, so results differ at round-off from
     // the full passes.
-    if (s.positions_at_reference && positions_equal_reference(ctx)) {
+    if (s.positions_at_reference && detail::positions_equal_reference(ctx)) {
         ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
             for (Index i = b; i < e; ++i) {
                 f0.set(i, Mat<D>::Identity());

@@ -58,7 +58,18 @@ void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F
 
 template <int D>
 void DeformationGradient<D>::run(StepContext<D>& ctx) {
-    incremental_gradient<D>(ctx, ref_, updated(), ctx.state.particles.mat(Field::DefGrad), pack_);
+    auto& s = ctx.state;
+    // Updated Lagrangian, first evaluation after a reference update with x = x^r bit for bit (the
+    // flag is only a hint): f = I, so F = F^r exactly (the pass would give I to round-off).
+    if (updated() && s.positions_at_reference && detail::positions_equal_reference(ctx)) {
+        const auto F = s.particles.mat(Field::DefGrad);
+        const auto Fr = std::as_const(s.particles).mat(Field::RefDefGrad);
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i) F.set(i, Fr.get(i));
+        });
+        return;
+    }
+    incremental_gradient<D>(ctx, ref_, updated(), s.particles.mat(Field::DefGrad), pack_);
 }
 
 template <int D>

@@ -69,7 +69,8 @@ private:
 
 /// Deformation gradient (METHOD.md sections 4 and 5, paper eq. 9): the incremental gradient
 /// f_i = sum_j x_j (x) g_j(x^r_i) = [sum_j w_ij (x_j - x_i) (x) dX_ij] L_i in the reference
-/// configuration; total Lagrangian F = f (reference X), updated Lagrangian F = f F^r.
+/// configuration; total Lagrangian F = f (reference X), updated Lagrangian F = f F^r (and
+/// F = F^r without the pass when x = x^r bit for bit, the first evaluation after an update).
 template <int D>
 class DeformationGradient final : public Stage<D> {
 public:
