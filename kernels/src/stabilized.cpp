@@ -353,6 +353,21 @@ void stabilized_stress_factor(PairLists pl, const double* w, const double* rec, 
     }
 }
 
+namespace {
+/// The force's second pass after its vector sums: lanes 0..D of row a of A (plain), G and P
+/// summed in lane order, and lane 3 of A (rsum). Shared by the AVX-512 and AVX2 forms.
+template <int D>
+[[maybe_unused]] inline void sum_force_rows(const double* ta, const double* tg, const double* tp, int a, double* plain, double* rsum,
+                           double* gd, double* pd) {
+    double x = ta[0], y = tg[0], z = tp[0];
+    for (int c = 1; c < D; ++c) x += ta[c], y += tg[c], z += tp[c];
+    plain[a] = x;
+    rsum[a] = ta[3];
+    gd[a] = y;
+    pd[a] = z;
+}
+}  // namespace
+
 template <int D>
 void stabilized_force(PairLists pl, const double* w, const double* wa, const double* rec, VecIn<D> beta,
                       VecIn<D> self, const double* V, double eta, double hc, ParticleRange r, VecOut<D> f) {
@@ -394,17 +409,9 @@ void stabilized_force(PairLists pl, const double* w, const double* wa, const dou
         }
         alignas(64) double t[40];
         for (int k = 0; k < 5; ++k) _mm512_store_pd(t + 8 * k, s[k]);
-        for (int a = 0; a < D; ++a) {
-            const double* ta = t + fr::a_row + 4 * a;
-            const double* tg = t + fr::gamma_row + 4 * a;
-            const double* tp = t + fr::piola_row + 4 * a;
-            double x = ta[0], y = tg[0], z = tp[0];
-            for (int c = 1; c < D; ++c) x += ta[c], y += tg[c], z += tp[c];
-            plain[a] = x;
-            rsum[a] = ta[3];
-            gd[a] = y;
-            pd[a] = z;
-        }
+        for (int a = 0; a < D; ++a)
+            sum_force_rows<D>(t + fr::a_row + 4 * a, t + fr::gamma_row + 4 * a, t + fr::piola_row + 4 * a, a,
+                              plain, rsum, gd, pd);
 #elif ULSPH_STAB_AVX2
         // Rows of 4 lanes: v = [dX, 0], v1 = [dX, 1]; row a of A += (w v1) A_j, of G += v Gamma_j,
         // of P += (s v) P_j, s = wa (dX . 1); rows are summed per particle.
@@ -434,12 +441,7 @@ void stabilized_force(PairLists pl, const double* w, const double* wa, const dou
             _mm256_store_pd(ta, sa);
             _mm256_store_pd(tg, sg);
             _mm256_store_pd(tp, sp);
-            double x = ta[0], y = tg[0], z = tp[0];
-            for (int c = 1; c < D; ++c) x += ta[c], y += tg[c], z += tp[c];
-            plain[a] = x;
-            rsum[a] = ta[3];
-            gd[a] = y;
-            pd[a] = z;
+            sum_force_rows<D>(ta, tg, tp, a, plain, rsum, gd, pd);
         }
 #else
         for (int a = 0; a < D; ++a) plain[a] = rsum[a] = pd[a] = gd[a] = 0.0;
