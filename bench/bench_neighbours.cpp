@@ -2,7 +2,8 @@
 // cubic lattices of about 130k points with the engine's usual radius (2 h, h = 1.3 dx: about 21
 // neighbours in 2-D, 74 in 3-D), in the engine's own order (spatial_order with cells of the
 // radius, as the solver applies at set-up), at 1 and 2 threads. "Fresh" builds as the solver's
-// set-up does (new scratch memory each time); "Reused" keeps the scratch, as the Verlet builder
+// set-up does (new lists and scratch memory each time, page faults included); "Reused" keeps the
+// lists and the scratch (warmed by an untimed build), as the Verlet builder
 // does. "Filter" is the Verlet builder's filter alone (filter_neighbours: candidates within 1.25
 // radius, built once, filtered to the radius; SIMD or the scalar loop), "VerletUpdate" a whole
 // NeighbourBuilder::build without a candidate rebuild (the rebuild check plus the filter), as at
@@ -55,7 +56,12 @@ void BM_Build(benchmark::State& state) {
     ulsph::ThreadPool pool(static_cast<int>(state.range(0)));
     ulsph::NeighbourList out;
     ulsph::NeighbourScratch scratch;
+    // Reused: one untimed build first, so that no timed build faults in the scratch (Google
+    // Benchmark calls this function several times, each with new scratch). Fresh: new lists and
+    // new scratch in every build, page faults included, as at the solver's set-up.
+    if (reuse) ulsph::build_neighbours<D>(lattice.view(), lattice.n, lattice.radius, pool, out, &scratch);
     for (auto _ : state) {
+        if (!reuse) out = ulsph::NeighbourList{};
         ulsph::build_neighbours<D>(lattice.view(), lattice.n, lattice.radius, pool, out, reuse ? &scratch : nullptr);
         benchmark::DoNotOptimize(out.indices.data());
     }
@@ -72,6 +78,7 @@ void BM_Filter(benchmark::State& state) {
     ulsph::NeighbourList candidates, out;
     ulsph::build_neighbours<D>(lattice.view(), lattice.n, 1.25 * lattice.radius, pool, candidates);
     ulsph::FilterScratch scratch;
+    ulsph::filter_neighbours<D>(lattice.view(), candidates, lattice.radius, pool, out, scratch, simd);  // untimed: scratch faulted in
     for (auto _ : state) {
         ulsph::filter_neighbours<D>(lattice.view(), candidates, lattice.radius, pool, out, scratch, simd);
         benchmark::DoNotOptimize(out.indices.data());

@@ -282,3 +282,25 @@ TEST_CASE("reused scratch gives the same lists as a fresh build, after the set g
         CHECK(reused.pairs() > 0);
     }
 }
+
+TEST_CASE("dense sets overflow the lists' first room and still give the brute-force lists, fresh and reused") {
+    // About 300 neighbours a point, three times the room first given per point: every chunk of
+    // the first build overflows, and the reused builds start from the room it needed. Over 8192
+    // points, so that the grid is binned in parallel parts.
+    const auto b3 = test::block<3>({22, 21, 20}, 0.1);
+    const Index n = static_cast<Index>(b3.position.size());
+    REQUIRE(n > 8192);
+    const NeighbourList ref = compare<3>(b3.position, 0.42, 2);
+    CHECK(max_neighbours(ref) > 250);
+    const FieldStore<3> s = points<3>(b3.position);
+    for (int threads : {1, 2}) {
+        ThreadPool pool(threads);
+        NeighbourScratch scratch;
+        for (int build = 0; build < 2; ++build) {
+            NeighbourList reused;
+            build_neighbours<3>(s.vec(Field::Position), n, 0.42, pool, reused, &scratch);
+            CHECK(reused.offsets == ref.offsets);
+            CHECK(std::equal(ref.indices.begin(), ref.indices.begin() + ref.pairs(), reused.indices.begin()));
+        }
+    }
+}

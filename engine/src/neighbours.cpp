@@ -52,9 +52,11 @@ Box<D> merge(Box<D> acc, const Box<D>& part) {
     return acc;
 }
 
-/// A uniform grid over the bounding box with every particle binned by counting sort. With a pool,
-/// the box and the cell of each particle are found in parallel; the counting itself is serial
-/// (a few ns per particle).
+/// A uniform grid over the bounding box with every particle binned by a stable counting sort.
+/// With a pool, the box, the cell of each particle, the per-part counts and the placement run in
+/// parallel, a part of the particles per thread; the prefix sums over cells and parts are serial
+/// (one add per cell and part). The order is that of the serial sort whatever the parts: by cell,
+/// then by index.
 template <int D>
 struct CellGrid {
     std::array<double, D> lo{};
@@ -71,6 +73,7 @@ struct CellGrid {
     std::vector<Index> start;    // per cell, into order; size cells + 1
     std::vector<Index> order;    // particle indices grouped by cell, ascending within a cell
     std::vector<Index> cell_of;  // per particle
+    std::vector<Index> counts;   // per part and cell: the part's count, then where its next particle goes
 
     Index cells() const {
         Index c = 1;
@@ -118,23 +121,44 @@ struct CellGrid {
         for (int a = 0; a < D; ++a) inverse[a] = 1.0 / size[a];
         const Index nc = cells();
         cell_of.resize(static_cast<std::size_t>(n));
-        const auto bin = [&](Index b, Index e) {
+        order.resize(static_cast<std::size_t>(n));
+        start.resize(static_cast<std::size_t>(nc + 1));
+        const Index parts = pool && n >= 8192 ? std::min<Index>(pool->threads(), 64) : 1;
+        const Index part = parts > 1 ? (n + parts - 1) / parts : std::max<Index>(n, 1);
+        counts.assign(static_cast<std::size_t>(parts * nc), 0);
+        const auto count = [&](Index b, Index e) {
+            Index* mine = counts.data() + (b / part) * nc;
             for (Index i = b; i < e; ++i) {
                 Index id = 0;
                 for (int a = D - 1; a >= 0; --a) id = id * dims[a] + coord(x.c[a][i], a);
                 cell_of[static_cast<std::size_t>(i)] = id;
+                ++mine[id];
             }
         };
-        if (pool)
-            pool->for_ranges(n, bin, 4096);
+        const auto place = [&](Index b, Index e) {
+            Index* next = counts.data() + (b / part) * nc;
+            for (Index i = b; i < e; ++i) order[static_cast<std::size_t>(next[cell_of[static_cast<std::size_t>(i)]]++)] = i;
+        };
+        if (parts > 1)
+            pool->for_ranges(n, count, part);
         else
-            bin(0, n);
-        start.assign(static_cast<std::size_t>(nc + 1), 0);
-        for (Index i = 0; i < n; ++i) ++start[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)] + 1)];
-        for (Index c = 0; c < nc; ++c) start[static_cast<std::size_t>(c + 1)] += start[static_cast<std::size_t>(c)];
-        order.resize(static_cast<std::size_t>(n));
-        std::vector<Index> fill(start.begin(), start.end() - 1);
-        for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)])]++)] = i;
+            count(0, n);
+        // Where each part's first particle of each cell goes: cells in order, parts in order.
+        Index at = 0;
+        for (Index c = 0; c < nc; ++c) {
+            start[static_cast<std::size_t>(c)] = at;
+            for (Index q = 0; q < parts; ++q) {
+                Index& k = counts[static_cast<std::size_t>(q * nc + c)];
+                const Index here = k;
+                k = at;
+                at += here;
+            }
+        }
+        start[static_cast<std::size_t>(nc)] = at;
+        if (parts > 1)
+            pool->for_ranges(n, place, part);
+        else
+            place(0, n);
     }
 };
 
@@ -237,7 +261,15 @@ constexpr int rows_split = 2;
 
 struct NeighbourScratch::Impl {
     using Indices = std::vector<NeighbourIndex, HugePageAllocator<NeighbourIndex>>;
-    std::vector<Indices> lists;             ///< per chunk of particles, their unsorted lists one after another
+    /// The unsorted lists: chunk c of particles writes its lists one after another from
+    /// unsorted[c * per_chunk] (one allocation, in huge pages where the system has them: a fresh
+    /// build faults in a few large pages, not one small page per chunk), or, if they do not fit
+    /// there, into overflow[c].
+    Indices unsorted;
+    std::size_t per_chunk = 0;
+    std::vector<Indices> overflow;
+    std::vector<const NeighbourIndex*> list_of_chunk;  ///< per chunk, where its lists are
+    std::vector<Index> grid_start, grid_order, grid_cell_of, grid_counts;  ///< the cell grid's arrays, reused
     std::vector<NeighbourIndex> list_at;    ///< per particle, where its list starts in its chunk's
     std::vector<NeighbourIndex> lowest;     ///< per particle, its smallest and largest neighbour
     std::vector<NeighbourIndex> highest;
@@ -268,6 +300,10 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     CellGrid<D> grid;
     grid.multiply = true;
     grid.split = rows_split;
+    grid.start.swap(m.grid_start);
+    grid.order.swap(m.grid_order);
+    grid.cell_of.swap(m.grid_cell_of);
+    grid.counts.swap(m.grid_counts);
     grid.build(x, n, radius / cells_per_radius, &pool);
 
     // Points in cell order: coordinates contiguous per cell, padded so that a vector load may run
@@ -301,19 +337,33 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     // 1. The unsorted list of every particle, chunk by chunk, into that chunk's buffer.
     constexpr Index grain = ThreadPool::default_grain;
     const Index chunks = ThreadPool::chunk_count(n, grain);
-    m.lists.resize(static_cast<std::size_t>(chunks));
+    // Room per chunk: a little above a typical list at first, then the most any chunk needed
+    // last time, so that repeated builds rarely overflow. Grown, never shrunk.
+    std::size_t room = static_cast<std::size_t>((D == 2 ? 32 : 96) * grain);
+    for (const auto& o : m.overflow) room = std::max(room, o.size());
+    if (m.per_chunk < room || m.unsorted.size() < m.per_chunk * static_cast<std::size_t>(chunks)) {
+        m.per_chunk = std::max(m.per_chunk, room);
+        m.unsorted.clear();
+        m.unsorted.shrink_to_fit();
+        m.unsorted.resize(m.per_chunk * static_cast<std::size_t>(chunks));
+    }
+    m.overflow.resize(static_cast<std::size_t>(chunks));
+    for (auto& o : m.overflow) NeighbourScratch::Impl::Indices().swap(o);
+    m.list_of_chunk.resize(static_cast<std::size_t>(chunks));
     m.list_at.resize(N);
     m.lowest.resize(N);
     m.highest.resize(N);
     out.particles = n;
     out.radius = radius;
-    out.offsets.assign(N + 1, 0);
+    out.offsets.resize(N + 1);
+    out.offsets[0] = 0;
     pool.for_ranges(n, [&](Index b, Index e) {
         const std::array<const double*, D> slots = sorted;  // a local copy: not reloaded after each store
         const NeighbourIndex* particle = m.particle.data();
-        auto& list = m.lists[static_cast<std::size_t>(b / grain)];
-        const auto guess = static_cast<std::size_t>((D == 2 ? 32 : 96) * (e - b));  // a little above a typical list
-        if (list.size() < guess) list.resize(guess);
+        const auto chunk = static_cast<std::size_t>(b / grain);
+        NeighbourIndex* dst = m.unsorted.data() + chunk * m.per_chunk;
+        std::size_t capacity = m.per_chunk;
+        NeighbourScratch::Impl::Indices& spill = m.overflow[chunk];
         std::size_t used = 0;
         for (Index i = b; i < e; ++i) {
             std::array<double, D> p;
@@ -326,8 +376,14 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
                 const double w = std::sqrt(std::max(r2 - gap2, 0.0)) + eps;
                 const Index s0 = grid.start[static_cast<std::size_t>(row_cell + grid.coord(p[0] - w, 0))];
                 const Index s1 = grid.start[static_cast<std::size_t>(row_cell + grid.coord(p[0] + w, 0) + 1)];
-                if (list.size() < used + static_cast<std::size_t>(s1 - s0 + lanes)) list.resize(2 * (used + static_cast<std::size_t>(s1 - s0 + lanes)));
-                NeighbourIndex* dst = list.data();
+                const std::size_t need = used + static_cast<std::size_t>(s1 - s0 + lanes);
+                if (capacity < need) {  // the chunk's room is full: continue in its overflow list
+                    const bool first_spill = spill.empty();
+                    spill.resize(2 * need);
+                    if (first_spill) std::copy(dst, dst + used, spill.data());
+                    dst = spill.data();
+                    capacity = spill.size();
+                }
                 for (Index s = s0; s < s1; s += lanes) {
                     unsigned mask = closer<D>(slots, s, p, r2);
                     if (s1 - s < lanes) mask &= (1u << (s1 - s)) - 1u;
@@ -359,15 +415,20 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
             }
             NeighbourIndex lo = static_cast<NeighbourIndex>(i), hi = lo;
             for (std::size_t q = first; q < used; ++q) {
-                lo = std::min(lo, list[q]);
-                hi = std::max(hi, list[q]);
+                lo = std::min(lo, dst[q]);
+                hi = std::max(hi, dst[q]);
             }
             m.list_at[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(first);
             m.lowest[static_cast<std::size_t>(i)] = lo;
             m.highest[static_cast<std::size_t>(i)] = hi;
             out.offsets[static_cast<std::size_t>(i + 1)] = static_cast<Index>(used - first);
         }
+        m.list_of_chunk[chunk] = dst;
     });
+    grid.start.swap(m.grid_start);
+    grid.order.swap(m.grid_order);
+    grid.cell_of.swap(m.grid_cell_of);
+    grid.counts.swap(m.grid_counts);
     for (std::size_t i = 0; i < N; ++i) out.offsets[i + 1] += out.offsets[i];
     const Index pairs = out.offsets.back();
     if (pairs > static_cast<Index>(std::numeric_limits<std::int32_t>::max()))
@@ -393,7 +454,7 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
         NeighbourIndex* dst = out.indices.data();
         const auto width = static_cast<NeighbourIndex>(e - b);
         for (Index j = lo; j <= static_cast<Index>(hi); ++j) {
-            const NeighbourIndex* list = m.lists[static_cast<std::size_t>(j / grain)].data() + m.list_at[static_cast<std::size_t>(j)];
+            const NeighbourIndex* list = m.list_of_chunk[static_cast<std::size_t>(j / grain)] + m.list_at[static_cast<std::size_t>(j)];
             const Index count = out.offsets[static_cast<std::size_t>(j + 1)] - out.offsets[static_cast<std::size_t>(j)];
             for (Index q = 0; q < count; ++q) {
                 const NeighbourIndex i = list[q];
