@@ -9,6 +9,7 @@ add_library(ulsph_reference STATIC reference/reference.cpp)
 target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warnings)
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
+option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
 set(ULSPH_TESTS kernels pair_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
@@ -16,6 +17,15 @@ foreach(name IN LISTS ULSPH_TESTS)
   target_include_directories(test_${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(test_${name} PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   doctest_discover_tests(test_${name} TEST_PREFIX "${name}: ")
+  # One precompiled header for every suite (the engine, Eigen, doctest and the scene readers):
+  # parsing them took about 5 s of each suite's compile under the sanitizers.
+  if(ULSPH_PRECOMPILE_TEST_HEADERS)
+    if(name STREQUAL "kernels")
+      target_precompile_headers(test_${name} PRIVATE support.hpp <doctest/doctest.h> <ulsph/runner.hpp> <ulsph/scenes.hpp>)
+    else()
+      target_precompile_headers(test_${name} REUSE_FROM test_kernels)
+    endif()
+  endif()
 endforeach()
 # The pair kernels' other SIMD forms: the same tests compiled with the kernels for AVX2 + FMA
 # (x86-64-v3, when this machine runs it) and without either (x86-64-v2, the portable loops).

@@ -14,6 +14,18 @@
 #include <utility>
 
 namespace ulsph {
+namespace {
+
+/// lambda_min / lambda_max of the symmetric moment matrix, or -1 when lambda_max <= 0. One
+/// dynamic-size solver for both dimensions: the fixed-size 5x5 and 9x9 forms doubled this
+/// file's compile time for a loop that runs only at reference updates.
+double condition_ratio(const Eigen::MatrixXd& M) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(M, Eigen::EigenvaluesOnly);
+    const auto& ev = eig.eigenvalues();
+    return ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
+}
+
+}  // namespace
 
 template <int D>
 void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
@@ -56,9 +68,7 @@ void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
                 const VecM q = basis_of(d / h);
                 M.noalias() += V[j] * kernel.value(d.norm()) * q * q.transpose();
             }
-            Eigen::SelfAdjointEigenSolver<MatM> eig(M, Eigen::EigenvaluesOnly);
-            const auto ev = eig.eigenvalues();
-            const double ratio = ev.maxCoeff() > 0.0 ? ev.minCoeff() / ev.maxCoeff() : -1.0;
+            const double ratio = condition_ratio(M);
             condition[static_cast<std::size_t>(i)] = ratio;
             if (!(ratio > min_condition_ratio)) {
                 for (Index p = nl.begin(i); p < nl.end(i); ++p) {
