@@ -33,6 +33,11 @@ NeighbourList compare(const std::vector<Vec<D>>& p, double radius, int threads) 
     const NeighbourList ref = brute_force_neighbours<D>(s.vec(Field::Position), n, radius);
     REQUIRE(fast.offsets == ref.offsets);
     REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), fast.indices.begin()));
+    // The lists sorted by the transpose (simd = false) instead of in registers: the same.
+    NeighbourList transposed;
+    build_neighbours<D>(s.vec(Field::Position), n, radius, pool, transposed, nullptr, false);
+    REQUIRE(transposed.offsets == ref.offsets);
+    REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), transposed.indices.begin()));
     // Symmetric: j in N(i) iff i in N(j).
     for (Index i = 0; i < n; ++i)
         for (Index q = fast.begin(i); q < fast.end(i); ++q) {
@@ -286,7 +291,8 @@ TEST_CASE("reused scratch gives the same lists as a fresh build, after the set g
 TEST_CASE("dense sets overflow the lists' first room and still give the brute-force lists, fresh and reused") {
     // About 300 neighbours a point, three times the room first given per point: every chunk of
     // the first build overflows, and the reused builds start from the room it needed. Over 8192
-    // points, so that the grid is binned in parallel parts.
+    // points, so that the grid is binned in parallel parts; lists above 128, so that they are
+    // not sorted in registers. Sorted in place, then by the transpose.
     const auto b3 = test::block<3>({22, 21, 20}, 0.1);
     const Index n = static_cast<Index>(b3.position.size());
     REQUIRE(n > 8192);
@@ -296,9 +302,9 @@ TEST_CASE("dense sets overflow the lists' first room and still give the brute-fo
     for (int threads : {1, 2}) {
         ThreadPool pool(threads);
         NeighbourScratch scratch;
-        for (int build = 0; build < 2; ++build) {
+        for (int build = 0; build < 4; ++build) {
             NeighbourList reused;
-            build_neighbours<3>(s.vec(Field::Position), n, 0.42, pool, reused, &scratch);
+            build_neighbours<3>(s.vec(Field::Position), n, 0.42, pool, reused, &scratch, build < 2);
             CHECK(reused.offsets == ref.offsets);
             CHECK(std::equal(ref.indices.begin(), ref.indices.begin() + ref.pairs(), reused.indices.begin()));
         }

@@ -249,6 +249,85 @@ inline Index append_slots(unsigned mask, const NeighbourIndex* particle, Index s
 #endif
 }
 
+#if defined(__AVX512F__)
+// GCC 12 warns inside its own AVX-512 headers (their _mm512_undefined pass-through operands).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+/// One step (K, J) of a bitonic sorting network over R registers of 16 unsigned 32-bit values
+/// (element g = 16 r + lane), then the steps (K, J / 2), ..., (K, 1): element g and g ^ J are
+/// ordered ascending when g & K is 0, descending otherwise. Within a register (J < 16) by a
+/// permutation, across registers (J >= 16) by whole-register min and max.
+template <int R, int K, int J>
+inline __attribute__((always_inline)) void bitonic_step(__m512i* v) {
+    if constexpr (J >= 16) {
+#pragma GCC unroll 8
+        for (int r = 0; r < R; ++r) {
+            const int l = r ^ (J / 16);
+            if (l < r) continue;
+            const __m512i lo = _mm512_min_epu32(v[r], v[l]), hi = _mm512_max_epu32(v[r], v[l]);
+            const bool descending = ((16 * r) & K) != 0;
+            v[r] = descending ? hi : lo;
+            v[l] = descending ? lo : hi;
+        }
+    } else {
+        const __m512i partner = _mm512_xor_si512(
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15), _mm512_set1_epi32(J));
+#pragma GCC unroll 8
+        for (int r = 0; r < R; ++r) {
+            unsigned take_max = 0;  // a compile-time constant once unrolled
+#pragma GCC unroll 16
+            for (int lane = 0; lane < 16; ++lane) {
+                const int g = 16 * r + lane;
+                if (((g & J) != 0) != ((g & K) != 0)) take_max |= 1u << lane;
+            }
+            const __m512i other = _mm512_permutexvar_epi32(partner, v[r]);
+            v[r] = _mm512_mask_blend_epi32(static_cast<__mmask16>(take_max), _mm512_min_epu32(v[r], other),
+                                           _mm512_max_epu32(v[r], other));
+        }
+    }
+    if constexpr (J > 1) bitonic_step<R, K, J / 2>(v);
+}
+
+/// Sorts a[0, n) ascending, n <= 16 R, in registers: padded with the largest value, a bitonic
+/// network of 16 R elements (for R = 8, 36 steps), stored back under a mask.
+template <int R, int K = 2>
+inline __attribute__((always_inline)) void bitonic_sort(__m512i* v) {
+    bitonic_step<R, K, K / 2>(v);
+    if constexpr (K < 16 * R) bitonic_sort<R, 2 * K>(v);
+}
+
+template <int R>
+void sort_in_registers(NeighbourIndex* a, std::size_t n) {
+    __m512i v[R];
+    const auto mask = [n](int r) {
+        const std::size_t left = n > std::size_t(16 * r) ? n - std::size_t(16 * r) : 0;
+        return static_cast<__mmask16>(left >= 16 ? 0xFFFFu : (1u << left) - 1u);
+    };
+    for (int r = 0; r < R; ++r) v[r] = _mm512_mask_loadu_epi32(_mm512_set1_epi32(-1), mask(r), a + 16 * r);
+    bitonic_sort<R>(v);
+    for (int r = 0; r < R; ++r) _mm512_mask_storeu_epi32(a + 16 * r, mask(r), v[r]);
+}
+
+/// Sorts one particle's list: in registers up to 128 entries, std::sort above.
+inline void sort_list(NeighbourIndex* a, std::size_t n) {
+    if (n <= 16)
+        sort_in_registers<1>(a, n);
+    else if (n <= 32)
+        sort_in_registers<2>(a, n);
+    else if (n <= 64)
+        sort_in_registers<4>(a, n);
+    else if (n <= 128)
+        sort_in_registers<8>(a, n);
+    else
+        std::sort(a, a + n);
+}
+constexpr bool sort_lists_in_registers = true;
+#pragma GCC diagnostic pop
+#else
+inline void sort_list(NeighbourIndex* a, std::size_t n) { std::sort(a, a + n); }
+constexpr bool sort_lists_in_registers = false;
+#endif
+
 /// Points are binned in cells of radius / cells_per_radius across the rows, rows_split times
 /// shorter along them (axis 0): a row costs as much as several distance tests, so few rows (9
 /// in 3-D, 3 in 2-D) each trimmed to the ball's chord in steps of radius / 2 were measured
@@ -291,7 +370,7 @@ NeighbourScratch& NeighbourScratch::operator=(NeighbourScratch&& o) noexcept {
 
 template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
-                      NeighbourScratch* reuse) {
+                      NeighbourScratch* reuse, bool simd) {
     if (n > static_cast<Index>(std::numeric_limits<NeighbourIndex>::max()))
         throw std::length_error("neighbour search: too many particles for 32-bit neighbour indices");
     NeighbourScratch local;
@@ -350,9 +429,14 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     m.overflow.resize(static_cast<std::size_t>(chunks));
     for (auto& o : m.overflow) NeighbourScratch::Impl::Indices().swap(o);
     m.list_of_chunk.resize(static_cast<std::size_t>(chunks));
+    // Each list sorted in registers right after its search, or (without AVX-512, or simd = false)
+    // all sorted at once by the transpose below.
+    const bool sort_here = simd && sort_lists_in_registers;
     m.list_at.resize(N);
-    m.lowest.resize(N);
-    m.highest.resize(N);
+    if (!sort_here) {
+        m.lowest.resize(N);
+        m.highest.resize(N);
+    }
     out.particles = n;
     out.radius = radius;
     out.offsets.resize(N + 1);
@@ -413,14 +497,18 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
                     }
                 }
             }
-            NeighbourIndex lo = static_cast<NeighbourIndex>(i), hi = lo;
-            for (std::size_t q = first; q < used; ++q) {
-                lo = std::min(lo, dst[q]);
-                hi = std::max(hi, dst[q]);
+            if (sort_here) {
+                sort_list(dst + first, used - first);  // while the list is in L1
+            } else {
+                NeighbourIndex lo = static_cast<NeighbourIndex>(i), hi = lo;
+                for (std::size_t q = first; q < used; ++q) {
+                    lo = std::min(lo, dst[q]);
+                    hi = std::max(hi, dst[q]);
+                }
+                m.lowest[static_cast<std::size_t>(i)] = lo;
+                m.highest[static_cast<std::size_t>(i)] = hi;
             }
             m.list_at[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(first);
-            m.lowest[static_cast<std::size_t>(i)] = lo;
-            m.highest[static_cast<std::size_t>(i)] = hi;
             out.offsets[static_cast<std::size_t>(i + 1)] = static_cast<Index>(used - first);
         }
         m.list_of_chunk[chunk] = dst;
@@ -436,6 +524,16 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     // Padded so that vector loops may read a whole register past the last pair.
     out.indices.resize(static_cast<std::size_t>(padded_size(pairs)));
 
+    if (sort_here) {  // 2. The sorted lists, copied into place.
+        pool.for_ranges(n, [&](Index b, Index e) {
+            const NeighbourIndex* lists = m.list_of_chunk[static_cast<std::size_t>(b / grain)];
+            for (Index i = b; i < e; ++i)
+                std::copy_n(lists + m.list_at[static_cast<std::size_t>(i)], out.end(i) - out.begin(i),
+                            out.indices.data() + out.begin(i));
+        });
+        std::fill(out.indices.begin() + pairs, out.indices.end(), 0);
+        return;
+    }
     // 2. The transpose: the neighbours of i are the j whose lists hold i, and visiting j in
     // ascending order fills each list sorted. Each block of particles i is filled by one task,
     // visiting only the j that are neighbours of that block; the result does not depend on the
@@ -699,9 +797,9 @@ void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool) {
 }
 
 template void build_neighbours<2>(VecView<2, const double>, Index, double, ThreadPool&, NeighbourList&,
-                                  NeighbourScratch*);
+                                  NeighbourScratch*, bool);
 template void build_neighbours<3>(VecView<3, const double>, Index, double, ThreadPool&, NeighbourList&,
-                                  NeighbourScratch*);
+                                  NeighbourScratch*, bool);
 template void filter_neighbours<2>(VecView<2, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,
                                    FilterScratch&, bool);
 template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList&, double, ThreadPool&, NeighbourList&,

@@ -51,11 +51,13 @@ private:
 /// All j != i with |x_j - x_i| < radius, for every i. Deterministic: the result does not depend
 /// on the pool's thread count. The points are binned in cells (radius across, radius / 2 along
 /// axis 0) stored contiguously in cell order; each point tests, with SIMD, the rows of cells its
-/// ball can reach, each row trimmed to the ball's chord; the unsorted lists are then transposed (the relation is
-/// symmetric), which sorts them. `scratch` (optional) is reused memory for repeated builds.
+/// ball can reach, each row trimmed to the ball's chord. With AVX-512 each list is then sorted in
+/// registers (a bitonic network, up to 128 entries); without it, or with `simd = false` (the same
+/// lists, for tests and benchmarks), the unsorted lists are transposed, which sorts them since the
+/// relation is symmetric. `scratch` (optional) is reused memory for repeated builds.
 template <int D>
 void build_neighbours(VecView<D, const double> x, Index n, double radius, ThreadPool& pool, NeighbourList& out,
-                      NeighbourScratch* scratch = nullptr);
+                      NeighbourScratch* scratch = nullptr, bool simd = true);
 
 /// Memory that repeated filter_neighbours calls reuse.
 struct FilterScratch {
