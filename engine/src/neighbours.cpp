@@ -354,7 +354,6 @@ struct NeighbourScratch::Impl {
     std::vector<NeighbourIndex> highest;
     std::vector<NeighbourIndex> cursor;     ///< per particle, the next free slot of its sorted list
     std::vector<NeighbourIndex> particle;   ///< per slot (cell order), the particle; padded
-    std::vector<NeighbourIndex> slot_of;    ///< per particle, its slot
     std::vector<double> coords;             ///< per axis, the coordinates in slot order; padded
 };
 
@@ -390,14 +389,12 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     const std::size_t stride = N + static_cast<std::size_t>(lanes);
     m.coords.resize(D * stride);
     m.particle.resize(stride);
-    m.slot_of.resize(N);
     std::array<const double*, D> sorted{};
     for (int a = 0; a < D; ++a) sorted[a] = m.coords.data() + a * stride;
     pool.for_ranges(n, [&](Index b, Index e) {
         for (Index s = b; s < e; ++s) {
             const Index i = grid.order[static_cast<std::size_t>(s)];
             m.particle[static_cast<std::size_t>(s)] = static_cast<NeighbourIndex>(i);
-            m.slot_of[static_cast<std::size_t>(i)] = static_cast<NeighbourIndex>(s);
             for (int a = 0; a < D; ++a) m.coords[a * stride + static_cast<std::size_t>(s)] = x.c[a][i];
         }
     }, 4096);
@@ -452,7 +449,6 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
         for (Index i = b; i < e; ++i) {
             std::array<double, D> p;
             for (int a = 0; a < D; ++a) p[a] = x.c[a][i];
-            const Index self = m.slot_of[static_cast<std::size_t>(i)];
             const std::size_t first = used;
             // One row of cells along axis 0 per cell (q1, q2) across it whose box the ball
             // reaches; the row is trimmed to the chord of the ball at that box's nearest point.
@@ -468,12 +464,12 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
                     dst = spill.data();
                     capacity = spill.size();
                 }
-                for (Index s = s0; s < s1; s += lanes) {
-                    unsigned mask = closer<D>(slots, s, p, r2);
-                    if (s1 - s < lanes) mask &= (1u << (s1 - s)) - 1u;
-                    if (static_cast<std::uint64_t>(self - s) < static_cast<std::uint64_t>(lanes)) mask &= ~(1u << (self - s));
-                    used += static_cast<std::size_t>(append_slots(mask, particle, s, dst + used));
-                }
+                // The point itself passes too (distance 0): it is taken out after the rows.
+                NeighbourIndex* d = dst + used;
+                Index s = s0;
+                for (; s + lanes <= s1; s += lanes) d += append_slots(closer<D>(slots, s, p, r2), particle, s, d);
+                if (s < s1) d += append_slots(closer<D>(slots, s, p, r2) & ((1u << (s1 - s)) - 1u), particle, s, d);
+                used = static_cast<std::size_t>(d - dst);
             };
             const auto gap = [&](double v, Index q, int a) {
                 const double box_lo = grid.lo[a] + static_cast<double>(q) * grid.size[a];
@@ -497,6 +493,13 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
                     }
                 }
             }
+            // Take the point out of its own list: it is there once (the row of its own cell
+            // reaches it, at distance 0 < radius); the last entry takes its place.
+            for (std::size_t q = first; q < used; ++q)
+                if (dst[q] == static_cast<NeighbourIndex>(i)) {
+                    dst[q] = dst[--used];
+                    break;
+                }
             if (sort_here) {
                 sort_list(dst + first, used - first);  // while the list is in L1
             } else {
@@ -525,11 +528,11 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     out.indices.resize(static_cast<std::size_t>(padded_size(pairs)));
 
     if (sort_here) {  // 2. The sorted lists, copied into place.
+        // A chunk's lists lie one after another, in particle order: one copy per chunk.
         pool.for_ranges(n, [&](Index b, Index e) {
             const NeighbourIndex* lists = m.list_of_chunk[static_cast<std::size_t>(b / grain)];
-            for (Index i = b; i < e; ++i)
-                std::copy_n(lists + m.list_at[static_cast<std::size_t>(i)], out.end(i) - out.begin(i),
-                            out.indices.data() + out.begin(i));
+            std::copy_n(lists + m.list_at[static_cast<std::size_t>(b)], out.begin(e) - out.begin(b),
+                        out.indices.data() + out.begin(b));
         });
         std::fill(out.indices.begin() + pairs, out.indices.end(), 0);
         return;
