@@ -310,3 +310,21 @@ TEST_CASE("dense sets overflow the lists' first room and still give the brute-fo
         }
     }
 }
+
+TEST_CASE("lists of every size around the in-register sort's widths come out sorted, by both sorts") {
+    // Clusters of k + 1 points, each well inside the radius and far from the others, so that each
+    // of their points has exactly k neighbours; shuffled, so that every list starts unsorted.
+    std::vector<Vec<3>> p;
+    std::mt19937 rng(21);
+    std::uniform_real_distribution<double> u(0.0, 0.1);
+    const std::vector<int> sizes{1, 15, 16, 17, 31, 32, 33, 63, 64, 65, 127, 128, 129};
+    for (std::size_t c = 0; c < sizes.size(); ++c)
+        for (int k = 0; k <= sizes[c]; ++k) p.push_back(Vec<3>(10.0 * double(c) + u(rng), u(rng), u(rng)));
+    std::shuffle(p.begin(), p.end(), rng);
+    for (int threads : {1, 2}) {
+        const NeighbourList nl = compare<3>(p, 0.5, threads);
+        std::vector<Index> seen;
+        for (Index i = 0; i < nl.particles; ++i) seen.push_back(nl.end(i) - nl.begin(i));
+        for (int k : sizes) CHECK(std::count(seen.begin(), seen.end(), Index(k)) == k + 1);
+    }
+}

@@ -123,7 +123,10 @@ struct CellGrid {
         cell_of.resize(static_cast<std::size_t>(n));
         order.resize(static_cast<std::size_t>(n));
         start.resize(static_cast<std::size_t>(nc + 1));
-        const Index parts = pool && n >= 8192 ? std::min<Index>(pool->threads(), 64) : 1;
+        // Parts only while their count tables stay within a few words per particle (a sparse
+        // set can have up to 8 cells per particle).
+        Index parts = pool && n >= 8192 ? std::min<Index>(pool->threads(), 64) : 1;
+        while (parts > 1 && parts * nc > 4 * n) --parts;
         const Index part = parts > 1 ? (n + parts - 1) / parts : std::max<Index>(n, 1);
         counts.assign(static_cast<std::size_t>(parts * nc), 0);
         const auto count = [&](Index b, Index e) {
@@ -289,7 +292,7 @@ inline __attribute__((always_inline)) void bitonic_step(__m512i* v) {
 }
 
 /// Sorts a[0, n) ascending, n <= 16 R, in registers: padded with the largest value, a bitonic
-/// network of 16 R elements (for R = 8, 36 steps), stored back under a mask.
+/// network of 16 R elements (for R = 8, 28 steps), stored back under a mask.
 template <int R, int K = 2>
 inline __attribute__((always_inline)) void bitonic_sort(__m512i* v) {
     bitonic_step<R, K, K / 2>(v);
@@ -378,10 +381,21 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     CellGrid<D> grid;
     grid.multiply = true;
     grid.split = rows_split;
-    grid.start.swap(m.grid_start);
-    grid.order.swap(m.grid_order);
-    grid.cell_of.swap(m.grid_cell_of);
-    grid.counts.swap(m.grid_counts);
+    // The grid works in the scratch's arrays and gives them back however this call ends.
+    struct Lend {
+        CellGrid<D>& g;
+        NeighbourScratch::Impl& m;
+        void swap() {
+            g.start.swap(m.grid_start);
+            g.order.swap(m.grid_order);
+            g.cell_of.swap(m.grid_cell_of);
+            g.counts.swap(m.grid_counts);
+        }
+        Lend(CellGrid<D>& g_, NeighbourScratch::Impl& m_) : g(g_), m(m_) { swap(); }
+        ~Lend() { swap(); }
+        Lend(const Lend&) = delete;
+        Lend& operator=(const Lend&) = delete;
+    } lend(grid, m);
     grid.build(x, n, radius / cells_per_radius, &pool);
 
     // Points in cell order: coordinates contiguous per cell, padded so that a vector load may run
@@ -516,10 +530,6 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
         }
         m.list_of_chunk[chunk] = dst;
     });
-    grid.start.swap(m.grid_start);
-    grid.order.swap(m.grid_order);
-    grid.cell_of.swap(m.grid_cell_of);
-    grid.counts.swap(m.grid_counts);
     for (std::size_t i = 0; i < N; ++i) out.offsets[i + 1] += out.offsets[i];
     const Index pairs = out.offsets.back();
     if (pairs > static_cast<Index>(std::numeric_limits<std::int32_t>::max()))
@@ -527,7 +537,9 @@ void build_neighbours(VecView<D, const double> x, Index n, double radius, Thread
     // Padded so that vector loops may read a whole register past the last pair.
     out.indices.resize(static_cast<std::size_t>(padded_size(pairs)));
 
-    if (sort_here) {  // 2. The sorted lists, copied into place.
+    // 2. The sorted lists, copied into place. (The transpose below also checks that the lists are
+    // symmetric; this path does not: the brute-force tests, which run it, check that instead.)
+    if (sort_here) {
         // A chunk's lists lie one after another, in particle order: one copy per chunk.
         pool.for_ranges(n, [&](Index b, Index e) {
             const NeighbourIndex* lists = m.list_of_chunk[static_cast<std::size_t>(b / grain)];
