@@ -29,3 +29,8 @@ target_link_libraries(bench_pool PRIVATE ulsph::engine benchmark::benchmark ulsp
 # The neighbour build in ns per particle on ~130k-point lattices, 2-D and 3-D, 1 and 2 threads.
 add_executable(bench_neighbours bench_neighbours.cpp)
 target_link_libraries(bench_neighbours PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
+
+# The time-step bound's drift between reference updates against a converged estimate (JSON lines).
+add_executable(time_step_drift time_step_drift.cpp)
+target_link_libraries(time_step_drift PRIVATE ulsph::io ulsph_warnings)
+target_compile_definitions(time_step_drift PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

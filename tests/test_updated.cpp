@@ -229,3 +229,52 @@ TEST_CASE("update_every = 0 never updates the reference and equals a period long
     CHECK_THROWS_WITH(s.set("formulation.update_every", std::int64_t{-1}),
                       doctest::Contains("an integer from 0 (never) to 1000000"));
 }
+
+TEST_CASE("an update costs one Evaluate plus its power iterations, update_energy adds one and changes nothing else") {
+    const double dx = 0.01;
+    auto body = test::block<2>({10, 8}, dx);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<2>(3.0 * x[1], -2.0 * x[0]));
+    std::vector<std::vector<double>> runs;
+    for (bool measured : {false, true}) {
+        Settings s = test::settings(dx, Formulation::Stabilized);
+        s.update_energy = measured;
+        s.power_tolerance = 0.0;  // every update runs all power_iterations
+        Solver<2> solver(body, s, 1);
+        // Set-up: one Evaluate, then 30 power iterations from a fresh vector.
+        CHECK(solver.evaluations() == 31);
+        const std::int64_t e0 = solver.evaluations(), g0 = solver.gradient_evaluations();
+        const int steps = 30;
+        for (int k = 0; k < steps; ++k) solver.step();
+        solver.evaluate();
+        const std::int64_t updates = solver.reference_updates();
+        CHECK(updates == 10);
+        // The states of steps 1..30 are evaluated once each (the set-up's covers step 0), with
+        // the new reference at an update, which adds its power iterations, and the old
+        // reference's whole Evaluate only when its energy is measured (else its F stage alone).
+        CHECK(solver.evaluations() - e0 == steps + updates * (s.power_iterations + (measured ? 1 : 0)));
+        CHECK(solver.gradient_evaluations() - g0 == (measured ? 0 : updates));
+        if (measured) CHECK(solver.update_energy() != 0.0);
+        else CHECK(solver.update_energy() == 0.0);
+        const auto x = solver.state().particles.vec(Field::Position);
+        std::vector<double> xs;
+        for (Index i = 0; i < solver.size(); ++i)
+            for (int a = 0; a < 2; ++a) xs.push_back(x.c[a][i]);
+        runs.push_back(xs);
+    }
+    // Measuring the update's energy changes nothing else, bit for bit.
+    CHECK(std::memcmp(runs[0].data(), runs[1].data(), runs[0].size() * sizeof(double)) == 0);
+}
+
+TEST_CASE("the power tolerance: an update bound stops after one iteration while the operator is steady") {
+    const double dx = 0.01;
+    auto body = test::block<2>({10, 8}, dx);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<2>(0.01 * x[1], 0.0));
+    Settings s = test::settings(dx, Formulation::Stabilized);
+    Solver<2> solver(body, s, 1);
+    const std::int64_t e0 = solver.evaluations();
+    for (int k = 0; k < 30; ++k) solver.step();
+    solver.evaluate();
+    // A nearly rigid, slow motion leaves the highest frequency where it was: one iteration each.
+    CHECK(solver.power_estimates().size() == 1);
+    CHECK(solver.evaluations() - e0 == 30 + solver.reference_updates());
+}

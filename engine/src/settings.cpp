@@ -127,6 +127,19 @@ Entry integer(const char* key, std::int64_t lo, std::int64_t hi, Field field, co
     return {info, set, get};
 }
 
+/// A boolean (TOML true or false).
+template <class Field>
+Entry flag(const char* key, Field field) {
+    SettingInfo info{key, "true or false", false};
+    auto set = [info, field](Settings& s, const SettingValue& v) {
+        const auto* b = std::get_if<bool>(&v);
+        if (!b) wrong(info, v);
+        field(s) = *b;
+    };
+    auto get = [field](const Settings& s) -> std::optional<SettingValue> { return SettingValue(field(const_cast<Settings&>(s))); };
+    return {info, set, get};
+}
+
 /// One of the named values of an enum, through its from_name and name functions.
 template <class Enum, class Field>
 Entry choice(const char* key, std::vector<std::string> names, Enum (*from_name)(const std::string&),
@@ -170,6 +183,8 @@ const std::vector<Entry>& entries() {
         number("discretization.dt_min_factor", "a fraction of the CFL step in [0, 1)", below_one,
                [](Settings& s) -> double& { return s.dt_min_factor; }),
         integer("discretization.power_iterations", 1, 1000, [](Settings& s) -> int& { return s.power_iterations; }),
+        number("discretization.power_tolerance", "a fraction in [0, 1)", below_one,
+               [](Settings& s) -> double& { return s.power_tolerance; }),
         choice("material.model", {"neo_hookean", "compressible_neo_hookean"}, material_from_name, material_name,
                [](Settings& s) -> MaterialModel& { return s.material.model; }),
         number("material.density", "a positive number", positive, [](Settings& s) -> double& { return s.material.density; }),
@@ -188,6 +203,7 @@ const std::vector<Entry>& entries() {
                [](Settings& s) -> HessianForm& { return s.hessian; }),
         choice("formulation.reference", {"current", "filtered"}, reference_from_name, reference_name,
                [](Settings& s) -> ReferenceKind& { return s.reference; }),
+        flag("formulation.update_energy", [](Settings& s) -> bool& { return s.update_energy; }),
     };
     return table;
 }

@@ -178,7 +178,7 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     // Lagrangian run rebuilds its lists, so it keeps a copy of the first ones for that alone.
     if (settings_.formulation != Formulation::Total)
         initial_neighbours_ = std::make_unique<NeighbourList>(state_.neighbours);
-    pipeline_.run(Phase::Evaluate, ctx);
+    run_evaluate(ctx);
     evaluated_ = true;
     initial_time_step();
     measure_incremental_strain();
@@ -192,7 +192,8 @@ void Solver<D>::initial_time_step() {
     dt_stable_ = dt_stable_min_ = std::numeric_limits<double>::infinity();
     dt_factor_min_ = 1.0;
     for (auto& p : power_) p.clear();
-    control_time_step(30);
+    power_lambda_ = 0.0;
+    control_time_step(30, 0.0);
     state_.dt_prev = state_.dt;
 }
 
@@ -428,6 +429,7 @@ void Solver<D>::update_reference() {
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).
     gradient_->run(ctx);
+    ++gradient_evaluations_;
     pipeline_.run(Phase::Update, ctx);
     last_update_step_ = state_.step;
     ++updates_;
@@ -489,8 +491,16 @@ struct PowerSums {
 }  // namespace
 
 template <int D>
-double Solver<D>::max_eigenvalue(int iterations) {
+double Solver<D>::max_eigenvalue(int iterations, bool keep_vector) {
+    return power_iteration(iterations, 0.0, keep_vector);
+}
+
+template <int D>
+double Solver<D>::power_iteration(int iterations, double tolerance, bool keep_vector) {
     evaluate();
+    // A probe that must not change the solver's own warm start works on a copy of the vector.
+    std::array<std::vector<double>, D> kept;
+    if (!keep_vector) kept = power_;
     const Index n = state_.n;
     auto& ps = state_.particles;
     ThreadPool& pool = *pool_;
@@ -521,6 +531,7 @@ double Solver<D>::max_eigenvalue(int iterations) {
     const SavedFields<D> saved(state_, pipeline_.writes(Phase::Evaluate), power_saved_, pool);
     auto largest = [](double p, double q) { return std::max(p, q); };
     double lambda = 0.0;
+    power_estimates_.clear();
     for (int it = 0; it < iterations; ++it) {
         for (auto* c : constraints_) c->constrain(v);
         const double vmax = pool.template reduce<double>(
@@ -539,7 +550,7 @@ double Solver<D>::max_eigenvalue(int iterations) {
             for (int a = 0; a < D; ++a)
                 for (Index i = b; i < e; ++i) x.c[a][i] = x0[a][i] + eps * v.c[a][i];
         });
-        pipeline_.run(Phase::Evaluate, ctx);
+        run_evaluate(ctx);
         // v <- A v = -(f(x0 + eps v) - f(x0)) / (eps m); lambda^2 = |A v|^2_m / |v|^2_m.
         const PowerSums sums = pool.template reduce<PowerSums>(
             n, PowerSums{},
@@ -562,24 +573,31 @@ double Solver<D>::max_eigenvalue(int iterations) {
                 return acc;
             });
         lambda = sums.den > 0.0 ? std::sqrt(sums.num / sums.den) : 0.0;
+        power_estimates_.push_back(lambda);
         if (!(sums.amax > 0.0) || !std::isfinite(sums.amax)) break;
         const double scale = 1.0 / sums.amax;  // keep the vector of order one
         pool.for_ranges(n, [&](Index b, Index e) {
             for (int a = 0; a < D; ++a)
                 for (Index i = b; i < e; ++i) v.c[a][i] *= scale;
         });
+        // Converged enough: this iteration moved the estimate by less than the tolerance from the
+        // one before it (the first, from the previous bound's: the warm start's drift).
+        const double last = it == 0 ? power_lambda_ : power_estimates_[power_estimates_.size() - 2];
+        if (tolerance > 0.0 && last > 0.0 && std::abs(lambda - last) <= tolerance * last) break;
     }
+    if (keep_vector) power_lambda_ = lambda;
     pool.for_ranges(n, [&](Index b, Index e) {
         for (int a = 0; a < D; ++a) std::copy(x0[a] + b, x0[a] + e, x.c[a] + b);
     });
     saved.restore(state_);  // bitwise what an Evaluate at x0 would write again
+    if (!keep_vector) power_ = std::move(kept);
     return lambda;
 }
 
 template <int D>
-void Solver<D>::control_time_step(int iterations) {
+void Solver<D>::control_time_step(int iterations, double tolerance) {
     if (settings_.dt_control != TimeStepControl::Operator) return;
-    const double lambda = max_eigenvalue(iterations);
+    const double lambda = power_iteration(iterations, tolerance, true);
     dt_stable_ = lambda > 0.0 ? 2.0 / std::sqrt(lambda) : std::numeric_limits<double>::infinity();
     dt_stable_min_ = std::min(dt_stable_min_, dt_stable_);
     if (settings_.dt) return;  // a fixed step is the user's choice; the bound is only reported
@@ -657,23 +675,37 @@ void Solver<D>::evaluate() {
                      ((settings_.update_every > 0 && state_.step - last_update_step_ >= settings_.update_every) ||
                       strain_due_);
     if (due) {
-        // The energy with the old reference's forces, then the update (section 5), then the same
-        // with the new one: the difference is what the update itself does to the energy.
-        pipeline_.run(Phase::Evaluate, ctx);
-        evaluated_ = true;
-        const double before = energies().total();
+        // The Update phase (section 5) reads F with the old reference at the current positions:
+        // the F stage alone gives it, unless the update's energy is measured, which needs the
+        // whole Evaluate with the old reference (the energy before the update, then after it).
+        double before = 0.0;
+        if (settings_.update_energy) {
+            run_evaluate(ctx);
+            evaluated_ = true;
+            before = energies().total();
+        } else {
+            gradient_->run(ctx);
+            ++gradient_evaluations_;
+        }
         pipeline_.run(Phase::Update, ctx);
         last_update_step_ = state_.step;
         ++updates_;
         strain_due_ = false;
-        pipeline_.run(Phase::Evaluate, ctx);
-        update_energy_ += energies().total() - before;
-        control_time_step(settings_.power_iterations);
+        run_evaluate(ctx);
+        evaluated_ = true;  // the bound perturbs this state and puts it back
+        if (settings_.update_energy) update_energy_ += energies().total() - before;
+        control_time_step(settings_.power_iterations, settings_.power_tolerance);
     } else {
-        pipeline_.run(Phase::Evaluate, ctx);
+        run_evaluate(ctx);
     }
     evaluated_ = true;
     measure_incremental_strain();
+}
+
+template <int D>
+void Solver<D>::run_evaluate(StepContext<D>& ctx) {
+    pipeline_.run(Phase::Evaluate, ctx);
+    ++evaluations_;
 }
 
 template <int D>

@@ -79,6 +79,8 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("hessian", hessian_name(c.settings.hessian))
         .add("reference", reference_name(c.settings.reference))
         .add("update_strain", c.settings.update_strain)
+        .add("measure_update_energy", c.settings.update_energy)
+        .add("power_iterations", c.settings.power_iterations)
         .add("dt_control", time_step_control_name(c.settings.dt_control))
         .add("dt_safety", c.settings.dt_safety)
         .add("dt_min_factor", c.settings.dt_min_factor)
@@ -182,7 +184,8 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         const bool updated = c.settings.formulation != Formulation::Total;
         if (updated) {
             cols.push_back("reference_updates");  // in the interval since the previous row
-            cols.push_back("update_energy");      // sum over those updates of E(new ref) - E(old ref)
+            // Sum over those updates of E(new ref) - E(old ref), only when it is measured.
+            if (c.settings.update_energy) cols.push_back("update_energy");
             cols.push_back("dt");
         }
         history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
@@ -216,7 +219,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 row.push_back(msum / double(mode.size()));
                 if (updated) {
                     row.push_back(double(sv.reference_updates() - updates_before));
-                    row.push_back(sv.update_energy() - update_energy_before);
+                    if (c.settings.update_energy) row.push_back(sv.update_energy() - update_energy_before);
                     row.push_back(sv.dt());
                     updates_before = sv.reference_updates();
                     update_energy_before = sv.update_energy();
@@ -288,7 +291,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
             .add("dt_factor_min", sv.dt_factor_min())
             .add("dt_stable_min", finite_or_null(sv.stable_time_step_min()))
             .add("reference_updates", static_cast<std::int64_t>(sv.reference_updates()))
-            .add("update_energy", sv.update_energy());
+            .add("evaluate_calls", sv.evaluations())
+            .add("gradient_calls", sv.gradient_evaluations())
+            .add("evaluate_calls_per_step", sv.steps() > 0 ? double(sv.evaluations()) / double(sv.steps()) : 0.0);
+        if (c.settings.update_energy) j.add("update_energy", sv.update_energy());
     }
     j.add("particles", sum.particles)
         .add("neighbors_mean", sum.neighbors_mean)

@@ -85,6 +85,10 @@ struct Settings {
     double update_strain = 0.0;
     HessianForm hessian = HessianForm::Paper;  ///< stabilized: the Hessian-difference form
     ReferenceKind reference = ReferenceKind::Current;  ///< updated Lagrangian: the new reference
+    /// Updated Lagrangian: measure the energy each reference update causes (Solver::update_energy),
+    /// at the cost of one more Evaluate phase per update (with the old reference). A diagnostic
+    /// for method studies; off by default.
+    bool update_energy = false;
     /// Operator: dt <= dt_safety * 2 / omega_max of the operator in use (METHOD.md 6.3).
     TimeStepControl dt_control = TimeStepControl::Operator;
     double dt_safety = 0.5;     ///< fraction of the leap-frog limit 2 / omega_max
@@ -92,7 +96,11 @@ struct Settings {
     /// the reference has degenerated somewhere (its highest mode is named), and the run would
     /// otherwise crawl on for hours.
     double dt_min_factor = 0.05;
-    int power_iterations = 3;   ///< per reference update (warm started; 30 at set-up)
+    int power_iterations = 3;   ///< at most, per reference update (warm started; 30 at set-up)
+    /// A reference update's power iteration stops after the first iteration that moves the estimate
+    /// of omega_max^2 by at most this fraction (the first iteration against the previous update's
+    /// estimate); 0: always power_iterations (METHOD.md 6.3).
+    double power_tolerance = 0.01;
     double eta = 1.5;           ///< stabilization strength
     double h_scale = 1.0;       ///< stabilization vector h = h_scale * dx * (1, ..., 1)
     MaterialSettings material;

@@ -163,8 +163,13 @@ public:
     /// Reference updates done so far.
     std::int64_t reference_updates() const { return updates_; }
     /// Sum over the updates so far of the change of total energy (synchronised velocities) that
-    /// replacing the reference causes at fixed positions and velocities: E(new) - E(old).
+    /// replacing the reference causes at fixed positions and velocities: E(new) - E(old). Measured
+    /// only with Settings::update_energy (0 otherwise).
     double update_energy() const { return update_energy_; }
+    /// Runs of the whole Evaluate phase so far (steps, reference updates and power iterations),
+    /// and runs of its F stage alone (before each update, which reads F with the old reference).
+    std::int64_t evaluations() const { return evaluations_; }
+    std::int64_t gradient_evaluations() const { return gradient_evaluations_; }
     /// max_i |f_i - I| (Frobenius) after the last evaluation, when formulation.update_strain is set.
     double max_incremental_strain() const { return max_incremental_strain_; }
     /// The CFL step cfl dx / c, and the leap-frog limit 2 / omega_max of the operator in use at
@@ -176,8 +181,11 @@ public:
     double stable_time_step_min() const { return dt_stable_min_; }
     /// Largest eigenvalue omega^2 of M^-1 K, K the stiffness of the operator in use at the
     /// evaluated state, by `iterations` power iterations on finite differences of the force
-    /// (warm started from the previous call). Leaves the state as evaluated.
-    double max_eigenvalue(int iterations);
+    /// (warm started from the previous call; with keep_vector = false the solver's own warm start
+    /// is left as it was). Leaves the state as evaluated.
+    double max_eigenvalue(int iterations, bool keep_vector = true);
+    /// The estimate of omega_max^2 after each iteration of the last max_eigenvalue() call.
+    const std::vector<double>& power_estimates() const { return power_estimates_; }
 
     std::size_t bytes() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
@@ -202,13 +210,20 @@ private:
     std::vector<Index> internal_of_original_;
     std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     /// Bounds the highest frequency and sets dt (METHOD.md 6.3); see Settings::dt_control.
-    void control_time_step(int iterations);
+    void control_time_step(int iterations, double tolerance);
+    /// Up to `iterations` warm-started power iterations, fewer once one moves the estimate by at
+    /// most `tolerance` (relative; 0: all of them); returns the estimate of omega_max^2.
+    double power_iteration(int iterations, double tolerance, bool keep_vector);
     void measure_incremental_strain();
+    /// The Evaluate phase, counted.
+    void run_evaluate(StepContext<D>& ctx);
 
     std::int64_t last_update_step_ = 0;
     bool evaluated_ = false;
     std::int64_t updates_ = 0;
     double update_energy_ = 0.0;
+    std::int64_t evaluations_ = 0;
+    std::int64_t gradient_evaluations_ = 0;
     bool strain_due_ = false;
     double max_incremental_strain_ = 0.0;
     double dt_cfl_ = 0.0;
@@ -220,6 +235,8 @@ private:
     /// Evaluate phase writes (kept between calls: no page faults at every update).
     std::array<std::vector<double>, D> power_x0_, power_f0_;
     std::vector<std::vector<double>> power_saved_;
+    std::vector<double> power_estimates_;
+    double power_lambda_ = 0.0;  ///< the last bound's estimate of omega_max^2 (0 before any)
 };
 
 }  // namespace ulsph
