@@ -4,7 +4,7 @@
 Every function works on the separation array d[i, j] = x_j - x_i (N x N x 2), so the caller decides
 the geometry: `separations(X, box)` gives it for a point set, with minimum-image distances when a
 periodic box is given (the support 2h must then be below half of each box side). Array conventions
-(those of ../shared/reference/stabilization_2d.py):
+(those of the numpy script the method was specified with):
 
   G[i, j]     = g_j(x_i)       corrected gradient weight (section 3), self weight included
   Hh[i, j]    = Hhat_j(x_i)    paper corrected Hessian weight, 2 x 2 (section 6)
@@ -19,8 +19,10 @@ periodic box is given (the support 2h must then be below half of each box side).
 Kernels: 'cubic' (M4 spline, sigma = 10/(7 pi h^2)) and 'wendland' (C2, sigma = 7/(4 pi h^2),
 W = sigma (1 - q/2)^4 (2q + 1)), both with support 2h, q = r/h.
 
-Run as a script with --selftest to check against the numpy reference (12 x 12 grid, h = 1.3 dx,
-eta = 1, h-vector dx (1, 1)) and the patch / quadratic-exactness properties."""
+Run as a script with --selftest to check the kernels, the patch and quadratic-exactness properties
+and the filter on jittered and periodic lattices, and, when the optional numpy script the method was
+specified with is checked out next to the repository, to compare with it on its 12 x 12 grid
+(h = 1.3 dx, eta = 1, h-vector dx (1, 1))."""
 import contextlib
 import io
 import os
@@ -29,10 +31,10 @@ import sys
 
 import numpy as np
 
+# Optional: the numpy script the method was first specified with, when a checkout of it sits next
+# to the repository. The self-test compares with it only then; everything else is self-contained.
 REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
                          "reference", "stabilization_2d.py")
-if not os.path.exists(REFERENCE):
-    REFERENCE = "/work/shared/reference/stabilization_2d.py"
 
 
 def kernel(name, r, h):
@@ -202,21 +204,25 @@ def selftest(verbose=True):
         w, w1, w2 = kernel(kern, rr, hh)
         report(f"{kern}: W' vs FD", np.abs((kernel(kern, rr + e, hh)[0] - kernel(kern, rr - e, hh)[0]) / (2 * e) - w1).max(), 1e-6)
         report(f"{kern}: W'' vs FD", np.abs((kernel(kern, rr + e, hh)[1] - kernel(kern, rr - e, hh)[1]) / (2 * e) - w2).max(), 1e-5)
-    argv = sys.argv
-    sys.argv = [REFERENCE, "1.3"]
-    with contextlib.redirect_stdout(io.StringIO()):
-        ref = runpy.run_path(REFERENCE)
-    sys.argv = argv
-    X = ref["X"]
-    V = np.full(len(X), 1.0)
-    d = separations(X)
-    W = all_weights(d, V, 1.3, "cubic")
+    X, _ = lattice(12)
     hvec = np.ones(2)
-    S = stabilized(W["G"], *W["paper"], 1.0, hvec)
-    print("reference 12 x 12 grid, h = 1.3 dx, eta = 1 (relative to the largest weight):")
-    report("G  vs reference", np.abs(W["G"] - ref["G"]).max() / np.abs(ref["G"]).max(), 1e-13)
-    report("Hh vs reference", np.abs(W["paper"][0] - ref["Hh"]).max() / np.abs(ref["Hh"]).max(), 1e-13)
-    report("S  vs reference", np.abs(S - ref["S"]).max() / np.abs(ref["S"]).max(), 1e-13)
+    if os.path.exists(REFERENCE):
+        argv = sys.argv
+        sys.argv = [REFERENCE, "1.3"]
+        with contextlib.redirect_stdout(io.StringIO()):
+            ref = runpy.run_path(REFERENCE)
+        sys.argv = argv
+        X = ref["X"]
+        V = np.full(len(X), 1.0)
+        W = all_weights(separations(X), V, 1.3, "cubic")
+        S = stabilized(W["G"], *W["paper"], 1.0, hvec)
+        print("reference 12 x 12 grid, h = 1.3 dx, eta = 1 (relative to the largest weight):")
+        report("G  vs reference", np.abs(W["G"] - ref["G"]).max() / np.abs(ref["G"]).max(), 1e-13)
+        report("Hh vs reference", np.abs(W["paper"][0] - ref["Hh"]).max() / np.abs(ref["Hh"]).max(), 1e-13)
+        report("S  vs reference", np.abs(S - ref["S"]).max() / np.abs(ref["S"]).max(), 1e-13)
+    else:
+        print("the optional numpy reference script is not next to the repository: comparison skipped")
+    V = np.full(len(X), 1.0)
     rng = np.random.default_rng(3)
     Xj = X + rng.uniform(-0.1, 0.1, X.shape)
     for kern in ("cubic", "wendland"):

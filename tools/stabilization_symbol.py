@@ -1,24 +1,22 @@
 #!/usr/bin/python3
 """Symbol of the plain and stabilized corrected gradients for Fourier modes along x on the regular
-12 x 12 grid of ../shared/reference/stabilization_2d.py (h = 1.3 dx, h-vector dx (1, 1)).
+12 x 12 unit grid (h = 1.3 dx, h-vector dx (1, 1)), with the weights of tools/sph_weights.py.
 
 Usage: tools/stabilization_symbol.py [eta ...]      (default: 0.3 1.5)
 Prints d/dx of exp(i k x) at an interior particle; the exact value is i k. The stabilization adds a
 real part, which stiffens the high wavenumbers (|s|^2 > |g|^2) without creating new zeros along x."""
-import contextlib
-import io
 import os
-import runpy
 import sys
 
 import numpy as np
 
-ref = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "reference", "stabilization_2d.py")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import sph_weights as sw  # noqa: E402
+
 etas = [float(e) for e in sys.argv[1:]] or [0.3, 1.5]
-sys.argv = [ref, "1.3"]
-with contextlib.redirect_stdout(io.StringIO()):
-    R = runpy.run_path(ref)
-X, G, Hh = R["X"], R["G"], R["Hh"]
+X, _ = sw.lattice(12)
+W = sw.all_weights(sw.separations(X), np.ones(len(X)), 1.3, "cubic", forms=("paper",))
+G, Hh = W["G"], W["paper"][0]
 GG = np.einsum("kja,ikb->ijab", G, G)
 i0 = int(np.where((X[:, 0] == 5) & (X[:, 1] == 5))[0][0])
 for eta in etas:
