@@ -297,5 +297,8 @@ endif()
 add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py on the 12 x 12 grid"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_quadratic_2d.py $<TARGET_FILE:dump_weights_2d>
     ${PROJECT_SOURCE_DIR}/tools)
-add_test(NAME "tools: sph_weights.py reproduces stabilization_2d.py and its own identities"
+add_test(NAME "tools: sph_weights.py holds its own identities (and reproduces stabilization_2d.py when it is checked out beside the repository)"
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/sph_weights.py --selftest)
+# The documentation stays inside the repository: the rule is in check_doc_paths.py.
+add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
