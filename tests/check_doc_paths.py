@@ -3,7 +3,8 @@
 Usage: check_doc_paths.py REPOSITORY_ROOT
 
 The files: every *.md under the root that git tracks or would track (git ls-files, so build/, out/
-and other ignored folders are left out); without git, every *.md outside .git, build/ and out/.
+and other ignored folders are left out); when the root is not a git checkout of its own (a scratch
+copy), every *.md outside .git, build/ and out/.
 
 The rules, for each file (the line of each finding is printed):
 1. Links. The target of a Markdown link or image, [text](target), ![alt](target), of a reference
@@ -40,6 +41,10 @@ SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
 def markdown_files():
     try:
+        top = subprocess.run(["git", "-C", root, "rev-parse", "--show-toplevel"], check=True,
+                             capture_output=True).stdout.decode().strip()
+        if os.path.realpath(top) != root:
+            raise OSError("the root is a copy inside another checkout, not a checkout itself")
         out = subprocess.run(["git", "-C", root, "ls-files", "-z", "--cached", "--others", "--exclude-standard",
                               "--", "*.md"], check=True, capture_output=True).stdout
         return sorted({f for f in out.decode().split("\0") if f and os.path.isfile(os.path.join(root, f))})
