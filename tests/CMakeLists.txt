@@ -283,7 +283,9 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
     PROPERTIES LABELS no_sanitize)
 endif()
 
-# The engine's corrections match the numpy reference of ../shared on its 12 x 12 grid.
+# The engine's corrections match numpy on the 12 x 12 grid: tools/sph_weights.py always, and the
+# script the method was first specified with as an optional extra when a checkout of it sits beside
+# the repository.
 add_executable(dump_weights_2d dump_weights_2d.cpp)
 target_link_libraries(dump_weights_2d PRIVATE ulsph_reference ulsph_warnings)
 set(ULSPH_SHARED_REFERENCE ${PROJECT_SOURCE_DIR}/../shared/reference/stabilization_2d.py)
@@ -292,7 +294,7 @@ if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_reference_2d.py $<TARGET_FILE:dump_weights_2d>
       ${ULSPH_SHARED_REFERENCE})
 else()
-  message(WARNING "../shared/reference/stabilization_2d.py not found: the numpy cross-check is not registered")
+  message(WARNING "${ULSPH_SHARED_REFERENCE} not found: the optional numpy cross-check is not registered")
 endif()
 add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py on the 12 x 12 grid"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_quadratic_2d.py $<TARGET_FILE:dump_weights_2d>

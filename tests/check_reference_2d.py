@@ -1,5 +1,6 @@
-"""Compares the engine's weights with the numpy reference ../shared/reference/stabilization_2d.py
-on its 12 x 12 grid (h = 1.3 dx, eta = 1, h = dx (1, 1)).
+"""Compares the engine's weights with the numpy script the method was first specified with
+(stabilization_2d.py; an optional extra test, registered only when tests/CMakeLists.txt finds a
+checkout of it beside the repository) on its 12 x 12 grid (h = 1.3 dx, eta = 1, h = dx (1, 1)).
 
 Usage: check_reference_2d.py DUMP_PROGRAM REFERENCE_SCRIPT
 Runs the reference script (its globals G, Hh, S hold g_j(x_i), Hhat_j(x_i) and s_j(x_i)) and the

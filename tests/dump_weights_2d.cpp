@@ -1,4 +1,4 @@
-// Prints the engine's weights on the 12 x 12 unit grid of ../shared/reference/stabilization_2d.py
+// Prints the engine's weights on the 12 x 12 unit grid of tools/sph_weights.py's self-test
 // (h = 1.3 dx, eta = 1, h = dx (1, 1)), one line per (i, j) pair in the grid's own numbering:
 //   g i j gx gy                       corrected gradient weight g_j(x_i) (engine's L and w_ij)
 //   H i j Hxx Hxy Hyx Hyy             corrected Hessian weight Hhat_j(x_i) (scalar reference)

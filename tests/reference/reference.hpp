@@ -1,6 +1,6 @@
 /// Scalar reference implementations of the corrections (METHOD.md sections 3 and 6), written
 /// straight from the formulas, pair by pair, for tests and cross-checks against the stages and
-/// against ../shared/reference/stabilization_2d.py. Slow; never used by the solver.
+/// against tools/sph_weights.py. Slow; never used by the solver.
 #pragma once
 
 #include "ulsph/state.hpp"
