@@ -1,5 +1,5 @@
 // End-to-end throughput of a scene's step loop: particle-steps per second (no output, reference
-// updates included), at the thread counts asked for.
+// updates included), Evaluate phases per step and bytes per particle, at the thread counts asked for.
 // Usage: bench_throughput [--scene FILE] [--dx 0.02] [--steps 200] [--threads 1,2]
 //                         [--formulation total] [--set key=value]...
 // The scene defaults to scenes/bending_cylinder.toml; --dx and --formulation are shorthands for
@@ -25,6 +25,7 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
         Solver<D> sv(setup.body, c.settings, threads);
         for (int k = 0; k < 10; ++k) sv.step();  // warm up caches and pages
         const auto updates_before = sv.reference_updates();
+        const auto evaluations_before = sv.evaluations(), gradients_before = sv.gradient_evaluations();
         const std::vector<StageTiming> stages_before = sv.pipeline().timings();
         const auto t0 = std::chrono::steady_clock::now();
         for (int k = 0; k < steps; ++k) sv.step();
@@ -47,11 +48,13 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
         std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"dx\": %.6g, "
                     "\"particles\": %lld, \"neighbors_mean\": %.2f, \"threads\": %d, \"steps\": %d, "
                     "\"reference_updates\": %lld, \"seconds\": %.4f, \"particle_steps_per_second\": %.6g, "
-                    "\"solver_seconds\": %.4f, \"stages\": [%s]}\n",
+                    "\"solver_seconds\": %.4f, \"evaluate_calls_per_step\": %.4f, \"gradient_calls_per_step\": %.4f, "
+                    "\"bytes_per_particle\": %.1f, \"stages\": [%s]}\n",
                     c.name.c_str(), formulation_name(c.settings.formulation), c.settings.update_every,
                     c.settings.spacing, static_cast<long long>(sv.size()), sv.state().neighbours.mean_neighbours(),
                     threads, steps, static_cast<long long>(sv.reference_updates() - updates_before), s,
-                    double(sv.size()) * steps / s, s - staged, stages.c_str());
+                    double(sv.size()) * steps / s, s - staged, double(sv.evaluations() - evaluations_before) / steps,
+                    double(sv.gradient_evaluations() - gradients_before) / steps, sv.bytes_per_particle(), stages.c_str());
         std::fflush(stdout);
     }
 }

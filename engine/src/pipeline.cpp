@@ -54,10 +54,12 @@ template <int D>
 void Pipeline<D>::assemble(State<D>& state) const {
     std::vector<bool> available(field_count, false);
     for (Field f : provided_) available[static_cast<std::size_t>(f)] = true;
-    // The solver runs an Evaluate (with the old reference) right before every Update, so the
-    // Update phase may read what the Evaluate phase writes.
+    // The solver runs the Evaluate phase's first stage, the F stage, (with the old reference)
+    // right before every Update, so the Update phase may read what that stage writes.
     std::vector<bool> evaluated(field_count, false);
-    for (Field f : writes(Phase::Evaluate)) evaluated[static_cast<std::size_t>(f)] = true;
+    const auto& evaluate = stages_[static_cast<int>(Phase::Evaluate)];
+    if (!evaluate.empty())
+        for (Field f : evaluate.front().stage->access().writes) evaluated[static_cast<std::size_t>(f)] = true;
     for (int k = 0; k < phase_count; ++k)
         for (const auto& e : stages_[k]) {
             const Access acc = e.stage->access();

@@ -376,9 +376,8 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::RefPosition);
         p.template emplace<KernelCorrection<D>>(Phase::Setup, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Setup);
-        // The formulation's F stage. The Update phase needs F with the old reference: the
-        // solver evaluates just before every due update (update_reference() runs this F stage),
-        // so the Update phase reads the F that Evaluate wrote instead of computing it again.
+        // The formulation's F stage, the Evaluate phase's first. The Update phase needs F with
+        // the old reference: the solver runs this stage alone just before every due update.
         auto gradient = [&]() -> std::unique_ptr<Stage<D>> {
             if (quad) return std::make_unique<QuadraticStabilizedDeformationGradient<D>>();
             if (stab) return std::make_unique<StabilizedDeformationGradient<D>>();
