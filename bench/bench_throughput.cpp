@@ -36,8 +36,12 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
         double staged = 0.0;
         const std::vector<StageTiming> stages_after = sv.pipeline().timings();
         for (std::size_t k = 0; k < stages_after.size(); ++k) {
-            const double ds = stages_after[k].seconds - stages_before[k].seconds;
-            const long long calls = static_cast<long long>(stages_after[k].calls - stages_before[k].calls);
+            // By name: a group of stages run as one loop (pipeline.hpp) appears at its first run.
+            StageTiming before;
+            for (const auto& t : stages_before)
+                if (t.name == stages_after[k].name) before = t;
+            const double ds = stages_after[k].seconds - before.seconds;
+            const long long calls = static_cast<long long>(stages_after[k].calls - before.calls);
             if (calls == 0) continue;
             staged += ds;
             char buf[256];

@@ -328,3 +328,24 @@ TEST_CASE("lists of every size around the in-register sort's widths come out sor
         for (int k : sizes) CHECK(std::count(seen.begin(), seen.end(), Index(k)) == k + 1);
     }
 }
+
+TEST_CASE("the spatial order cuts a long body across its length: contiguous halves are slabs") {
+    // A plate 10 times longer (x) than thick: the first half of the order must be one end of it,
+    // so that two threads' blocks of particles meet at one short cut, not along the length.
+    for (int long_axis : {0, 1}) {
+        const Index nx = long_axis == 0 ? 200 : 20, ny = long_axis == 0 ? 20 : 200;
+        FieldStore<2> s;
+        s.allocate(Field::Position, nx * ny);
+        for (Index i = 0; i < nx; ++i)
+            for (Index j = 0; j < ny; ++j) s.vec(Field::Position).set(i * ny + j, Vec<2>(0.001 * double(i), 0.001 * double(j)));
+        const auto order = spatial_order<2>(std::as_const(s).vec(Field::Position), nx * ny, 0.0026);
+        double first_max = 0.0, second_min = 1e9;
+        for (std::size_t k = 0; k < order.size(); ++k) {
+            const double along = s.vec(Field::Position).get(order[k])[long_axis];
+            if (k < order.size() / 2) first_max = std::max(first_max, along);
+            else second_min = std::min(second_min, along);
+        }
+        MESSAGE("long axis " << long_axis << ": first half up to " << first_max << ", second from " << second_min);
+        CHECK(first_max <= second_min + 0.0026);  // at most one cell row of overlap
+    }
+}

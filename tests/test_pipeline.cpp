@@ -78,3 +78,83 @@ TEST_CASE("fixed particles get a constraint stage and stay at X") {
     const Index top = solver.internal(static_cast<Index>(body.position.size()) - 1);
     CHECK(solver.position(top)[0] - solver.initial_position(top)[0] > 0.5 * solver.time());
 }
+
+namespace {
+
+/// A particle-wise stage for the grouping test: y_i = a y_i + b, by ranges (or not).
+struct Affine final : Stage<2> {
+    Affine(std::string n, double a, double b, bool ranges) : name_(std::move(n)), a_(a), b_(b), ranges_(ranges) {}
+    std::string name() const override { return name_; }
+    Access access() const override { return {{Field::Mass}, {Field::Mass}}; }
+    void run(StepContext<2>& ctx) override {
+        ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); });
+        ++whole_runs;
+    }
+    bool by_ranges() const override { return ranges_; }
+    void run_range(StepContext<2>& ctx, Index begin, Index end) override {
+        double* y = ctx.state.particles.scalar(Field::Mass);
+        for (Index i = begin; i < end; ++i) y[i] = a_ * y[i] + b_;
+    }
+    void after_ranges(StepContext<2>&) override { ++afters; }
+    std::string name_;
+    double a_, b_;
+    bool ranges_;
+    int whole_runs = 0, afters = 0;
+};
+
+}  // namespace
+
+TEST_CASE("consecutive by-ranges stages run as one loop, with the results of one after another") {
+    for (int threads : {1, 2}) {
+        std::vector<std::vector<double>> results;
+        for (bool ranges : {true, false}) {
+            Pipeline<2> p({Field::Mass});
+            auto& s1 = p.emplace<Affine>(Phase::Advance, "first", 1.5, 0.25, ranges);
+            auto& s2 = p.emplace<Affine>(Phase::Advance, "second", 0.5, -1.0, ranges);
+            auto& s3 = p.emplace<Affine>(Phase::Advance, "apart", 3.0, 0.0, false);
+            State<2> st;
+            st.n = 1000;
+            st.particles.allocate(Field::Mass, st.n);
+            for (Index i = 0; i < st.n; ++i) st.particles.scalar(Field::Mass)[i] = 0.001 * double(i) - 0.3;
+            p.assemble(st);
+            ThreadPool pool(threads);
+            Settings settings;
+            StepContext<2> ctx{st, pool, settings};
+            for (int k = 0; k < 3; ++k) p.run(Phase::Advance, ctx);
+            results.emplace_back(st.particles.scalar(Field::Mass), st.particles.scalar(Field::Mass) + st.n);
+            // Grouped: neither runs on its own, each is told after every loop; the group has the time.
+            CHECK(s1.whole_runs == (ranges ? 0 : 3));
+            CHECK(s2.whole_runs == (ranges ? 0 : 3));
+            CHECK(s1.afters == (ranges ? 3 : 0));
+            CHECK(s3.whole_runs == 3);
+            const auto t = p.timings();
+            const bool grouped = std::any_of(t.begin(), t.end(), [](const StageTiming& x) {
+                return x.name == "first+second" && x.calls == 3;
+            });
+            CHECK(grouped == ranges);
+            for (const auto& x : t)
+                if (x.name == "first" || x.name == "second") CHECK(x.calls == 3);
+        }
+        CHECK(results[0] == results[1]);
+    }
+}
+
+TEST_CASE("a constraint on a range of particles is the constraint on the whole set, chunk by chunk") {
+    std::vector<Index> held{41, 3, 17, 3, 250, 99, 0};
+    FixedConstraint<2> fixed(held);
+    SymmetryConstraint<2> sym(held, Vec<2>(1.0, 2.0));
+    for (const Constraint<2>* c : {static_cast<const Constraint<2>*>(&fixed), static_cast<const Constraint<2>*>(&sym)}) {
+        FieldStore<2> whole, parts;
+        whole.allocate(Field::Velocity, 300);
+        parts.allocate(Field::Velocity, 300);
+        for (Index i = 0; i < 300; ++i) {
+            whole.vec(Field::Velocity).set(i, Vec<2>(0.3 + 0.01 * double(i), -0.7));
+            parts.vec(Field::Velocity).set(i, Vec<2>(0.3 + 0.01 * double(i), -0.7));
+        }
+        c->constrain(whole.vec(Field::Velocity));
+        for (Index b = 0; b < 300; b += 64) c->constrain(parts.vec(Field::Velocity), b, std::min<Index>(b + 64, 300));
+        for (int a = 0; a < 2; ++a)
+            for (Index i = 0; i < 300; ++i) CHECK(whole.vec(Field::Velocity).c[a][i] == parts.vec(Field::Velocity).c[a][i]);
+        CHECK(whole.vec(Field::Velocity).get(3)[0] != 0.3 + 0.03);  // the held particles did change
+    }
+}

@@ -792,8 +792,20 @@ NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double
 
 template <int D>
 std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cell_size) {
+    // Cells are numbered with the grid's last axis slowest, and a thread pool's participants
+    // take contiguous blocks of particles: with the body's longest axis last, the blocks are
+    // slabs across it and the pairs that cross between two blocks (data moving between the
+    // cores) are fewest. A plate 10 times longer than thick, numbered along its length, would
+    // cut it into layers instead: about a fifth of its particles near the cut.
+    const Box<D> box = box_of<D>(x, 0, n);
+    int longest = D - 1;
+    for (int a = 0; a < D; ++a)
+        if (n > 0 && box.hi[a] - box.lo[a] > box.hi[longest] - box.lo[longest]) longest = a;
+    VecView<D, const double> axes = x;
+    for (int a = longest; a < D - 1; ++a) axes.c[a] = x.c[a + 1];
+    axes.c[D - 1] = x.c[longest];
     CellGrid<D> grid;
-    grid.build(x, n, cell_size);
+    grid.build(axes, n, cell_size);
     return grid.order;
 }
 

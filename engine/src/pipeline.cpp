@@ -80,11 +80,33 @@ void Pipeline<D>::assemble(State<D>& state) const {
 
 template <int D>
 void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
-    for (auto& e : stages_[static_cast<int>(phase)]) {
+    auto& list = stages_[static_cast<int>(phase)];
+    for (std::size_t k = 0; k < list.size();) {
         const auto t0 = std::chrono::steady_clock::now();
-        e.stage->run(ctx);
-        e.timing.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        ++e.timing.calls;
+        std::size_t end = k + 1;
+        while (list[k].stage->by_ranges() && end < list.size() && list[end].stage->by_ranges()) ++end;
+        if (end == k + 1) {
+            list[k].stage->run(ctx);
+            list[k].timing.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            ++list[k].timing.calls;
+            k = end;
+            continue;
+        }
+        // Stages k..end-1 work particle by particle: one loop, each chunk through all of them.
+        ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) {
+            for (std::size_t q = k; q < end; ++q) list[q].stage->run_range(ctx, b, e);
+        });
+        std::string name;
+        for (std::size_t q = k; q < end; ++q) {
+            list[q].stage->after_ranges(ctx);
+            ++list[q].timing.calls;  // their time is the group's
+            name += (q > k ? "+" : "") + list[q].timing.name;
+        }
+        auto g = std::find_if(groups_.begin(), groups_.end(), [&](const StageTiming& t) { return t.name == name; });
+        if (g == groups_.end()) g = groups_.insert(groups_.end(), StageTiming{name, 0.0, 0});
+        g->seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        ++g->calls;
+        k = end;
     }
 }
 
@@ -93,6 +115,7 @@ std::vector<StageTiming> Pipeline<D>::timings() const {
     std::vector<StageTiming> out;
     for (const auto& phase : stages_)
         for (const auto& e : phase) out.push_back(e.timing);
+    out.insert(out.end(), groups_.begin(), groups_.end());
     return out;
 }
 

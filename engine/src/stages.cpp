@@ -131,41 +131,34 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
 }
 
 template <int D>
-void ApplyExternalForce<D>::run(StepContext<D>& ctx) {
+void ApplyExternalForce<D>::run_range(StepContext<D>& ctx, Index begin, Index end) {
     auto& s = ctx.state;
     const auto e = std::as_const(s.particles).vec(Field::ExternalForce);
     const auto f = s.particles.vec(Field::Force);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index end) {
-        for (int a = 0; a < D; ++a)
-            for (Index i = b; i < end; ++i) f.c[a][i] += e.c[a][i];
-    });
+    for (int a = 0; a < D; ++a)
+        for (Index i = begin; i < end; ++i) f.c[a][i] += e.c[a][i];
 }
 
 template <int D>
-void Kick<D>::run(StepContext<D>& ctx) {
+void Kick<D>::run_range(StepContext<D>& ctx, Index begin, Index end) {
     auto& s = ctx.state;
     const auto f = std::as_const(s.particles).vec(Field::Force);
     const double* m = std::as_const(s.particles).scalar(Field::Mass);
     const auto v = s.particles.vec(Field::Velocity);
     // Leap-frog with a variable step: v^{n+1/2} = v^{n-1/2} + (dt^{n-1/2} + dt^{n+1/2}) / 2 a^n.
     const double dt = s.step == 0 ? 0.5 * s.dt : 0.5 * (s.dt_prev + s.dt);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (int a = 0; a < D; ++a)
-            for (Index i = b; i < e; ++i) v.c[a][i] += dt * f.c[a][i] / m[i];
-    });
+    for (int a = 0; a < D; ++a)
+        for (Index i = begin; i < end; ++i) v.c[a][i] += dt * f.c[a][i] / m[i];
 }
 
 template <int D>
-void Drift<D>::run(StepContext<D>& ctx) {
+void Drift<D>::run_range(StepContext<D>& ctx, Index begin, Index end) {
     auto& s = ctx.state;
     const auto v = std::as_const(s.particles).vec(Field::Velocity);
     const auto x = s.particles.vec(Field::Position);
     const double dt = s.dt;
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (int a = 0; a < D; ++a)
-            for (Index i = b; i < e; ++i) x.c[a][i] += dt * v.c[a][i];
-    });
-    s.positions_at_reference = false;
+    for (int a = 0; a < D; ++a)
+        for (Index i = begin; i < end; ++i) x.c[a][i] += dt * v.c[a][i];
 }
 
 template <int D>
@@ -174,14 +167,33 @@ void FixedConstraint<D>::constrain(VecView<D> v) const {
         for (int a = 0; a < D; ++a) v.c[a][i] = 0.0;
 }
 
+namespace {
+
+/// The part of an ascending list of particles that lies in [begin, end).
+std::pair<const Index*, const Index*> in_range(const std::vector<Index>& sorted, Index begin, Index end) {
+    const Index* first = std::lower_bound(sorted.data(), sorted.data() + sorted.size(), begin);
+    return {first, std::lower_bound(first, sorted.data() + sorted.size(), end)};
+}
+
+}  // namespace
+
+template <int D>
+void FixedConstraint<D>::constrain(VecView<D> v, Index begin, Index end) const {
+    const auto [first, last] = in_range(particles_, begin, end);
+    for (const Index* i = first; i != last; ++i)
+        for (int a = 0; a < D; ++a) v.c[a][*i] = 0.0;
+}
+
 template <int D>
 void FixedConstraint<D>::remap(const std::vector<Index>& internal_of_original) {
     for (Index& i : particles_) i = internal_of_original[static_cast<std::size_t>(i)];
+    sort();
 }
 
 template <int D>
 void FixedConstraint<D>::add(const std::vector<Index>& internal) {
     particles_.insert(particles_.end(), internal.begin(), internal.end());
+    sort();
 }
 
 template <int D>
@@ -193,8 +205,18 @@ void SymmetryConstraint<D>::constrain(VecView<D> v) const {
 }
 
 template <int D>
+void SymmetryConstraint<D>::constrain(VecView<D> v, Index begin, Index end) const {
+    const auto [first, last] = in_range(particles_, begin, end);
+    for (const Index* i = first; i != last; ++i) {
+        const Vec<D> vi = v.get(*i);
+        v.set(*i, vi - vi.dot(normal_) * normal_);
+    }
+}
+
+template <int D>
 void SymmetryConstraint<D>::remap(const std::vector<Index>& internal_of_original) {
     for (Index& i : particles_) i = internal_of_original[static_cast<std::size_t>(i)];
+    std::sort(particles_.begin(), particles_.end());
 }
 
 template <int D>

@@ -57,6 +57,9 @@ public:
     /// The fields the stages of a phase write, in stage order, each once.
     std::vector<Field> writes(Phase phase) const;
 
+    /// Seconds and calls per stage, in phase and stage order; then one entry per group of
+    /// consecutive by-ranges stages run as one loop (named "kick+fixed_constraint+drift"), which
+    /// holds the group's seconds (its stages count their calls with no seconds of their own).
     std::vector<StageTiming> timings() const;
     std::vector<std::string> stage_names(Phase phase) const;
     /// Every stage's name, phase by phase (Setup, Update, Evaluate, Advance), as summary.json lists them.
@@ -71,6 +74,7 @@ private:
     };
     std::vector<Field> provided_;
     std::vector<Entry> stages_[phase_count];
+    std::vector<StageTiming> groups_;
 };
 
 }  // namespace ulsph

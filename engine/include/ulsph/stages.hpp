@@ -6,6 +6,8 @@
 /// that V_j gradW_j(X_i) = w_ij dX_ij and the corrected weight is g_j(X_i) = L_i w_ij dX_ij.
 #pragma once
 
+#include <algorithm>
+
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/smoothing.hpp"
 #include "ulsph/stage.hpp"
@@ -331,7 +333,9 @@ class ApplyExternalForce final : public Stage<D> {
 public:
     std::string name() const override { return "external_force"; }
     Access access() const override { return {{Field::Force, Field::ExternalForce}, {Field::Force}}; }
-    void run(StepContext<D>& ctx) override;
+    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); }
+    bool by_ranges() const override { return true; }
+    void run_range(StepContext<D>& ctx, Index begin, Index end) override;
 };
 
 /// Leap-frog kick (METHOD.md section 8): v^{n+1/2} = v^{n-1/2} + dt F/m, a half kick at step 0.
@@ -340,7 +344,9 @@ class Kick final : public Stage<D> {
 public:
     std::string name() const override { return "kick"; }
     Access access() const override { return {{Field::Force, Field::Mass, Field::Velocity}, {Field::Velocity}}; }
-    void run(StepContext<D>& ctx) override;
+    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); }
+    bool by_ranges() const override { return true; }
+    void run_range(StepContext<D>& ctx, Index begin, Index end) override;
 };
 
 /// Leap-frog drift: x^{n+1} = x^n + dt v^{n+1/2}.
@@ -349,7 +355,10 @@ class Drift final : public Stage<D> {
 public:
     std::string name() const override { return "drift"; }
     Access access() const override { return {{Field::Velocity, Field::Position}, {Field::Position}}; }
-    void run(StepContext<D>& ctx) override;
+    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); after_ranges(ctx); }
+    bool by_ranges() const override { return true; }
+    void run_range(StepContext<D>& ctx, Index begin, Index end) override;
+    void after_ranges(StepContext<D>& ctx) override { ctx.state.positions_at_reference = false; }
 };
 
 /// A velocity constraint applied between kick and drift; also applied to the synchronised
@@ -358,7 +367,13 @@ template <int D>
 class Constraint : public Stage<D> {
 public:
     virtual void constrain(VecView<D> v) const = 0;
+    /// The constraint on the particles of [begin, end) alone.
+    virtual void constrain(VecView<D> v, Index begin, Index end) const = 0;
     void run(StepContext<D>& ctx) override { constrain(ctx.state.particles.vec(Field::Velocity)); }
+    bool by_ranges() const override { return true; }
+    void run_range(StepContext<D>& ctx, Index begin, Index end) override {
+        constrain(ctx.state.particles.vec(Field::Velocity), begin, end);
+    }
     /// Maps the body's particle indices to internal ones after the spatial reordering.
     virtual void remap(const std::vector<Index>& internal_of_original) = 0;
 };
@@ -367,16 +382,19 @@ public:
 template <int D>
 class FixedConstraint final : public Constraint<D> {
 public:
-    explicit FixedConstraint(std::vector<Index> particles) : particles_(std::move(particles)) {}
+    explicit FixedConstraint(std::vector<Index> particles) : particles_(std::move(particles)) { sort(); }
     std::string name() const override { return "fixed_constraint"; }
     Access access() const override { return {{Field::Velocity}, {Field::Velocity}}; }
     void constrain(VecView<D> v) const override;
+    void constrain(VecView<D> v, Index begin, Index end) const override;
     void remap(const std::vector<Index>& internal_of_original) override;
+    /// The held particles, ascending (internal indices).
     const std::vector<Index>& particles() const { return particles_; }
     /// Holds these particles too (internal indices).
     void add(const std::vector<Index>& internal);
 
 private:
+    void sort() { std::sort(particles_.begin(), particles_.end()); }
     std::vector<Index> particles_;
 };
 
@@ -385,10 +403,13 @@ template <int D>
 class SymmetryConstraint final : public Constraint<D> {
 public:
     SymmetryConstraint(std::vector<Index> particles, Vec<D> normal)
-        : particles_(std::move(particles)), normal_(normal.normalized()) {}
+        : particles_(std::move(particles)), normal_(normal.normalized()) {
+        std::sort(particles_.begin(), particles_.end());
+    }
     std::string name() const override { return "symmetry_constraint"; }
     Access access() const override { return {{Field::Velocity}, {Field::Velocity}}; }
     void constrain(VecView<D> v) const override;
+    void constrain(VecView<D> v, Index begin, Index end) const override;
     void remap(const std::vector<Index>& internal_of_original) override;
 
 private:
