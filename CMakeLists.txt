@@ -77,7 +77,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp and cluster.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -94,6 +94,7 @@ add_library(ulsph_engine
   kernels/src/total_lagrangian.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
+  kernels/src/cluster.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -9,6 +9,7 @@
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
 // bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak. The
 // stabilized passes (BM_Stabilized*) run on the same lattice with random Hessian inputs.
+#include "ulsph/kernels/cluster.hpp"
 #include "ulsph/kernels/correction.hpp"
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/radial_simd.hpp"
@@ -21,6 +22,7 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -167,13 +169,15 @@ ThreadPool& pool(int threads) {
 
 Lattice& mutable_lattice() { return const_cast<Lattice&>(lattice()); }
 
-/// Runs body(b, e) over the particles on the pool; items = particles, counters per pair.
+/// Runs body(b, e) over the particles (or `units` other items, the cluster kernels' clusters) on
+/// the pool; items = particles, counters per pair.
 template <class Body>
-void run(benchmark::State& bs, double bytes_per_pair, double record_bytes, double flops_per_pair, Body&& body) {
+void run(benchmark::State& bs, double bytes_per_pair, double record_bytes, double flops_per_pair, Body&& body,
+         Index units = -1) {
     const Lattice& t = lattice();
     ThreadPool& tp = pool(int(bs.range(0)));
     for (auto _ : bs) {
-        tp.for_ranges(t.n, [&](Index b, Index e) { body(b, e); });
+        tp.for_ranges(units < 0 ? t.n : units, [&](Index b, Index e) { body(b, e); });
         benchmark::ClobberMemory();
     }
     const double pairs = double(t.offsets.back());
@@ -229,6 +233,88 @@ void BM_InternalForce(benchmark::State& bs) {
         k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {b, e}, out<D>(t.f));
     });
 }
+/// The cluster-pair lists of the lattice (cluster.hpp) and their Dense and Packed weights; build_ms
+/// is the list's build time from the CSR list (one thread).
+struct Clusters {
+    k::ClusterPairs cp;
+    AlignedBuffer dense, packed;
+    double build_ms = 0.0;
+    k::Kernel<D> kernel{k::KernelKind::CubicSpline, 1.31};
+};
+
+const Clusters& clusters() {
+    static const std::unique_ptr<Clusters> c = [] {
+        const Lattice& t = lattice();
+        auto p = std::make_unique<Clusters>();
+        const auto t0 = std::chrono::steady_clock::now();
+        p->cp = k::build_cluster_pairs(t.pairs(), t.n);
+        p->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        p->dense.resize(64 * p->cp.pairs());
+        p->packed.resize(t.offsets.back());
+        k::cluster_weights(t.pairs(), t.w.data(), p->cp, k::WeightSource::Dense, p->dense.data());
+        k::cluster_weights(t.pairs(), t.w.data(), p->cp, k::WeightSource::Packed, p->packed.data());
+        return p;
+    }();
+    return *c;
+}
+
+/// The cluster kernels' weights and their streamed bytes per useful pair: per cluster pair its
+/// j-cluster (4 B) and mask (8 B), plus 64 weights (Dense) or the pairs' weights (Packed).
+k::ClusterWeights<D> cluster_weights(k::WeightSource s, double& bytes_per_pair) {
+    const Lattice& t = lattice();
+    const Clusters& c = clusters();
+    const double pairs = double(t.offsets.back()), cps = double(c.cp.pairs());
+    bytes_per_pair = 12.0 * cps / pairs + (s == k::WeightSource::Dense ? 512.0 * cps / pairs : s == k::WeightSource::Packed ? 8.0 : 0.0);
+    return {s, s == k::WeightSource::Dense ? c.dense.data() : c.packed.data(), &c.kernel, t.V.data()};
+}
+
+void cluster_counters(benchmark::State& bs, const std::vector<AlignedBuffer>& got, const std::vector<AlignedBuffer>& want) {
+    const Lattice& t = lattice();
+    const Clusters& c = clusters();
+    const k::ClusterFill fill = k::cluster_fill(c.cp);
+    double worst = 0.0;
+    for (std::size_t a = 0; a < got.size(); ++a)
+        for (Index i = 0; i < t.n; ++i) worst = std::max(worst, std::abs(got[a][i] - want[a][i]) / (1e-300 + std::abs(want[a][i]) + 1.0));
+    bs.counters["fill_pairs"] = fill.pairs;
+    bs.counters["fill_rows"] = fill.rows;
+    bs.counters["cluster_pairs_per_cluster"] = double(c.cp.pairs()) / double(c.cp.clusters);
+    bs.counters["list_build_ms"] = c.build_ms;
+    bs.counters["max_rel_diff"] = worst;
+}
+
+/// F by cluster pairs (issue 18, item 2), against BM_DeformationGradient; max_rel_diff is the
+/// difference from the CSR kernel's F.
+template <k::WeightSource S>
+void BM_DeformationGradientCluster(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const Clusters& c = clusters();
+    double bytes = 0.0;
+    const k::ClusterWeights<D> w = cluster_weights(S, bytes);
+    std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
+    run(bs, bytes, 0.0, k::PairCost<D>::gradient_flops, [&](Index b, Index e) {
+        k::cluster_deformation_gradient<D>(c.cp.lists(), w, t.n, in<D>(t.x), in<D>(t.X), in<D * D>(t.L), {}, {b, e},
+                                           out<D * D>(F2));
+    }, c.cp.clusters);
+    k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.F));
+    cluster_counters(bs, F2, t.F);
+}
+
+/// The internal force by cluster pairs, against BM_InternalForce.
+template <k::WeightSource S>
+void BM_InternalForceCluster(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const Clusters& c = clusters();
+    double bytes = 0.0;
+    const k::ClusterWeights<D> w = cluster_weights(S, bytes);
+    std::vector<AlignedBuffer> f2(D, AlignedBuffer(t.n));
+    run(bs, bytes, 0.0, k::PairCost<D>::force_flops, [&](Index b, Index e) {
+        k::cluster_internal_force<D>(c.cp.lists(), w, t.n, in<D>(t.X), in<D * D>(t.Lambda), in<D>(t.beta), t.V.data(),
+                                     {b, e}, out<D>(f2));
+    }, c.cp.clusters);
+    k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {0, t.n}, out<D>(t.f));
+    cluster_counters(bs, f2, t.f);
+}
+
 /// The stabilized passes' extra inputs on the same lattice: wa per pair, l, Ah, the self term,
 /// F^r, P (random, of the sizes the cylinder has) and the three gather records, packed once.
 struct StabilizedInputs {
@@ -570,10 +656,16 @@ ULSPH_BENCH(BM_DeformationGradient);
 ULSPH_BENCH(BM_DeformationGradientSell8);
 ULSPH_BENCH(BM_DeformationGradientCompact);
 #endif
+#define ULSPH_BENCH_CLUSTER(name)                                                                                 \
+    ULSPH_BENCH(name<k::WeightSource::Dense>)->Name(#name "Dense");                                               \
+    ULSPH_BENCH(name<k::WeightSource::Packed>)->Name(#name "Packed");                                             \
+    ULSPH_BENCH(name<k::WeightSource::OnTheFly>)->Name(#name "OnTheFly")
+ULSPH_BENCH_CLUSTER(BM_DeformationGradientCluster);
 ULSPH_BENCH(BM_Stress);
 ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_GradientAndStressFused);
 ULSPH_BENCH(BM_InternalForce);
+ULSPH_BENCH_CLUSTER(BM_InternalForceCluster);
 ULSPH_BENCH(BM_StabilizedGradient);
 ULSPH_BENCH(BM_StabilizedStressFactor);
 ULSPH_BENCH(BM_StabilizedForce);

@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS kernels pair_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -39,12 +39,14 @@ endif()
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   foreach(isa IN LISTS ulsph_kernel_isas)
     string(REPLACE "-" "_" tag ${isa})
-    add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp)
+    add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp test_cluster_kernels.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
       ${PROJECT_SOURCE_DIR}/kernels/reference)
-    target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen ulsph_test_main ulsph_warnings)
+    target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen xsimd ulsph_test_main ulsph_warnings)
     target_compile_options(test_pair_kernels_${tag} PRIVATE -march=${isa})
+    target_compile_features(test_pair_kernels_${tag} PRIVATE cxx_std_20)
     doctest_discover_tests(test_pair_kernels_${tag} TEST_PREFIX "pair_kernels ${isa}: ")
   endforeach()
 endif()
