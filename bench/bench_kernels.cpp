@@ -2,8 +2,8 @@
 // jittered lattice (ULSPH_BENCH_SIDE^3 particles, default 50^3 = 125k) with the cubic spline at
 // h = 1.31 spacing (about 74 neighbours, as the cylinder at eta 1.3), its cell-list neighbour
 // lists, pair weights w = V W'(r)/r, and a small random deformation (ULSPH_BENCH_ORDER = lattice
-// | morton: the particles numbered as the lattice, like the engine's cell order, or along a
-// Morton curve). Ranges go to the engine's
+// | cells | morton: the particles numbered as the lattice, by the engine's spatial_order, or along
+// a Morton curve). Ranges go to the engine's
 // thread pool as the stages hand them ("threads" = pool size). Items are particles (pairs for
 // the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
@@ -16,6 +16,7 @@
 #include "ulsph/kernels/smoothing.hpp"
 #include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
+#include "ulsph/neighbours.hpp"
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
 
@@ -82,8 +83,8 @@ const Lattice& lattice() {
         t.V.resize(t.n);
         std::mt19937 rng(1);
         std::uniform_real_distribution<double> u(-1.0, 1.0);
-        // Lattice order (x fastest, then y, then z) is the engine's cell-by-cell order;
-        // ULSPH_BENCH_ORDER=morton numbers the particles along a Morton (Z-order) curve instead.
+        // Lattice order (x fastest, then y, then z); ULSPH_BENCH_ORDER=cells numbers the particles
+        // as the engine does (cell by cell), morton along a Morton (Z-order) curve.
         std::vector<Index> site(static_cast<std::size_t>(t.n));
         for (Index i = 0; i < t.n; ++i) site[std::size_t(i)] = i;
         const char* order = std::getenv("ULSPH_BENCH_ORDER");
@@ -97,8 +98,18 @@ const Lattice& lattice() {
                 return m;
             };
             std::sort(site.begin(), site.end(), [&](Index a, Index b) { return morton(a) < morton(b); });
+        } else if (order && std::string(order) == "cells") {
+            // The engine's order (spatial_order with cells of the support radius 2h).
+            std::vector<AlignedBuffer> at(D, AlignedBuffer(t.n));
+            for (Index l = 0; l < t.n; ++l) {
+                const Index c[3] = {l % side, (l / side) % side, l / (Index(side) * side)};
+                for (int a = 0; a < D; ++a) at[a][l] = dx * double(c[a]);
+            }
+            VecView<D, const double> v;
+            for (int a = 0; a < D; ++a) v.c[a] = at[a].data();
+            site = spatial_order<D>(v, t.n, R);
         } else if (order && std::string(order) != "lattice") {
-            std::fprintf(stderr, "bench_kernels: ULSPH_BENCH_ORDER is '%s': expected lattice or morton\n", order);
+            std::fprintf(stderr, "bench_kernels: ULSPH_BENCH_ORDER is '%s': expected lattice, cells or morton\n", order);
             std::exit(2);
         }
         for (Index i = 0; i < t.n; ++i) {
@@ -233,84 +244,91 @@ void BM_InternalForce(benchmark::State& bs) {
         k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {b, e}, out<D>(t.f));
     });
 }
-/// The cluster-pair lists of the lattice (cluster.hpp) and their Dense and Packed weights; build_ms
-/// is the list's build time from the CSR list (one thread).
-struct Clusters {
-    k::ClusterPairs cp;
+/// The cluster lists of the lattice (cluster.hpp), their Dense and Packed weights and fills;
+/// build_ms is the lists' build time from the CSR list (one thread).
+struct ClusterInputs {
+    k::Clusters cl;
+    k::ClusterFill fill{};
     AlignedBuffer dense, packed;
     double build_ms = 0.0;
     k::Kernel<D> kernel{k::KernelKind::CubicSpline, 1.31};
 };
 
-const Clusters& clusters() {
-    static const std::unique_ptr<Clusters> c = [] {
+const ClusterInputs& clusters() {
+    static const std::unique_ptr<ClusterInputs> c = [] {
         const Lattice& t = lattice();
-        auto p = std::make_unique<Clusters>();
+        auto p = std::make_unique<ClusterInputs>();
         const auto t0 = std::chrono::steady_clock::now();
-        p->cp = k::build_cluster_pairs(t.pairs(), t.n);
+        p->cl = k::build_clusters(t.pairs(), t.n);
         p->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-        p->dense.resize(64 * p->cp.pairs());
-        p->packed.resize(t.offsets.back());
-        k::cluster_weights(t.pairs(), t.w.data(), p->cp, k::WeightSource::Dense, p->dense.data());
-        k::cluster_weights(t.pairs(), t.w.data(), p->cp, k::WeightSource::Packed, p->packed.data());
+        p->fill = k::cluster_fill(t.pairs(), t.n);
+        p->dense.resize(k::cluster_size * p->cl.rows());
+        p->packed.resize(k::packed_size(t.offsets.back()));
+        k::cluster_weights(t.pairs(), t.w.data(), p->cl, k::WeightSource::Dense, p->dense.data());
+        k::cluster_weights(t.pairs(), t.w.data(), p->cl, k::WeightSource::Packed, p->packed.data());
         return p;
     }();
     return *c;
 }
 
-/// The cluster kernels' weights and their streamed bytes per useful pair: per cluster pair its
-/// j-cluster (4 B) and mask (8 B), plus 64 weights (Dense) or the pairs' weights (Packed).
+/// The cluster kernels' weights and their streamed bytes per useful pair: per row its j (4 B)
+/// and lane mask (1 B), plus 8 weights (Dense) or the pairs' weights (Packed).
 k::ClusterWeights<D> cluster_weights(k::WeightSource s, double& bytes_per_pair) {
     const Lattice& t = lattice();
-    const Clusters& c = clusters();
-    const double pairs = double(t.offsets.back()), cps = double(c.cp.pairs());
-    bytes_per_pair = 12.0 * cps / pairs + (s == k::WeightSource::Dense ? 512.0 * cps / pairs : s == k::WeightSource::Packed ? 8.0 : 0.0);
+    const ClusterInputs& c = clusters();
+    const double rows = double(c.cl.rows()) / double(t.offsets.back());
+    bytes_per_pair = 5.0 * rows + (s == k::WeightSource::Dense ? 64.0 * rows : s == k::WeightSource::Packed ? 8.0 : 0.0);
     return {s, s == k::WeightSource::Dense ? c.dense.data() : c.packed.data(), &c.kernel, t.V.data()};
 }
 
 void cluster_counters(benchmark::State& bs, const std::vector<AlignedBuffer>& got, const std::vector<AlignedBuffer>& want) {
     const Lattice& t = lattice();
-    const Clusters& c = clusters();
-    const k::ClusterFill fill = k::cluster_fill(c.cp);
-    double worst = 0.0;
+    const ClusterInputs& c = clusters();
+    // Relative to the largest component (interior forces cancel to far below their terms).
+    double worst = 0.0, scale = 1e-300;
     for (std::size_t a = 0; a < got.size(); ++a)
-        for (Index i = 0; i < t.n; ++i) worst = std::max(worst, std::abs(got[a][i] - want[a][i]) / (1e-300 + std::abs(want[a][i]) + 1.0));
-    bs.counters["fill_pairs"] = fill.pairs;
-    bs.counters["fill_rows"] = fill.rows;
-    bs.counters["cluster_pairs_per_cluster"] = double(c.cp.pairs()) / double(c.cp.clusters);
+        for (Index i = 0; i < t.n; ++i) {
+            worst = std::max(worst, std::abs(got[a][i] - want[a][i]));
+            scale = std::max(scale, std::abs(want[a][i]));
+        }
+    worst /= scale;
+    bs.counters["fill_j8"] = c.fill.j8;
+    bs.counters["fill_j4"] = c.fill.j4;
+    bs.counters["fill_rows"] = c.fill.j1;
+    bs.counters["rows_per_cluster"] = double(c.cl.rows()) / double(c.cl.clusters);
     bs.counters["list_build_ms"] = c.build_ms;
     bs.counters["max_rel_diff"] = worst;
 }
 
-/// F by cluster pairs (issue 18, item 2), against BM_DeformationGradient; max_rel_diff is the
+/// F by clusters (issue 18, item 2), against BM_DeformationGradient; max_rel_diff is the
 /// difference from the CSR kernel's F.
 template <k::WeightSource S>
 void BM_DeformationGradientCluster(benchmark::State& bs) {
     Lattice& t = mutable_lattice();
-    const Clusters& c = clusters();
+    const ClusterInputs& c = clusters();
     double bytes = 0.0;
     const k::ClusterWeights<D> w = cluster_weights(S, bytes);
     std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
     run(bs, bytes, 0.0, k::PairCost<D>::gradient_flops, [&](Index b, Index e) {
-        k::cluster_deformation_gradient<D>(c.cp.lists(), w, t.n, in<D>(t.x), in<D>(t.X), in<D * D>(t.L), {}, {b, e},
-                                           out<D * D>(F2));
-    }, c.cp.clusters);
+        k::cluster_deformation_gradient<D>(c.cl.lists(), w, t.n, in<D>(t.x), in<D>(t.X), t.grad_rec.data(),
+                                           in<D * D>(t.L), {}, {b, e}, out<D * D>(F2));
+    }, c.cl.clusters);
     k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.F));
     cluster_counters(bs, F2, t.F);
 }
 
-/// The internal force by cluster pairs, against BM_InternalForce.
+/// The internal force by clusters, against BM_InternalForce.
 template <k::WeightSource S>
 void BM_InternalForceCluster(benchmark::State& bs) {
     Lattice& t = mutable_lattice();
-    const Clusters& c = clusters();
+    const ClusterInputs& c = clusters();
     double bytes = 0.0;
     const k::ClusterWeights<D> w = cluster_weights(S, bytes);
     std::vector<AlignedBuffer> f2(D, AlignedBuffer(t.n));
     run(bs, bytes, 0.0, k::PairCost<D>::force_flops, [&](Index b, Index e) {
-        k::cluster_internal_force<D>(c.cp.lists(), w, t.n, in<D>(t.X), in<D * D>(t.Lambda), in<D>(t.beta), t.V.data(),
-                                     {b, e}, out<D>(f2));
-    }, c.cp.clusters);
+        k::cluster_internal_force<D>(c.cl.lists(), w, t.n, in<D>(t.X), in<D * D>(t.Lambda), t.force_rec.data(),
+                                     in<D>(t.beta), t.V.data(), {b, e}, out<D>(f2));
+    }, c.cl.clusters);
     k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {0, t.n}, out<D>(t.f));
     cluster_counters(bs, f2, t.f);
 }

@@ -1,6 +1,6 @@
 // The cluster-pair kernels of kernels/ (cluster.hpp) against the scalar references of
 // total_lagrangian_reference.hpp, on the jittered lattices of pair_problem.hpp (particle counts
-// not multiples of 8), 2-D and 3-D, each weight source: the lists hold every CSR pair once, the
+// not multiples of 8), 2-D and 3-D, each weight source: the lists hold the CSR pairs, the
 // results match the references and do not depend on how the clusters are split into ranges.
 #include "ulsph/kernels/cluster.hpp"
 #include "ulsph/kernels/total_lagrangian_reference.hpp"
@@ -23,7 +23,7 @@ namespace {
 template <int D>
 struct ClusterProblem {
     Problem<D> pb;
-    ClusterPairs cp;
+    Clusters cl;
     std::vector<double> dense, packed;
     Kernel<D> kernel{KernelKind::CubicSpline, 1.05};
     ClusterProblem(int side, unsigned seed) : pb(side, seed) {
@@ -34,11 +34,11 @@ struct ClusterProblem {
                 for (int a = 0; a < D; ++a) r2 += (pb.X[a][i] - pb.X[a][j]) * (pb.X[a][i] - pb.X[a][j]);
                 pb.w[p] = pb.V[j] * kernel.d1_over_r(std::sqrt(r2));
             }
-        cp = build_cluster_pairs(pb.pairs(), pb.n);
-        dense.resize(64 * cp.pairs());
-        packed.resize(pb.w.size());
-        cluster_weights(pb.pairs(), pb.w.data(), cp, WeightSource::Dense, dense.data());
-        cluster_weights(pb.pairs(), pb.w.data(), cp, WeightSource::Packed, packed.data());
+        cl = build_clusters(pb.pairs(), pb.n);
+        dense.resize(cluster_size * cl.rows());
+        packed.resize(std::size_t(packed_size(std::int64_t(pb.w.size()))));
+        cluster_weights(pb.pairs(), pb.w.data(), cl, WeightSource::Dense, dense.data());
+        cluster_weights(pb.pairs(), pb.w.data(), cl, WeightSource::Packed, packed.data());
     }
     ClusterWeights<D> weights(WeightSource s) const {
         return {s, s == WeightSource::Dense ? dense.data() : packed.data(), &kernel, pb.V.data()};
@@ -61,24 +61,24 @@ void check_split(std::int64_t n, std::int64_t clusters, int comps, std::vector<s
 template <int D>
 void check_lists(int side) {
     const ClusterProblem<D> t(side, 31);
-    const auto& cp = t.cp;
-    CHECK(cp.n % cluster_size != 0);
+    const auto& cl = t.cl;
+    CHECK(cl.n % cluster_size != 0);
     std::int64_t bits = 0;
-    for (std::int64_t c = 0; c < cp.clusters; ++c)
-        for (std::int64_t q = cp.offsets[c]; q < cp.offsets[c + 1]; ++q) {
-            REQUIRE(cp.mask[q] != 0);
-            if (q > cp.offsets[c]) REQUIRE(cp.j[q] > cp.j[q - 1]);
-            for (int b = 0; b < 64; ++b)
-                if ((cp.mask[q] >> b) & 1u) {
-                    const std::int64_t i = cluster_size * c + b % 8, j = cluster_size * std::int64_t(cp.j[q]) + b / 8;
-                    REQUIRE(std::binary_search(t.pb.indices.begin() + t.pb.offsets[i], t.pb.indices.begin() + t.pb.offsets[i + 1],
-                                               std::uint32_t(j)));
-                    ++bits;
-                }
+    for (std::int64_t c = 0; c < cl.clusters; ++c)
+        for (std::int64_t q = cl.offsets[c]; q < cl.offsets[c + 1]; ++q) {
+            REQUIRE(cl.lanes[q] != 0);
+            if (q > cl.offsets[c]) REQUIRE(cl.j[q] > cl.j[q - 1]);
+            for (int ii = 0; ii < cluster_size; ++ii) {
+                const std::int64_t i = cluster_size * c + ii;
+                const bool pair = i < cl.n && std::binary_search(t.pb.indices.begin() + t.pb.offsets[i],
+                                                                 t.pb.indices.begin() + t.pb.offsets[i + 1], cl.j[q]);
+                REQUIRE(((cl.lanes[q] >> ii) & 1u) == unsigned(pair));
+                bits += pair;
+            }
         }
     CHECK(bits == t.pb.offsets.back());
-    const ClusterFill fill = cluster_fill(cp);
-    CHECK((fill.pairs > 0.0 && fill.pairs <= fill.rows && fill.rows <= 1.0));
+    const ClusterFill fill = cluster_fill(t.pb.pairs(), t.pb.n);
+    CHECK((fill.j8 > 0.0 && fill.j8 <= fill.j4 && fill.j4 <= fill.j1 && fill.j1 <= 1.0));
 }
 
 template <int D>
@@ -86,13 +86,16 @@ void check_deformation_gradient(int side, bool updated) {
     const ClusterProblem<D> t(side, 32);
     const Problem<D>& pb = t.pb;
     const MatIn<D> Fr = updated ? pb.template in<D * D>(pb.Fr) : MatIn<D>{};
+    Aligned rec(gradient_record::stride * pb.n);
+    gradient_record::pack_reference<D>(pb.template in<D>(pb.X), {0, pb.n}, rec.p);
+    gradient_record::pack_positions<D>(pb.template in<D>(pb.x), {0, pb.n}, rec.p);
     std::vector<std::vector<double>> F(D * D), F2(D * D), first;
     for (WeightSource s : sources) {
-        check_split(pb.n, t.cp.clusters, D * D, F, F2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
+        check_split(pb.n, t.cl.clusters, D * D, F, F2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
             MatOut<D> o{};
             for (int a = 0; a < D * D; ++a) o[a] = out[a].data();
-            cluster_deformation_gradient<D>(t.cp.lists(), t.weights(s), pb.n, pb.template in<D>(pb.x),
-                                            pb.template in<D>(pb.X), pb.template in<D * D>(pb.L), Fr, r, o);
+            cluster_deformation_gradient<D>(t.cl.lists(), t.weights(s), pb.n, pb.template in<D>(pb.x),
+                                            pb.template in<D>(pb.X), rec.p, pb.template in<D * D>(pb.L), Fr, r, o);
         });
         // Dense and Packed add the same weights in the same order.
         if (s == WeightSource::Dense) first = F;
@@ -111,13 +114,16 @@ template <int D>
 void check_internal_force(int side) {
     const ClusterProblem<D> t(side, 33);
     const Problem<D>& pb = t.pb;
+    Aligned rec(force_record::stride * pb.n);
+    force_record::pack_reference<D>(pb.template in<D>(pb.X), {0, pb.n}, rec.p);
+    force_record::pack_stress<D>(pb.template in<D * D>(pb.Lambda), {0, pb.n}, rec.p);
     std::vector<std::vector<double>> f(D), f2(D), first;
     for (WeightSource s : sources) {
-        check_split(pb.n, t.cp.clusters, D, f, f2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
+        check_split(pb.n, t.cl.clusters, D, f, f2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
             VecOut<D> o{};
             for (int a = 0; a < D; ++a) o[a] = out[a].data();
-            cluster_internal_force<D>(t.cp.lists(), t.weights(s), pb.n, pb.template in<D>(pb.X),
-                                      pb.template in<D * D>(pb.Lambda), pb.template in<D>(pb.beta), pb.V.data(), r, o);
+            cluster_internal_force<D>(t.cl.lists(), t.weights(s), pb.n, pb.template in<D>(pb.X),
+                                      pb.template in<D * D>(pb.Lambda), rec.p, pb.template in<D>(pb.beta), pb.V.data(), r, o);
         });
         if (s == WeightSource::Dense) first = f;
         if (s == WeightSource::Packed) CHECK(f == first);
@@ -134,7 +140,7 @@ void check_internal_force(int side) {
 
 }  // namespace
 
-TEST_CASE("cluster pair lists hold every CSR pair once, j-clusters ascending") {
+TEST_CASE("cluster lists hold every CSR pair once, j ascending") {
     check_lists<2>(15);
     check_lists<3>(7);
 }

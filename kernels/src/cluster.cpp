@@ -1,6 +1,7 @@
-// The cluster-pair kernels of cluster.hpp on xsimd batches: the native batch's W lanes hold W
+// The cluster kernels of cluster.hpp on xsimd batches: the native batch's W lanes hold W
 // consecutive i-particles (with AVX-512 the whole cluster: W = 8; narrower ISAs run the cluster as
-// 8 / W lane groups one after the other), j's scalars are broadcast. j rows without a pair in
+// 8 / W lane groups one after the other), j's scalars are broadcast from its gather record (one
+// or two lines; from the SoA arrays they were 6 to 12 lines per j and measured slower). j rows without a pair in
 // the group are skipped (they would add zeros), so a lane's sum runs over its j ascending.
 #include "ulsph/kernels/cluster.hpp"
 
@@ -47,64 +48,73 @@ inline batch keep(const batch& v, unsigned bits) {
     for (int l = 0; l < W; ++l) t[l] = (bits >> l) & 1u ? 1.0 : 0.0;
     return v * batch::load_aligned(t);
 }
-/// The next popcount(bits) doubles of p into the lanes whose bit is set, zero elsewhere.
+/// The next popcount(bits) doubles of p into the lanes whose bit is set, zero elsewhere. With
+/// AVX-512 one load of 8 (the array is padded) and a register expand: the expanding load from
+/// memory measured 1.5x slower here (AMD EPYC).
 inline batch expand(const double* p, unsigned bits) {
 #if defined(__AVX512F__)
-    if constexpr (W == 8) return _mm512_maskz_expandloadu_pd(static_cast<__mmask8>(bits), p);
+    if constexpr (W == 8) return _mm512_maskz_expand_pd(static_cast<__mmask8>(bits), _mm512_loadu_pd(p));
 #endif
     alignas(64) double t[W];
     for (int l = 0, k = 0; l < W; ++l) t[l] = (bits >> l) & 1u ? p[k++] : 0.0;
     return batch::load_aligned(t);
 }
 
-/// Bit 8 jj of the result set when byte jj of m is not zero.
-inline std::uint64_t nonzero_bytes(std::uint64_t m) {
-    m |= m >> 4;
-    m |= m >> 2;
-    m |= m >> 1;
-    return m & 0x0101010101010101ull;
-}
+/// The rows of i-cluster c with a pair in lane group g, j ascending: next() gives j, dX = X_i - X_j
+/// and w = w_ij in the lanes (zero for the lanes without the pair).
+template <int D, WeightSource S>
+class Rows {
+public:
+    /// X_j is read from rec[stride j + offset + a] (the gather records).
+    Rows(ClusterLists cl, const ClusterWeights<D>& cw, const double* rec, int stride, int offset, std::int64_t c, int g,
+         const batch (&Xi)[D])
+        : cl_(cl), cw_(cw), rec_(rec), stride_(stride), offset_(offset), Xi_(Xi), q_(cl.offsets[c]), end_(cl.offsets[c + 1]), g_(g),
+          packed_(cl.csr_offsets[cluster_size * c]) {}
 
-/// Calls term(j, dX, w) for the j rows of i-cluster c with a pair in lane group g, j ascending:
-/// dX = X_i - X_j and w = w_ij in the lanes (zero for the lanes without the pair).
-template <int D, WeightSource S, class Term>
-inline void for_rows(ClusterLists cl, const ClusterWeights<D>& cw, VecIn<D> X, std::int64_t c, int g,
-                     const batch (&Xi)[D], Term&& term) {
-    std::uint64_t group = 0;
-    for (int b = 0; b < 8; ++b) group |= std::uint64_t(lane_bits << (W * g)) << (8 * b);
-    std::int64_t packed = S == WeightSource::Packed ? cl.csr_offsets[cluster_size * c] : 0;
-    for (std::int64_t q = cl.offsets[c]; q < cl.offsets[c + 1]; ++q) {
-        const std::uint64_t m = cl.mask[q];
-        const std::int64_t j0 = cluster_size * std::int64_t(cl.j[q]);
-        for (std::uint64_t rows = nonzero_bytes((m & group) >> (W * g)); rows; rows &= rows - 1) {
-            const int jj = std::countr_zero(rows) / 8;
-            const int shift = 8 * jj + W * g;
-            const unsigned bits = unsigned(m >> shift) & lane_bits;
-            const std::int64_t j = j0 + jj;
-            batch dX[D];
-            for (int a = 0; a < D; ++a) dX[a] = Xi[a] - batch(X[a][j]);
-            batch w;
-            if constexpr (S == WeightSource::Dense) {
-                w = batch::load_unaligned(cw.w + 64 * q + shift);
-            } else if constexpr (S == WeightSource::Packed) {
-                w = expand(cw.w + packed + std::popcount(m & ((std::uint64_t(1) << shift) - 1)), bits);
-            } else {
-                // As KernelCorrection: r^2 by FMAs over the components, c = W'(r)/r, w = V_j c.
-                batch r2(0.0);
-                for (int a = 0; a < D; ++a) r2 = xsimd::fma(dX[a], dX[a], r2);
-                batch ck, d2;
-                radial_c_d2<D>(*cw.kernel, xsimd::sqrt(r2), ck, d2);
-                w = keep(batch(cw.V[j]) * ck, bits);
-            }
-            term(j, dX, w);
+    bool next(std::int64_t& j, batch (&dX)[D], batch& w) {
+        unsigned all = 0, bits = 0;
+        for (; q_ < end_; ++q_) {
+            all = cl_.lanes[q_];
+            bits = (all >> (W * g_)) & lane_bits;
+            if (groups == 1 || bits) break;
+            packed_ += std::popcount(all);
         }
-        if constexpr (S == WeightSource::Packed) packed += std::popcount(m);
+        if (q_ == end_) return false;
+        j = cl_.j[q_];
+        const double* Xj = rec_ + stride_ * j + offset_;
+        for (int a = 0; a < D; ++a) dX[a] = Xi_[a] - batch(Xj[a]);
+        if constexpr (S == WeightSource::Dense) {
+            w = batch::load_unaligned(cw_.w + cluster_size * q_ + W * g_);
+        } else if constexpr (S == WeightSource::Packed) {
+            w = expand(cw_.w + packed_ + std::popcount(all & ((1u << (W * g_)) - 1u)), bits);
+        } else {
+            // As KernelCorrection: r^2 by FMAs over the components, c = W'(r)/r, w = V_j c.
+            batch r2(0.0);
+            for (int a = 0; a < D; ++a) r2 = xsimd::fma(dX[a], dX[a], r2);
+            batch ck, d2;
+            radial_c_d2<D>(*cw_.kernel, xsimd::sqrt(r2), ck, d2);
+            w = keep(batch(cw_.V[j]) * ck, bits);
+        }
+        packed_ += std::popcount(all);
+        ++q_;
+        return true;
     }
-}
+
+private:
+    ClusterLists cl_;
+    const ClusterWeights<D>& cw_;
+    const double* rec_;
+    int stride_, offset_;
+    const batch (&Xi_)[D];
+    std::int64_t q_, end_;
+    int g_;
+    std::int64_t packed_;
+};
 
 template <int D, WeightSource S>
 void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, VecIn<D> x, VecIn<D> X,
-                       MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
+                       const double* rec, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
+    constexpr int S_ = gradient_record::stride;
     for (std::int64_t c = r.begin; c < r.end; ++c)
         for (int g = 0; g < groups; ++g) {
             const std::int64_t i0 = cluster_size * c + W * g;
@@ -115,14 +125,16 @@ void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_
                 Xi[a] = lanes(X[a], i0, n);
                 for (int b = 0; b < D; ++b) A[a][b] = batch(0.0);
             }
-            for_rows<D, S>(cl, cw, X, c, g, Xi, [&](std::int64_t j, const batch (&dX)[D], const batch& w) {
+            std::int64_t j;
+            batch dX[D], w;
+            for (Rows<D, S> rows(cl, cw, rec, S_, 4, c, g, Xi); rows.next(j, dX, w);) {
                 batch wdX[D];
                 for (int b = 0; b < D; ++b) wdX[b] = w * dX[b];
                 for (int a = 0; a < D; ++a) {
-                    const batch dx = batch(x[a][j]) - xi[a];
+                    const batch dx = batch(rec[S_ * j + a]) - xi[a];
                     for (int b = 0; b < D; ++b) A[a][b] = xsimd::fma(dx, wdX[b], A[a][b]);
                 }
-            });
+            }
             // F = A L (F^r), lane by lane.
             batch f[D][D];
             for (int a = 0; a < D; ++a)
@@ -144,7 +156,8 @@ void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_
 
 template <int D, WeightSource S>
 void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, VecIn<D> X, MatIn<D> Lambda,
-                    VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f) {
+                    const double* rec, VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f) {
+    constexpr int S_ = force_record::stride;
     for (std::int64_t c = r.begin; c < r.end; ++c)
         for (int g = 0; g < groups; ++g) {
             const std::int64_t i0 = cluster_size * c + W * g;
@@ -154,12 +167,13 @@ void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n
                 Xi[a] = lanes(X[a], i0, n);
                 for (int b = 0; b < D; ++b) acc[a][b] = batch(0.0);
             }
-            for_rows<D, S>(cl, cw, X, c, g, Xi, [&](std::int64_t j, const batch (&dX)[D], const batch& w) {
+            std::int64_t j;
+            batch dX[D], w;
+            for (Rows<D, S> rows(cl, cw, rec, S_, 12, c, g, Xi); rows.next(j, dX, w);)
                 for (int b = 0; b < D; ++b) {
                     const batch wdX = w * dX[b];
-                    for (int a = 0; a < D; ++a) acc[a][b] = xsimd::fma(batch(Lambda[D * a + b][j]), wdX, acc[a][b]);
+                    for (int a = 0; a < D; ++a) acc[a][b] = xsimd::fma(batch(rec[S_ * j + 4 * a + b]), wdX, acc[a][b]);
                 }
-            });
             const batch Vi = lanes(V, i0, n);
             for (int a = 0; a < D; ++a) {
                 batch s = acc[a][0], self = lanes(Lambda[D * a], i0, n) * lanes(beta[0], i0, n);
@@ -172,93 +186,107 @@ void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n
         }
 }
 
-/// Calls visit(q, jj, ii, p) for every pair p = (8c + ii, 8 j[q] + jj) of the CSR list, cluster
-/// pair by cluster pair, j row by row, lane by lane (the Packed order).
+/// Calls visit(q, ii, p) for every pair p = (8c + ii, j[q]) of the CSR list, row by row, lane by
+/// lane (the Packed order).
 template <class Visit>
-void for_cluster_pairs(PairLists pl, const ClusterPairs& cp, Visit&& visit) {
-    for (std::int64_t c = 0; c < cp.clusters; ++c) {
+void for_cluster_pairs(PairLists pl, const Clusters& cl, Visit&& visit) {
+    for (std::int64_t c = 0; c < cl.clusters; ++c) {
         std::int64_t cursor[cluster_size] = {};
-        for (int ii = 0; ii < cluster_size && cluster_size * c + ii < cp.n; ++ii) cursor[ii] = pl.offsets[cluster_size * c + ii];
-        for (std::int64_t q = cp.offsets[std::size_t(c)]; q < cp.offsets[std::size_t(c) + 1]; ++q)
-            for (int b = 0; b < 64; ++b)
-                if ((cp.mask[std::size_t(q)] >> b) & 1u) visit(q, b / 8, b % 8, cursor[b % 8]++);
+        for (int ii = 0; ii < cluster_size && cluster_size * c + ii < cl.n; ++ii) cursor[ii] = pl.offsets[cluster_size * c + ii];
+        for (std::int64_t q = cl.offsets[std::size_t(c)]; q < cl.offsets[std::size_t(c) + 1]; ++q)
+            for (int ii = 0; ii < cluster_size; ++ii)
+                if ((cl.lanes[std::size_t(q)] >> ii) & 1u) visit(q, ii, cursor[ii]++);
+    }
+}
+
+/// Calls row(c, j, lanes) for the distinct neighbours j of each i-cluster c, ascending, with the
+/// lane bits of the cluster's particles they neighbour, j in units of `unit` particles (j-clusters).
+template <class Row>
+void for_cluster_neighbours(PairLists pl, std::int64_t n, std::int64_t unit, Row&& row) {
+    const std::int64_t clusters = (n + cluster_size - 1) / cluster_size;
+    std::vector<std::uint8_t> bits(static_cast<std::size_t>((n + unit - 1) / unit), 0);
+    std::vector<std::uint32_t> js;
+    for (std::int64_t c = 0; c < clusters; ++c) {
+        js.clear();
+        for (std::int64_t i = cluster_size * c; i < std::min(n, cluster_size * (c + 1)); ++i)
+            for (std::int64_t p = pl.offsets[i]; p < pl.offsets[i + 1]; ++p) {
+                const std::uint32_t j = std::uint32_t(pl.indices[p] / unit);
+                if (!bits[j]) js.push_back(j);
+                bits[j] |= std::uint8_t(1u << (i - cluster_size * c));
+            }
+        std::sort(js.begin(), js.end());
+        for (std::uint32_t j : js) row(c, j, bits[j]), bits[j] = 0;
     }
 }
 
 }  // namespace
 
-ClusterPairs build_cluster_pairs(PairLists pl, std::int64_t n) {
-    ClusterPairs cp;
-    cp.n = n;
-    cp.clusters = (n + cluster_size - 1) / cluster_size;
-    cp.csr_offsets = pl.offsets;
-    std::vector<std::int32_t> slot(static_cast<std::size_t>(cp.clusters), -1);  // j-cluster -> its place in c's list
-    std::vector<std::uint32_t> js;
-    for (std::int64_t c = 0; c < cp.clusters; ++c) {
-        const std::int64_t i1 = std::min(n, cluster_size * (c + 1));
-        js.clear();
-        for (std::int64_t p = pl.offsets[cluster_size * c]; p < pl.offsets[i1]; ++p) {
-            const std::uint32_t jc = pl.indices[p] / cluster_size;
-            if (slot[jc] < 0) slot[jc] = 0, js.push_back(jc);
-        }
-        std::sort(js.begin(), js.end());
-        const std::size_t base = cp.j.size();
-        for (std::size_t k = 0; k < js.size(); ++k) slot[js[k]] = std::int32_t(k);
-        cp.j.insert(cp.j.end(), js.begin(), js.end());
-        cp.mask.resize(cp.j.size(), 0);
-        for (std::int64_t i = cluster_size * c; i < i1; ++i)
-            for (std::int64_t p = pl.offsets[i]; p < pl.offsets[i + 1]; ++p) {
-                const std::uint32_t j = pl.indices[p];
-                cp.mask[base + std::size_t(slot[j / cluster_size])] |= std::uint64_t(1) << (8 * (j % cluster_size) + (i - cluster_size * c));
-            }
-        for (std::uint32_t jc : js) slot[jc] = -1;
-        cp.offsets.push_back(std::int64_t(cp.j.size()));
-    }
-    return cp;
+Clusters build_clusters(PairLists pl, std::int64_t n) {
+    Clusters cl;
+    cl.n = n;
+    cl.clusters = (n + cluster_size - 1) / cluster_size;
+    cl.csr_offsets = pl.offsets;
+    cl.j.reserve(static_cast<std::size_t>(pl.offsets[n] / 2));
+    cl.lanes.reserve(cl.j.capacity());
+    for_cluster_neighbours(pl, n, 1, [&](std::int64_t c, std::uint32_t j, std::uint8_t lanes) {
+        while (std::int64_t(cl.offsets.size()) <= c) cl.offsets.push_back(std::int64_t(cl.j.size()));
+        cl.j.push_back(j);
+        cl.lanes.push_back(lanes);
+    });
+    while (std::int64_t(cl.offsets.size()) <= cl.clusters) cl.offsets.push_back(std::int64_t(cl.j.size()));
+    return cl;
 }
 
-void cluster_weights(PairLists pl, const double* w, const ClusterPairs& cp, WeightSource form, double* out) {
+void cluster_weights(PairLists pl, const double* w, const Clusters& cl, WeightSource form, double* out) {
     if (form == WeightSource::Dense) {
-        std::fill(out, out + 64 * cp.pairs(), 0.0);
-        for_cluster_pairs(pl, cp, [&](std::int64_t q, int jj, int ii, std::int64_t p) { out[64 * q + 8 * jj + ii] = w[p]; });
+        std::fill(out, out + cluster_size * cl.rows(), 0.0);
+        for_cluster_pairs(pl, cl, [&](std::int64_t q, int ii, std::int64_t p) { out[cluster_size * q + ii] = w[p]; });
     } else {
         std::int64_t k = 0;
-        for_cluster_pairs(pl, cp, [&](std::int64_t, int, int, std::int64_t p) { out[k++] = w[p]; });
+        for_cluster_pairs(pl, cl, [&](std::int64_t, int, std::int64_t p) { out[k++] = w[p]; });
     }
 }
 
-ClusterFill cluster_fill(const ClusterPairs& cp) {
-    double rows = 0.0;
-    for (std::uint64_t m : cp.mask) rows += std::popcount(nonzero_bytes(m));
-    const double pairs = double(cp.csr_offsets[cp.n]);
-    return {pairs / (64.0 * double(cp.pairs())), pairs / (8.0 * rows)};
+ClusterFill cluster_fill(PairLists pl, std::int64_t n) {
+    const double pairs = double(pl.offsets[n]);
+    double f[3];
+    const std::int64_t units[3] = {8, 4, 1};
+    for (int k = 0; k < 3; ++k) {
+        double count = 0.0;
+        for_cluster_neighbours(pl, n, units[k], [&](std::int64_t, std::uint32_t, std::uint8_t) { count += 1.0; });
+        f[k] = pairs / (count * double(cluster_size * units[k]));
+    }
+    return {f[0], f[1], f[2]};
 }
 
 template <int D>
 void cluster_deformation_gradient(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> x,
-                                  VecIn<D> X, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
+                                  VecIn<D> X, const double* rec, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
     switch (w.source) {
-    case WeightSource::Dense: return gradient_clusters<D, WeightSource::Dense>(cl, w, n, x, X, L, Fr, r, F);
-    case WeightSource::Packed: return gradient_clusters<D, WeightSource::Packed>(cl, w, n, x, X, L, Fr, r, F);
-    case WeightSource::OnTheFly: return gradient_clusters<D, WeightSource::OnTheFly>(cl, w, n, x, X, L, Fr, r, F);
+    case WeightSource::Dense: return gradient_clusters<D, WeightSource::Dense>(cl, w, n, x, X, rec, L, Fr, r, F);
+    case WeightSource::Packed: return gradient_clusters<D, WeightSource::Packed>(cl, w, n, x, X, rec, L, Fr, r, F);
+    case WeightSource::OnTheFly: return gradient_clusters<D, WeightSource::OnTheFly>(cl, w, n, x, X, rec, L, Fr, r, F);
     }
 }
 
 template <int D>
 void cluster_internal_force(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> X,
-                            MatIn<D> Lambda, VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f) {
+                            MatIn<D> Lambda, const double* rec, VecIn<D> beta, const double* V, ClusterRange r,
+                            VecOut<D> f) {
     switch (w.source) {
-    case WeightSource::Dense: return force_clusters<D, WeightSource::Dense>(cl, w, n, X, Lambda, beta, V, r, f);
-    case WeightSource::Packed: return force_clusters<D, WeightSource::Packed>(cl, w, n, X, Lambda, beta, V, r, f);
-    case WeightSource::OnTheFly: return force_clusters<D, WeightSource::OnTheFly>(cl, w, n, X, Lambda, beta, V, r, f);
+    case WeightSource::Dense: return force_clusters<D, WeightSource::Dense>(cl, w, n, X, Lambda, rec, beta, V, r, f);
+    case WeightSource::Packed: return force_clusters<D, WeightSource::Packed>(cl, w, n, X, Lambda, rec, beta, V, r, f);
+    case WeightSource::OnTheFly: return force_clusters<D, WeightSource::OnTheFly>(cl, w, n, X, Lambda, rec, beta, V, r, f);
     }
 }
 
 #define ULSPH_INSTANTIATE(D)                                                                                       \
     template void cluster_deformation_gradient<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t, VecIn<D>,  \
-                                                  VecIn<D>, MatIn<D>, MatIn<D>, ClusterRange, MatOut<D>);          \
+                                                  VecIn<D>, const double*, MatIn<D>, MatIn<D>, ClusterRange,       \
+                                                  MatOut<D>);                                                      \
     template void cluster_internal_force<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t, VecIn<D>,        \
-                                            MatIn<D>, VecIn<D>, const double*, ClusterRange, VecOut<D>);
+                                            MatIn<D>, const double*, VecIn<D>, const double*, ClusterRange,        \
+                                            VecOut<D>);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE
