@@ -310,8 +310,8 @@ void BM_DeformationGradientCluster(benchmark::State& bs) {
     const k::ClusterWeights<D> w = cluster_weights(S, bytes);
     std::vector<AlignedBuffer> F2(D * D, AlignedBuffer(t.n));
     run(bs, bytes, 0.0, k::PairCost<D>::gradient_flops, [&](Index b, Index e) {
-        k::cluster_deformation_gradient<D>(c.cl.lists(), w, t.n, in<D>(t.x), in<D>(t.X), t.grad_rec.data(),
-                                           in<D * D>(t.L), {}, {b, e}, out<D * D>(F2));
+        k::cluster_deformation_gradient<D>(c.cl.lists(), w, t.n, t.grad_rec.data(), in<D * D>(t.L), {}, {b, e},
+                                           out<D * D>(F2));
     }, c.cl.clusters);
     k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {0, t.n}, out<D * D>(t.F));
     cluster_counters(bs, F2, t.F);
@@ -326,8 +326,8 @@ void BM_InternalForceCluster(benchmark::State& bs) {
     const k::ClusterWeights<D> w = cluster_weights(S, bytes);
     std::vector<AlignedBuffer> f2(D, AlignedBuffer(t.n));
     run(bs, bytes, 0.0, k::PairCost<D>::force_flops, [&](Index b, Index e) {
-        k::cluster_internal_force<D>(c.cl.lists(), w, t.n, in<D>(t.X), in<D * D>(t.Lambda), t.force_rec.data(),
-                                     in<D>(t.beta), t.V.data(), {b, e}, out<D>(f2));
+        k::cluster_internal_force<D>(c.cl.lists(), w, t.n, t.force_rec.data(), in<D>(t.beta), t.V.data(), {b, e},
+                                     out<D>(f2));
     }, c.cl.clusters);
     k::internal_force<D>(t.pairs(), t.w.data(), t.force_rec.data(), in<D>(t.beta), t.V.data(), {0, t.n}, out<D>(t.f));
     cluster_counters(bs, f2, t.f);

@@ -94,8 +94,8 @@ void check_deformation_gradient(int side, bool updated) {
         check_split(pb.n, t.cl.clusters, D * D, F, F2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
             MatOut<D> o{};
             for (int a = 0; a < D * D; ++a) o[a] = out[a].data();
-            cluster_deformation_gradient<D>(t.cl.lists(), t.weights(s), pb.n, pb.template in<D>(pb.x),
-                                            pb.template in<D>(pb.X), rec.p, pb.template in<D * D>(pb.L), Fr, r, o);
+            cluster_deformation_gradient<D>(t.cl.lists(), t.weights(s), pb.n, rec.p, pb.template in<D * D>(pb.L), Fr,
+                                            r, o);
         });
         // Dense and Packed add the same weights in the same order.
         if (s == WeightSource::Dense) first = F;
@@ -122,8 +122,8 @@ void check_internal_force(int side) {
         check_split(pb.n, t.cl.clusters, D, f, f2, [&](ClusterRange r, std::vector<std::vector<double>>& out) {
             VecOut<D> o{};
             for (int a = 0; a < D; ++a) o[a] = out[a].data();
-            cluster_internal_force<D>(t.cl.lists(), t.weights(s), pb.n, pb.template in<D>(pb.X),
-                                      pb.template in<D * D>(pb.Lambda), rec.p, pb.template in<D>(pb.beta), pb.V.data(), r, o);
+            cluster_internal_force<D>(t.cl.lists(), t.weights(s), pb.n, rec.p, pb.template in<D>(pb.beta), pb.V.data(),
+                                      r, o);
         });
         if (s == WeightSource::Dense) first = f;
         if (s == WeightSource::Packed) CHECK(f == first);

@@ -1,7 +1,7 @@
 // The cluster kernels of cluster.hpp on xsimd batches: the native batch's W lanes hold W
 // consecutive i-particles (with AVX-512 the whole cluster: W = 8; narrower ISAs run the cluster as
 // 8 / W lane groups one after the other), j's scalars are broadcast from its gather record (one
-// or two lines; from the SoA arrays they were 6 to 12 lines per j and measured slower). j rows without a pair in
+// or two lines; from the SoA arrays 6 to 12 lines per j), the i-cluster's come from the 8 records. j rows without a pair in
 // the group are skipped (they would add zeros), so a lane's sum runs over its j ascending.
 #include "ulsph/kernels/cluster.hpp"
 
@@ -32,6 +32,12 @@ inline batch lanes(const double* a, std::int64_t i0, std::int64_t n) {
     for (std::int64_t l = 0; l < n - i0; ++l) t[l] = a[i0 + l];
     return batch::load_aligned(t);
 }
+/// Lane l = rec[stride (i0 + l) + offset] (a component of the gather records), zeros from n on.
+inline batch record_lanes(const double* rec, int stride, int offset, std::int64_t i0, std::int64_t n) {
+    alignas(64) double t[W] = {};
+    for (std::int64_t l = 0; l < std::min<std::int64_t>(W, n - i0); ++l) t[l] = rec[stride * (i0 + l) + offset];
+    return batch::load_aligned(t);
+}
 inline void store(double* a, std::int64_t i0, std::int64_t n, const batch& v) {
     if (i0 + W <= n) return v.store_unaligned(a + i0);
     alignas(64) double t[W];
@@ -49,11 +55,15 @@ inline batch keep(const batch& v, unsigned bits) {
     return v * batch::load_aligned(t);
 }
 /// The next popcount(bits) doubles of p into the lanes whose bit is set, zero elsewhere. With
-/// AVX-512 one load of 8 (the array is padded) and a register expand: the expanding load from
-/// memory measured 1.5x slower here (AMD EPYC).
+/// AVX-512 one load of 8 (the array is padded) and a register expand: vexpandpd from memory is
+/// slow on this AMD EPYC (measured), and the empty asm keeps GCC from folding the load into it.
 inline batch expand(const double* p, unsigned bits) {
 #if defined(__AVX512F__)
-    if constexpr (W == 8) return _mm512_maskz_expand_pd(static_cast<__mmask8>(bits), _mm512_loadu_pd(p));
+    if constexpr (W == 8) {
+        __m512d v = _mm512_loadu_pd(p);
+        asm("" : "+v"(v));
+        return _mm512_maskz_expand_pd(static_cast<__mmask8>(bits), v);
+    }
 #endif
     alignas(64) double t[W];
     for (int l = 0, k = 0; l < W; ++l) t[l] = (bits >> l) & 1u ? p[k++] : 0.0;
@@ -112,8 +122,8 @@ private:
 };
 
 template <int D, WeightSource S>
-void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, VecIn<D> x, VecIn<D> X,
-                       const double* rec, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
+void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, const double* rec, MatIn<D> L,
+                       MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
     constexpr int S_ = gradient_record::stride;
     for (std::int64_t c = r.begin; c < r.end; ++c)
         for (int g = 0; g < groups; ++g) {
@@ -121,8 +131,8 @@ void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_
             if (i0 >= n) break;
             batch xi[D], Xi[D], A[D][D];
             for (int a = 0; a < D; ++a) {
-                xi[a] = lanes(x[a], i0, n);
-                Xi[a] = lanes(X[a], i0, n);
+                xi[a] = record_lanes(rec, S_, a, i0, n);
+                Xi[a] = record_lanes(rec, S_, 4 + a, i0, n);
                 for (int b = 0; b < D; ++b) A[a][b] = batch(0.0);
             }
             std::int64_t j;
@@ -155,8 +165,8 @@ void gradient_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_
 }
 
 template <int D, WeightSource S>
-void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, VecIn<D> X, MatIn<D> Lambda,
-                    const double* rec, VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f) {
+void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n, const double* rec, VecIn<D> beta,
+                    const double* V, ClusterRange r, VecOut<D> f) {
     constexpr int S_ = force_record::stride;
     for (std::int64_t c = r.begin; c < r.end; ++c)
         for (int g = 0; g < groups; ++g) {
@@ -164,7 +174,7 @@ void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n
             if (i0 >= n) break;
             batch Xi[D], acc[D][D];
             for (int a = 0; a < D; ++a) {
-                Xi[a] = lanes(X[a], i0, n);
+                Xi[a] = record_lanes(rec, S_, 12 + a, i0, n);
                 for (int b = 0; b < D; ++b) acc[a][b] = batch(0.0);
             }
             std::int64_t j;
@@ -176,10 +186,10 @@ void force_clusters(ClusterLists cl, const ClusterWeights<D>& cw, std::int64_t n
                 }
             const batch Vi = lanes(V, i0, n);
             for (int a = 0; a < D; ++a) {
-                batch s = acc[a][0], self = lanes(Lambda[D * a], i0, n) * lanes(beta[0], i0, n);
+                batch s = acc[a][0], self = record_lanes(rec, S_, 4 * a, i0, n) * lanes(beta[0], i0, n);
                 for (int b = 1; b < D; ++b) {
                     s += acc[a][b];
-                    self = xsimd::fma(lanes(Lambda[D * a + b], i0, n), lanes(beta[b], i0, n), self);
+                    self = xsimd::fma(record_lanes(rec, S_, 4 * a + b, i0, n), lanes(beta[b], i0, n), self);
                 }
                 store(f[a], i0, n, Vi * (s + self));
             }
@@ -260,33 +270,30 @@ ClusterFill cluster_fill(PairLists pl, std::int64_t n) {
 }
 
 template <int D>
-void cluster_deformation_gradient(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> x,
-                                  VecIn<D> X, const double* rec, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
+void cluster_deformation_gradient(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, const double* rec,
+                                  MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F) {
     switch (w.source) {
-    case WeightSource::Dense: return gradient_clusters<D, WeightSource::Dense>(cl, w, n, x, X, rec, L, Fr, r, F);
-    case WeightSource::Packed: return gradient_clusters<D, WeightSource::Packed>(cl, w, n, x, X, rec, L, Fr, r, F);
-    case WeightSource::OnTheFly: return gradient_clusters<D, WeightSource::OnTheFly>(cl, w, n, x, X, rec, L, Fr, r, F);
+    case WeightSource::Dense: return gradient_clusters<D, WeightSource::Dense>(cl, w, n, rec, L, Fr, r, F);
+    case WeightSource::Packed: return gradient_clusters<D, WeightSource::Packed>(cl, w, n, rec, L, Fr, r, F);
+    case WeightSource::OnTheFly: return gradient_clusters<D, WeightSource::OnTheFly>(cl, w, n, rec, L, Fr, r, F);
     }
 }
 
 template <int D>
-void cluster_internal_force(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> X,
-                            MatIn<D> Lambda, const double* rec, VecIn<D> beta, const double* V, ClusterRange r,
-                            VecOut<D> f) {
+void cluster_internal_force(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, const double* rec,
+                            VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f) {
     switch (w.source) {
-    case WeightSource::Dense: return force_clusters<D, WeightSource::Dense>(cl, w, n, X, Lambda, rec, beta, V, r, f);
-    case WeightSource::Packed: return force_clusters<D, WeightSource::Packed>(cl, w, n, X, Lambda, rec, beta, V, r, f);
-    case WeightSource::OnTheFly: return force_clusters<D, WeightSource::OnTheFly>(cl, w, n, X, Lambda, rec, beta, V, r, f);
+    case WeightSource::Dense: return force_clusters<D, WeightSource::Dense>(cl, w, n, rec, beta, V, r, f);
+    case WeightSource::Packed: return force_clusters<D, WeightSource::Packed>(cl, w, n, rec, beta, V, r, f);
+    case WeightSource::OnTheFly: return force_clusters<D, WeightSource::OnTheFly>(cl, w, n, rec, beta, V, r, f);
     }
 }
 
 #define ULSPH_INSTANTIATE(D)                                                                                       \
-    template void cluster_deformation_gradient<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t, VecIn<D>,  \
-                                                  VecIn<D>, const double*, MatIn<D>, MatIn<D>, ClusterRange,       \
-                                                  MatOut<D>);                                                      \
-    template void cluster_internal_force<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t, VecIn<D>,        \
-                                            MatIn<D>, const double*, VecIn<D>, const double*, ClusterRange,        \
-                                            VecOut<D>);
+    template void cluster_deformation_gradient<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t,            \
+                                                  const double*, MatIn<D>, MatIn<D>, ClusterRange, MatOut<D>);     \
+    template void cluster_internal_force<D>(ClusterLists, const ClusterWeights<D>&, std::int64_t, const double*,   \
+                                            VecIn<D>, const double*, ClusterRange, VecOut<D>);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE

@@ -9,9 +9,9 @@
 /// one chain, so results do not depend on how the clusters are split into ranges (the CSR kernels'
 /// two chains round differently: the two agree to round-off, not bitwise).
 ///
-/// The i-particles' arrays (x, X, V, L, Fr, Lambda, beta) are read from the SoA fields, the last
-/// cluster's missing lanes as zeros (the arrays need no padding); j's from the gather records of
-/// total_lagrangian.hpp. Notation as in
+/// x, X and Lambda come from the gather records of total_lagrangian.hpp, the other per-particle
+/// arrays (V, L, Fr, beta) from the SoA fields; the last cluster's missing lanes are zeros (the
+/// arrays need no padding). Notation as in
 /// total_lagrangian.hpp: w_ij = V_j W'(r_ij) / r_ij, dX_ij = X_i - X_j.
 #pragma once
 
@@ -80,15 +80,14 @@ struct ClusterRange {
 /// (times F^r_i when Fr is given), for the particles of the i-clusters of r; `rec` holds the
 /// gradient records (x and X).
 template <int D>
-void cluster_deformation_gradient(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> x,
-                                  VecIn<D> X, const double* rec, MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F);
+void cluster_deformation_gradient(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, const double* rec,
+                                  MatIn<D> L, MatIn<D> Fr, ClusterRange r, MatOut<D> F);
 
 /// Internal force (METHOD.md sections 4-5): -T_i = V_i [sum_j w_ij Lambda_j dX_ij + Lambda_i beta_i];
 /// `rec` holds the force records (Lambda and X).
 template <int D>
-void cluster_internal_force(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, VecIn<D> X,
-                            MatIn<D> Lambda, const double* rec, VecIn<D> beta, const double* V, ClusterRange r,
-                            VecOut<D> f);
+void cluster_internal_force(ClusterLists cl, const ClusterWeights<D>& w, std::int64_t n, const double* rec,
+                            VecIn<D> beta, const double* V, ClusterRange r, VecOut<D> f);
 
 /// The fill of i-clusters of 8 against j-clusters of 8, of 4 and of 1 (the rows of Clusters):
 /// useful pairs / (cluster pairs x 8 x j-cluster size), for the CSR list of n particles.
