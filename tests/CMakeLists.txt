@@ -296,8 +296,11 @@ if(EXISTS /usr/bin/python3 AND EXISTS ${ULSPH_SHARED_REFERENCE})
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_reference_2d.py $<TARGET_FILE:dump_weights_2d>
       ${ULSPH_SHARED_REFERENCE})
 else()
-  message(WARNING "${ULSPH_SHARED_REFERENCE} not found: the optional numpy cross-check is not registered")
+  message(STATUS "${ULSPH_SHARED_REFERENCE} not found: the optional numpy cross-check is not registered")
 endif()
+add_test(NAME "reference: C++ weights match tools/sph_weights.py on the 12 x 12 grid"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_reference_2d.py $<TARGET_FILE:dump_weights_2d>
+    ${PROJECT_SOURCE_DIR}/tools)
 add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py on the 12 x 12 grid"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_quadratic_2d.py $<TARGET_FILE:dump_weights_2d>
     ${PROJECT_SOURCE_DIR}/tools)
