@@ -299,3 +299,7 @@ add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py 
     ${PROJECT_SOURCE_DIR}/tools)
 add_test(NAME "tools: sph_weights.py reproduces stabilization_2d.py and its own identities"
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/sph_weights.py --selftest)
+# The committed CalculiX reference of the plate (tools/fe_reference; the test reads only
+# docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
+add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
