@@ -309,3 +309,8 @@ add_test(NAME "tools: sph_weights.py holds its own identities (and reproduces st
 # The documentation stays inside the repository: the rule is in check_doc_paths.py.
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
+
+# The committed CalculiX reference of the plate (tools/fe_reference; the test reads only
+# docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
+add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
