@@ -36,10 +36,15 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
         double staged = 0.0;
         const std::vector<StageTiming> stages_after = sv.pipeline().timings();
         for (std::size_t k = 0; k < stages_after.size(); ++k) {
-            // By name: a group of stages run as one loop (pipeline.hpp) appears at its first run.
+            // The same entry before the timed steps: by position (two phases may have stages of the
+            // same name), or by name for a group of stages run as one loop (pipeline.hpp), which
+            // appears at its first run.
             StageTiming before;
-            for (const auto& t : stages_before)
-                if (t.name == stages_after[k].name) before = t;
+            if (k < stages_before.size() && stages_before[k].name == stages_after[k].name)
+                before = stages_before[k];
+            else
+                for (const auto& t : stages_before)
+                    if (t.name == stages_after[k].name) before = t;
             const double ds = stages_after[k].seconds - before.seconds;
             const long long calls = static_cast<long long>(stages_after[k].calls - before.calls);
             if (calls == 0) continue;
