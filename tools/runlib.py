@@ -59,7 +59,11 @@ def read_history(path):
 def first_peak(t, y, drop=0.03):
     """First local maximum of y that is followed by a fall of at least `drop` of its value:
     (time, value, found). The maximum is refined by the parabola through it and its two
-    neighbours. Without such a fall: the largest value and found = False."""
+    neighbours. Without such a fall: the largest value and found = False. Values below 1e-6 of
+    the largest are taken as zero: round-off before the motion starts is no peak."""
+    y = np.asarray(y, dtype=float)
+    scale = float(np.nanmax(np.abs(y))) if len(y) else 0.0
+    y = np.where(np.abs(y) < 1e-6 * scale, 0.0, y)
     best = 0
     for k in range(1, len(y)):
         if y[k] > y[best]:
