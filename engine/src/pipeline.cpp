@@ -96,16 +96,24 @@ void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
         ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) {
             for (std::size_t q = k; q < end; ++q) list[q].stage->run_range(ctx, b, e);
         });
-        std::string name;
         for (std::size_t q = k; q < end; ++q) {
             list[q].stage->after_ranges(ctx);
             ++list[q].timing.calls;  // their time is the group's
-            name += (q > k ? "+" : "") + list[q].timing.name;
         }
-        auto g = std::find_if(groups_.begin(), groups_.end(), [&](const StageTiming& t) { return t.name == name; });
-        if (g == groups_.end()) g = groups_.insert(groups_.end(), StageTiming{name, 0.0, 0});
-        g->seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        ++g->calls;
+        // The group's timing entry, found once and kept on its first stage (stages are only ever
+        // inserted, so the same first stage with as many members is the same group).
+        Entry& first = list[k];
+        if (first.group < 0 || first.group_size != end - k) {
+            std::string name;
+            for (std::size_t q = k; q < end; ++q) name += (q > k ? "+" : "") + list[q].timing.name;
+            auto g = std::find_if(groups_.begin(), groups_.end(), [&](const StageTiming& t) { return t.name == name; });
+            if (g == groups_.end()) g = groups_.insert(groups_.end(), StageTiming{name, 0.0, 0});
+            first.group = static_cast<int>(g - groups_.begin());
+            first.group_size = end - k;
+        }
+        StageTiming& g = groups_[static_cast<std::size_t>(first.group)];
+        g.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        ++g.calls;
         k = end;
     }
 }

@@ -71,6 +71,8 @@ private:
     struct Entry {
         std::unique_ptr<Stage<D>> stage;
         StageTiming timing;
+        int group = -1;              ///< the first stage of a group: its entry in groups_
+        std::size_t group_size = 0;  ///< and how many stages it had then
     };
     std::vector<Field> provided_;
     std::vector<Entry> stages_[phase_count];
