@@ -9,11 +9,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <new>
+#include <utility>
 #include <unistd.h>
 
 namespace {
@@ -38,6 +41,22 @@ std::string file_list(const std::filesystem::path& dir) {
         if (std::filesystem::exists(dir / f)) s += std::string(s.empty() ? "" : ", ") + f;
     if (std::filesystem::exists(dir / "frames")) s += std::string(s.empty() ? "" : ", ") + "frames and .pvd";
     return s;
+}
+
+/// The number of processes of the MPI job this one was started in by a launcher (mpirun,
+/// mpiexec), 1 if none: read from the launchers' environment (Open MPI, MPICH and its
+/// descendants), so the check needs no MPI library.
+int launcher_ranks(int& rank) {
+    const std::pair<const char*, const char*> vars[] = {{"OMPI_COMM_WORLD_SIZE", "OMPI_COMM_WORLD_RANK"},
+                                                        {"PMI_SIZE", "PMI_RANK"}};
+    for (const auto& [size_var, rank_var] : vars)
+        if (const char* v = std::getenv(size_var)) {
+            const char* r = std::getenv(rank_var);
+            rank = r ? std::atoi(r) : 0;
+            return std::max(1, std::atoi(v));
+        }
+    rank = 0;
+    return 1;
 }
 
 }  // namespace
@@ -73,6 +92,18 @@ int main(int argc, char** argv) {
         // --help and --version exit 0; every other parse error is a bad argument.
         const int code = app.exit(e);
         return code == 0 ? 0 : 2;
+    }
+
+    // N copies of a one-process run would each run the whole scene into the same folder.
+    int rank = 0;
+    if (const int ranks = launcher_ranks(rank); ranks > 1) {
+        if (rank == 0)
+            std::fprintf(stderr,
+                         "ulsph: started as %d processes by an MPI launcher, but 'ulsph run' runs a scene on one "
+                         "process (its threads: --threads); the %d copies would each run the whole scene into the "
+                         "same output folder. Run it without mpirun.\n",
+                         ranks, ranks);
+        return 2;
     }
 
     try {

@@ -34,3 +34,9 @@ target_link_libraries(bench_neighbours PRIVATE ulsph::engine benchmark::benchmar
 add_executable(time_step_drift time_step_drift.cpp)
 target_link_libraries(time_step_drift PRIVATE ulsph::io ulsph_warnings)
 target_compile_definitions(time_step_drift PRIVATE ULSPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Distributed TL throughput (ranks x threads), with MPI only.
+if(ULSPH_HAVE_MPI)
+  add_executable(mpi_throughput mpi_throughput.cpp)
+  target_link_libraries(mpi_throughput PRIVATE ulsph::comm ulsph::io ulsph_warnings)
+endif()

@@ -97,6 +97,17 @@ if(TARGET ulsph)
   ulsph_cli_test("an unknown option is a bad argument" 2 "--bogus" run ${cylinder} --bogus)
   ulsph_cli_test("an unknown subcommand is a bad argument" 2 "A subcommand is required" bogus)
   ulsph_cli_test("--threads 0 is a bad argument" 2 "--threads" run ${cylinder} --threads 0)
+  # Started by an MPI launcher as several processes (Open MPI's and MPICH's variables), a
+  # one-process run refuses instead of running N copies into one folder.
+  foreach(launcher "OMPI_COMM_WORLD_SIZE=2;OMPI_COMM_WORLD_RANK=0" "PMI_SIZE=3;PMI_RANK=0")
+    string(REGEX MATCH "^[A-Z_]+" var "${launcher}")
+    set(test "cli: started as several MPI processes (${var}), a run is refused before it writes anything")
+    add_test(NAME "${test}"
+      COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DEXPECT_CODE=2
+        "-DEXPECT_TEXT=started as [23] processes by an MPI launcher.*Run it without mpirun"
+        "-DARGS=run|${cylinder}|--out|${out}/cli_launcher_${var}" -DEXPECT_ABSENT=${out}/cli_launcher_${var} -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+    set_tests_properties("${test}" PROPERTIES ENVIRONMENT "${launcher}")
+  endforeach()
   ulsph_cli_test("a fractional --threads is a bad argument" 2 "--threads" run ${cylinder} --threads 1.5)
   ulsph_cli_test("an unreadable --max-memory is a bad argument" 2 "--max-memory" run ${cylinder} --max-memory lots)
   ulsph_cli_test("--help exits 0" 0 "run a scene file" --help)
@@ -314,3 +325,54 @@ add_test(NAME "docs: no Markdown file links to or names a path outside the repos
 # docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
+
+# MPI (comm/): the partition's unit tests, and the self test run under the MPI launcher on 1, 2
+# and 3 ranks (3 oversubscribes this 2-core machine). Every launcher test has a timeout. Open MPI
+# refuses root without --allow-run-as-root and more ranks than cores without --oversubscribe:
+# CI runs as root on 2 cores, so both are allowed (tools/mpirun does the same for users).
+if(ULSPH_HAVE_MPI)
+  add_executable(test_partition mpi/test_partition.cpp)
+  target_link_libraries(test_partition PRIVATE ulsph::comm ulsph_test_main ulsph_warnings)
+  doctest_discover_tests(test_partition TEST_PREFIX "partition: ")
+  add_executable(mpi_selftest mpi/mpi_selftest.cpp)
+  target_link_libraries(mpi_selftest PRIVATE ulsph::comm ulsph_warnings)
+  # Open MPI's own switches as environment (other MPIs ignore them): root, and more ranks than cores.
+  set(ulsph_mpi_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1)
+  foreach(ranks 1 2 3)
+    add_test(NAME "mpi: the partition, the ordered reductions and a raised flag agree on ${ranks} ranks"
+      COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS}
+              $<TARGET_FILE:mpi_selftest> ${MPIEXEC_POSTFLAGS})
+    set_tests_properties("mpi: the partition, the ordered reductions and a raised flag agree on ${ranks} ranks"
+      PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}"
+                 PASS_REGULAR_EXPRESSION "mpi_selftest: ${ranks} ranks, 0 failures")
+  endforeach()
+  # A scene's body on several ranks gives the one-process bits (TL: the cylinder in 3-D, the
+  # plate in 2-D), at 1 and 2 threads per rank; and an unstable run stops every rank alike.
+  add_executable(mpi_distributed mpi/mpi_distributed.cpp)
+  target_link_libraries(mpi_distributed PRIVATE ulsph::comm ulsph::io ulsph_warnings)
+  function(ulsph_mpi_test name ranks)
+    add_test(NAME "mpi: ${name}"
+      COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS} ${ARGN} ${MPIEXEC_POSTFLAGS})
+    set_tests_properties("mpi: ${name}" PROPERTIES TIMEOUT 120 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}"
+      PASS_REGULAR_EXPRESSION "mpi_distributed: ${ranks} ranks, 0 failures")
+  endfunction()
+  set(cyl ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml)
+  set(plate ${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml)
+  foreach(rt "2 1" "3 1" "2 2")
+    string(REPLACE " " ";" rt "${rt}")
+    list(GET rt 0 ranks)
+    list(GET rt 1 threads)
+    ulsph_mpi_test("TL cylinder on ${ranks} ranks x ${threads} threads is bitwise one process" ${ranks}
+      $<TARGET_FILE:mpi_distributed> ${cyl} 40 ${threads} discretization.spacing=0.08)
+    ulsph_mpi_test("TL plate on ${ranks} ranks x ${threads} threads is bitwise one process" ${ranks}
+      $<TARGET_FILE:mpi_distributed> ${plate} 40 ${threads} discretization.spacing=0.002)
+  endforeach()
+  ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
+    $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
+else()
+  # Skipped with a message (ctest prints it as "Not Run" / skipped, not as a pass).
+  add_test(NAME "mpi: skipped, this build has no MPI (tools/setup installs Open MPI, or ULSPH_MPI=OFF)"
+    COMMAND ${CMAKE_COMMAND} -E echo "MPI is absent from this build: the MPI tests are skipped")
+  set_tests_properties("mpi: skipped, this build has no MPI (tools/setup installs Open MPI, or ULSPH_MPI=OFF)"
+    PROPERTIES SKIP_REGULAR_EXPRESSION "MPI tests are skipped" LABELS mpi)
+endif()

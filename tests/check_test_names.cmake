@@ -1,6 +1,6 @@
 # ctest names come from doctest_discover_tests, which splits a TEST_CASE name at ';' into two
 # tests that match nothing and so pass without running. Fails on any such name.
-file(GLOB sources ${SOURCE_DIR}/test_*.cpp)
+file(GLOB sources ${SOURCE_DIR}/test_*.cpp ${SOURCE_DIR}/mpi/test_*.cpp)
 set(bad "")
 foreach(f IN LISTS sources)
   file(STRINGS ${f} lines REGEX "TEST_CASE\\(\"")

@@ -9,4 +9,9 @@ endif()
 if(NOT all MATCHES "${EXPECT_TEXT}")
   message(FATAL_ERROR "output does not match '${EXPECT_TEXT}':\n${all}")
 endif()
+
+# EXPECT_ABSENT (optional): a path the program must not have created.
+if(DEFINED EXPECT_ABSENT AND EXISTS "${EXPECT_ABSENT}")
+  message(FATAL_ERROR "${EXPECT_ABSENT} exists: the program wrote it")
+endif()
 message(STATUS "ok: exit ${code}\n${all}")

@@ -37,14 +37,14 @@ void KernelCorrection<D>::run(StepContext<D>& ctx) {
         out.self = ps.vec(Field::HessianSelf).c;
     }
     out.condition = condition.data();
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    ctx.for_owned([&](Index b, Index e) {
         if (o_.simd)
             kernels::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, w, wa, out);
         else
             kernels::reference::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, w, wa, out);
     });
     // Coincident particles (r = 0) or neighbours that do not span the space: a malformed body.
-    const Index bad = detail::first_failure(ctx.pool, s.n, [&](Index i) {
+    const Index bad = detail::first_failure(ctx.pool, s.owned_begin, s.owned_end(), [&](Index i) {
         return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
     });
     if (bad >= 0) {

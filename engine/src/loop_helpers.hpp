@@ -21,17 +21,22 @@ kernels::VecIn<D> in(VecView<D, const double> v) { return v.c; }
 template <int D>
 kernels::MatIn<D> in(MatView<D, const double> m) { return m.c; }
 
-/// Smallest index flagged by a chunked check, or -1; deterministic at any thread count.
+/// The smallest i in [begin, end) flagged by a chunked check, or -1; deterministic at any
+/// thread count.
 template <class Check>
-Index first_failure(ThreadPool& pool, Index n, Check&& check) {
+Index first_failure(ThreadPool& pool, Index begin, Index end, Check&& check) {
     return pool.reduce<Index>(
-        n, Index(-1),
+        begin, end, Index(-1),
         [&](Index b, Index e) {
             for (Index i = b; i < e; ++i)
                 if (check(i)) return i;
             return Index(-1);
         },
         [](Index acc, Index part) { return acc >= 0 ? acc : part; });
+}
+template <class Check>
+Index first_failure(ThreadPool& pool, Index n, Check&& check) {
+    return first_failure(pool, Index(0), n, std::forward<Check>(check));
 }
 
 /// x_i == x^r_i bit for bit for every particle (after a reference update, before any drift).

@@ -78,22 +78,78 @@ void Pipeline<D>::assemble(State<D>& state) const {
         }
 }
 
+namespace {
+
+/// A failure one process of a distributed body met in a phase, kept until the phase ends.
+struct PendingFailure {
+    std::int64_t stage = -1;  ///< the stage's place in the phase (-1: none)
+    std::int64_t particle = 0, step = 0;
+    double time = 0.0;
+    std::string message;
+};
+
+/// Every process learns of the failures met in a phase and throws the same one: the earliest
+/// stage's, and of those the lowest process's, which owns the lowest particles (the failure one
+/// process would have stopped at).
+void agree_on_failure(Distribution& d, const PendingFailure& mine) {
+    std::vector<char> bytes(4 * sizeof(std::int64_t) + sizeof(double) + mine.message.size());
+    const std::int64_t head[4] = {mine.stage, mine.particle, mine.step, static_cast<std::int64_t>(mine.message.size())};
+    std::memcpy(bytes.data(), head, sizeof(head));
+    std::memcpy(bytes.data() + sizeof(head), &mine.time, sizeof(double));
+    std::memcpy(bytes.data() + sizeof(head) + sizeof(double), mine.message.data(), mine.message.size());
+    const std::vector<char> all = d.gather(bytes.data(), bytes.size());
+    PendingFailure first;
+    for (std::size_t at = 0; at < all.size();) {
+        std::int64_t h[4];
+        PendingFailure f;
+        std::memcpy(h, all.data() + at, sizeof(h));
+        std::memcpy(&f.time, all.data() + at + sizeof(h), sizeof(double));
+        f.stage = h[0], f.particle = h[1], f.step = h[2];
+        f.message.assign(all.data() + at + sizeof(h) + sizeof(double), static_cast<std::size_t>(h[3]));
+        at += sizeof(h) + sizeof(double) + static_cast<std::size_t>(h[3]);
+        if (f.stage >= 0 && (first.stage < 0 || f.stage < first.stage)) first = std::move(f);
+    }
+    if (first.stage >= 0) throw SimulationFailure(first.message, first.particle, first.step, first.time);
+}
+
+}  // namespace
+
 template <int D>
 void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
+    if (!ctx.distribution) return run_stages(phase, ctx);
+    // Distributed: a process that failed keeps taking part in the phase's exchanges (the others
+    // would wait for it forever) and every process stops at the phase's end with the same failure.
+    PendingFailure failed;
+    run_stages(phase, ctx, [&](std::size_t k, const SimulationFailure& e) {
+        if (failed.stage < 0) failed = {static_cast<std::int64_t>(k), e.particle(), e.step(), e.time(), e.what()};
+    });
+    agree_on_failure(*ctx.distribution, failed);
+}
+
+template <int D>
+void Pipeline<D>::run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed) {
     auto& list = stages_[static_cast<int>(phase)];
     for (std::size_t k = 0; k < list.size();) {
         const auto t0 = std::chrono::steady_clock::now();
         std::size_t end = k + 1;
         while (list[k].stage->by_ranges() && end < list.size() && list[end].stage->by_ranges()) ++end;
         if (end == k + 1) {
-            list[k].stage->run(ctx);
+            if (failed) {
+                try {
+                    list[k].stage->run(ctx);
+                } catch (const SimulationFailure& e) {
+                    failed(k, e);
+                }
+            } else {
+                list[k].stage->run(ctx);
+            }
             list[k].timing.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             ++list[k].timing.calls;
             k = end;
             continue;
         }
         // Stages k..end-1 work particle by particle: one loop, each chunk through all of them.
-        ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) {
+        ctx.for_owned([&](Index b, Index e) {
             for (std::size_t q = k; q < end; ++q) list[q].stage->run_range(ctx, b, e);
         });
         for (std::size_t q = k; q < end; ++q) {

@@ -127,14 +127,19 @@ int quantity_components(Quantity q, int dimension) {
 
 template <int D>
 Solver<D>::Solver(const Body<D>& body, const Settings& settings, int threads)
-    : Solver(body, settings, std::make_unique<ThreadPool>(threads)) {}
+    : Solver(body, settings, std::make_unique<ThreadPool>(threads), nullptr) {}
 
 template <int D>
 Solver<D>::Solver(const Body<D>& body, const Settings& settings, Executor& executor)
-    : Solver(body, settings, std::make_unique<ThreadPool>(executor)) {}
+    : Solver(body, settings, std::make_unique<ThreadPool>(executor), nullptr) {}
 
 template <int D>
-Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool)
+Solver<D>::Solver(const Body<D>& part_body, const Settings& settings, int threads, BodyPart<D> part)
+    : Solver(part_body, settings, std::make_unique<ThreadPool>(threads), &part) {}
+
+template <int D>
+Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool,
+                  BodyPart<D>* part)
     : settings_(settings),
       material_(make_material(settings.material)),
       pool_(std::move(pool)),
@@ -144,18 +149,35 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     const Index n = body.size();
     state_.n = n;
 
-    // Reorder by cell so that neighbours are close in memory (random order costs ~3.5x).
-    FieldStore<D> tmp;
-    tmp.allocate(Field::Position, n);
-    for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
-    state_.original_id = spatial_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
-    internal_of_original_.assign(static_cast<std::size_t>(n), 0);
-    for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)])] = k;
+    if (part) {
+        // A process's part of a distributed body comes in the engine's order already.
+        if (static_cast<Index>(part->body_index.size()) != n || static_cast<Index>(part->global_index.size()) != n ||
+            part->owned_begin < 0 || part->owned_count < 0 ||
+            part->owned_begin + part->owned_count > n || !part->distribution)
+            throw std::invalid_argument("Solver: a body part needs one body index per particle, an owned range inside "
+                                        "the part and a distribution");
+        state_.original_id = part->body_index;
+        state_.owned_begin = part->owned_begin;
+        state_.owned_count = part->owned_count;
+        distribution_ = part->distribution;
+        global_index_ = part->global_index;
+        internal_of_original_.resize(static_cast<std::size_t>(n));
+        for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(k)] = k;
+    } else {
+        // Reorder by cell so that neighbours are close in memory (random order costs ~3.5x).
+        FieldStore<D> tmp;
+        tmp.allocate(Field::Position, n);
+        for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
+        state_.original_id = spatial_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
+        internal_of_original_.assign(static_cast<std::size_t>(n), 0);
+        for (Index k = 0; k < n; ++k)
+            internal_of_original_[static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)])] = k;
+    }
 
     auto& ps = state_.particles;
     for (Field f : {Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume}) ps.allocate(f, n);
     for (Index k = 0; k < n; ++k) {
-        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)]);
+        const std::size_t o = part ? static_cast<std::size_t>(k) : static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)]);
         ps.vec(Field::Position).set(k, body.position[o]);
         ps.vec(Field::InitialPosition).set(k, body.position[o]);
         ps.vec(Field::Velocity).set(k, body.velocity.empty() ? Vec<D>::Zero() : body.velocity[o]);
@@ -169,10 +191,11 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     dt_stable_ = dt_stable_min_ = std::numeric_limits<double>::infinity();
 
     build_pipeline(body);
+    if (part && part->add_stages) part->add_stages(pipeline_);
     pipeline_.assemble(state_);
     // Constraints act from t = 0: the initial velocity already satisfies them.
     for (auto* c : constraints_) c->constrain(ps.vec(Field::Velocity));
-    StepContext<D> ctx{state_, *pool_, settings_};
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
     pipeline_.run(Phase::Setup, ctx);
     // The zero-energy-mode indicator is measured over the initial neighbours; an updated
     // Lagrangian run rebuilds its lists, so it keeps a copy of the first ones for that alone.
@@ -243,7 +266,7 @@ void Solver<D>::read(Quantity q, std::span<double> out) {
     const auto& ps = state_.particles;
     pool_->for_ranges(n, [&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
-            double* o = out.data() + nc * state_.original_id[static_cast<std::size_t>(i)];
+            double* o = out.data() + nc * host_slot(i);
             switch (q) {
             case Quantity::Position:
             case Quantity::Displacement: {
@@ -290,7 +313,7 @@ void Solver<D>::set_external_force(std::span<const double> forces) {
     }
     const auto e = ps.vec(Field::ExternalForce);
     for (Index i = 0; i < n; ++i) {
-        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(i)]);
+        const auto o = static_cast<std::size_t>(host_slot(i));
         for (int a = 0; a < D; ++a) e.c[a][i] = forces[D * o + a];
     }
 }
@@ -301,7 +324,7 @@ void Solver<D>::set_body_acceleration(const Vec<D>& g) {
     std::vector<double> f(static_cast<std::size_t>(state_.n * D));
     const double* m = state_.particles.scalar(Field::Mass);
     for (Index i = 0; i < state_.n; ++i) {
-        const std::size_t o = static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(i)]);
+        const auto o = static_cast<std::size_t>(host_slot(i));
         for (int a = 0; a < D; ++a) f[D * o + a] = m[i] * g[a];
     }
     set_external_force(f);
@@ -424,7 +447,7 @@ template <int D>
 void Solver<D>::update_reference() {
     if (settings_.formulation == Formulation::Total)
         throw std::logic_error("update_reference: a total Lagrangian solver has no reference updates");
-    StepContext<D> ctx{state_, *pool_, settings_};
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).
     gradient_->run(ctx);
@@ -512,8 +535,11 @@ double Solver<D>::power_iteration(int iterations, double tolerance, bool keep_ve
         if (power_[a].size() != static_cast<std::size_t>(n)) {
             // A deterministic start with content at every wavelength.
             power_[a].resize(static_cast<std::size_t>(n));
-            for (Index i = 0; i < n; ++i)
-                power_[a][static_cast<std::size_t>(i)] = std::sin(0.7 * double(i) + 1.9 * double(a) + 0.3 * double(i % 7));
+            for (Index i = 0; i < n; ++i) {
+                // By the particle's place in the one-process order, so that a distributed body starts alike.
+                const Index g = global_index_.empty() ? i : global_index_[static_cast<std::size_t>(i)];
+                power_[a][static_cast<std::size_t>(i)] = std::sin(0.7 * double(g) + 1.9 * double(a) + 0.3 * double(g % 7));
+            }
         }
     }
     std::array<double*, D> x0, f0;
@@ -526,15 +552,15 @@ double Solver<D>::power_iteration(int iterations, double tolerance, bool keep_ve
     });
     VecView<D> v;
     for (int a = 0; a < D; ++a) v.c[a] = power_[a].data();
-    StepContext<D> ctx{state_, pool, settings_};
+    StepContext<D> ctx{state_, pool, settings_, distribution_};
     const SavedFields<D> saved(state_, pipeline_.writes(Phase::Evaluate), power_saved_, pool);
     auto largest = [](double p, double q) { return std::max(p, q); };
     double lambda = 0.0;
     power_estimates_.clear();
     for (int it = 0; it < iterations; ++it) {
         for (auto* c : constraints_) c->constrain(v);
-        const double vmax = pool.template reduce<double>(
-            n, 0.0,
+        const double vmax = ctx.reduce_owned(
+            0.0,
             [&](Index b, Index e) {
                 double mx = 0.0;
                 for (int a = 0; a < D; ++a)
@@ -545,14 +571,14 @@ double Solver<D>::power_iteration(int iterations, double tolerance, bool keep_ve
         if (!(vmax > 0.0)) break;
         // A perturbation of 1e-6 dx keeps the difference linear and far above round-off.
         const double eps = 1e-6 * settings_.spacing / vmax;
-        pool.for_ranges(n, [&](Index b, Index e) {
+        ctx.for_owned([&](Index b, Index e) {  // a distributed body's ghosts follow by exchange
             for (int a = 0; a < D; ++a)
                 for (Index i = b; i < e; ++i) x.c[a][i] = x0[a][i] + eps * v.c[a][i];
         });
         run_evaluate(ctx);
         // v <- A v = -(f(x0 + eps v) - f(x0)) / (eps m); lambda^2 = |A v|^2_m / |v|^2_m.
-        const PowerSums sums = pool.template reduce<PowerSums>(
-            n, PowerSums{},
+        const PowerSums sums = ctx.reduce_owned(
+            PowerSums{},
             [&](Index b, Index e) {
                 PowerSums p;
                 for (Index i = b; i < e; ++i)
@@ -575,7 +601,7 @@ double Solver<D>::power_iteration(int iterations, double tolerance, bool keep_ve
         power_estimates_.push_back(lambda);
         if (!(sums.amax > 0.0) || !std::isfinite(sums.amax)) break;
         const double scale = 1.0 / sums.amax;  // keep the vector of order one
-        pool.for_ranges(n, [&](Index b, Index e) {
+        ctx.for_owned([&](Index b, Index e) {
             for (int a = 0; a < D; ++a)
                 for (Index i = b; i < e; ++i) v.c[a][i] *= scale;
         });
@@ -629,8 +655,9 @@ void Solver<D>::measure_incremental_strain() {
     if (settings_.formulation == Formulation::Total || !(settings_.update_strain > 0.0)) return;
     const auto F = state_.particles.mat(Field::DefGrad);
     const auto Fr = state_.particles.mat(Field::RefDefGrad);
-    max_incremental_strain_ = pool_->template reduce<double>(
-        state_.n, 0.0,
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
+    max_incremental_strain_ = ctx.reduce_owned(
+        0.0,
         [&](Index b, Index e) {
             double mx = 0.0;
             for (Index i = b; i < e; ++i)
@@ -669,7 +696,7 @@ std::vector<double> Solver<D>::mode_indicator() const {
 template <int D>
 void Solver<D>::evaluate() {
     if (evaluated_) return;
-    StepContext<D> ctx{state_, *pool_, settings_};
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
     const bool due = settings_.formulation != Formulation::Total && state_.step > last_update_step_ &&
                      ((settings_.update_every > 0 && state_.step - last_update_step_ >= settings_.update_every) ||
                       strain_due_);
@@ -710,7 +737,7 @@ void Solver<D>::run_evaluate(StepContext<D>& ctx) {
 template <int D>
 void Solver<D>::step() {
     evaluate();
-    StepContext<D> ctx{state_, *pool_, settings_};
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
     pipeline_.run(Phase::Advance, ctx);
     ++state_.step;
     state_.time = state_.time_at(state_.step);
@@ -767,8 +794,9 @@ Energies Solver<D>::energies() const {
     // Sums over chunks combined in chunk order: the same bits at any thread count.
     return std::visit(
         [&](const auto& law) {
-            return pool_->template reduce<Energies>(
-                state_.n, Energies{},
+            StepContext<D> ctx{const_cast<State<D>&>(state_), *pool_, settings_, distribution_};
+            return ctx.reduce_owned(
+                Energies{},
                 [&](Index b, Index end) {
                     Energies e;
                     for (Index i = b; i < end; ++i) {

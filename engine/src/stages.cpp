@@ -51,9 +51,7 @@ void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F
         kernels::gradient_record::pack_reference<D>(X, {b, e}, rec);
         kernels::gradient_record::pack_positions<D>(x, {b, e}, rec);
     });
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        kernels::deformation_gradient<D>(pl, w, rec, L, Fr, {b, e}, out.c);
-    });
+    ctx.for_owned([&](Index b, Index e) { kernels::deformation_gradient<D>(pl, w, rec, L, Fr, {b, e}, out.c); });
 }
 
 template <int D>
@@ -88,7 +86,7 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     const Index bad = std::visit(
         [&](const auto& law) {
             return ctx.pool.template reduce<Index>(
-                s.n, Index(-1),
+                s.owned_begin, s.owned_end(), Index(-1),
                 [&](Index b, Index e) {
                     return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what);
                 },
@@ -127,7 +125,7 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
         packed_generation_ = s.reference_generation;
     }
     const double* rec = s.stress_record.data();
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) { kernels::internal_force<D>(pl, w, rec, beta, V, {b, e}, f); });
+    ctx.for_owned([&](Index b, Index e) { kernels::internal_force<D>(pl, w, rec, beta, V, {b, e}, f); });
 }
 
 template <int D>

@@ -6,6 +6,7 @@
 #include "ulsph/state.hpp"
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -51,6 +52,9 @@ public:
     /// earlier stage provides.
     void assemble(State<D>& state) const;
 
+    /// Runs the phase's stages in order. With a distribution (several processes), a stage's
+    /// SimulationFailure is held until the phase has run on every process, then every process
+    /// throws the same one (the earliest stage's, the lowest process's).
     void run(Phase phase, StepContext<D>& ctx);
     bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
 
@@ -68,6 +72,8 @@ public:
     std::vector<Field> fields() const;
 
 private:
+    using FailureSink = std::function<void(std::size_t, const SimulationFailure&)>;
+    void run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed = {});
     struct Entry {
         std::unique_ptr<Stage<D>> stage;
         StageTiming timing;

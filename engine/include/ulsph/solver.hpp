@@ -69,6 +69,21 @@ struct Energies {
     double total() const { return kinetic + strain; }
 };
 
+/// One process's part of a body distributed over several (comm::DistributedSolver makes them):
+/// the part's body holds this process's own particles and its ghosts, already in the engine's
+/// particle order (ascending global_index), its own ones the consecutive run
+/// [owned_begin, owned_begin + owned_count).
+template <int D>
+struct BodyPart {
+    Index owned_begin = 0;
+    Index owned_count = 0;
+    std::vector<Index> body_index;    ///< each particle's index in the whole body (as the host gave it)
+    std::vector<Index> global_index;  ///< each particle's place in the one-process engine order
+    Distribution* distribution = nullptr;
+    /// Places the exchange stages before the pipeline is assembled and the set-up runs.
+    std::function<void(Pipeline<D>&)> add_stages;
+};
+
 template <int D>
 class Solver {
 public:
@@ -79,6 +94,10 @@ public:
     Solver(const Body<D>& body, const Settings& settings, int threads = 0);
     /// Runs every loop through the host's executor (which must outlive the solver); starts no threads.
     Solver(const Body<D>& body, const Settings& settings, Executor& executor);
+    /// One process's part of a distributed body (BodyPart): every stage computes the process's
+    /// own particles only and every reduction is combined over the processes in the one-process
+    /// order, so a part's particles get the bits one process would give them.
+    Solver(const Body<D>& part_body, const Settings& settings, int threads, BodyPart<D> part);
     ~Solver();
 
     // Driving the run. Each returns with the state evaluated at the new time; a failure (J <= 0,
@@ -193,7 +212,7 @@ public:
     ThreadPool& pool() { return *pool_; }
 
 private:
-    Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool);
+    Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool, BodyPart<D>* part);
     void build_pipeline(const Body<D>& body);
     /// The set-up time-step bound, as the constructor takes it (fresh power-iteration start).
     void initial_time_step();
@@ -208,6 +227,13 @@ private:
     /// Updated Lagrangian: the Evaluate phase's F stage (update_reference() runs it before the update).
     Stage<D>* gradient_ = nullptr;
     std::vector<Index> internal_of_original_;
+    Distribution* distribution_ = nullptr;  ///< a distributed body's processes (nullptr: one process)
+    std::vector<Index> global_index_;       ///< a body part's places in the one-process order
+    /// Where particle i goes in the host's arrays: its body index, or for a body part (given in
+    /// the engine's order, its original_id naming the whole body's particles) i itself.
+    Index host_slot(Index i) const {
+        return global_index_.empty() ? state_.original_id[static_cast<std::size_t>(i)] : i;
+    }
     std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     /// Bounds the highest frequency and sets dt (METHOD.md 6.3); see Settings::dt_control.
     void control_time_step(int iterations, double tolerance);

@@ -333,7 +333,7 @@ class ApplyExternalForce final : public Stage<D> {
 public:
     std::string name() const override { return "external_force"; }
     Access access() const override { return {{Field::Force, Field::ExternalForce}, {Field::Force}}; }
-    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); }
+    void run(StepContext<D>& ctx) override { ctx.for_owned([&](Index b, Index e) { run_range(ctx, b, e); }); }
     bool by_ranges() const override { return true; }
     void run_range(StepContext<D>& ctx, Index begin, Index end) override;
 };
@@ -344,7 +344,7 @@ class Kick final : public Stage<D> {
 public:
     std::string name() const override { return "kick"; }
     Access access() const override { return {{Field::Force, Field::Mass, Field::Velocity}, {Field::Velocity}}; }
-    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); }
+    void run(StepContext<D>& ctx) override { ctx.for_owned([&](Index b, Index e) { run_range(ctx, b, e); }); }
     bool by_ranges() const override { return true; }
     void run_range(StepContext<D>& ctx, Index begin, Index end) override;
 };
@@ -355,7 +355,7 @@ class Drift final : public Stage<D> {
 public:
     std::string name() const override { return "drift"; }
     Access access() const override { return {{Field::Velocity, Field::Position}, {Field::Position}}; }
-    void run(StepContext<D>& ctx) override { ctx.pool.for_ranges(ctx.state.n, [&](Index b, Index e) { run_range(ctx, b, e); }); after_ranges(ctx); }
+    void run(StepContext<D>& ctx) override { ctx.for_owned([&](Index b, Index e) { run_range(ctx, b, e); }); after_ranges(ctx); }
     bool by_ranges() const override { return true; }
     void run_range(StepContext<D>& ctx, Index begin, Index end) override;
     void after_ranges(StepContext<D>& ctx) override { ctx.state.positions_at_reference = false; }

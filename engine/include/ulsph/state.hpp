@@ -1,6 +1,7 @@
 /// The simulation state a stage works on: particle and pair fields, neighbour lists, clock.
 #pragma once
 
+#include "ulsph/distribution.hpp"
 #include "ulsph/fields.hpp"
 #include "ulsph/neighbours.hpp"
 #include "ulsph/settings.hpp"
@@ -9,6 +10,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ulsph {
@@ -41,6 +43,12 @@ struct State {
     /// them: Lambda for InternalForce (kernels::force_record), P^r for StabilizedForce's Q pass
     /// (kernels::stabilized_stress_record, the same layout). Empty until the force stage has run.
     AlignedBuffer stress_record;
+    /// A process's part of a distributed body (distribution.hpp): its own particles are
+    /// [owned_begin, owned_end()), the rest are ghosts, which the stages read as neighbours but
+    /// never compute (exchange stages fill them). One process owns every particle.
+    Index owned_begin = 0;
+    Index owned_count = -1;  ///< -1: all n
+    Index owned_end() const { return owned_count < 0 ? n : owned_begin + owned_count; }
 };
 
 /// What a stage needs from the solver besides the state.
@@ -49,6 +57,22 @@ struct StepContext {
     State<D>& state;
     ThreadPool& pool;
     const Settings& settings;
+    /// The processes of a distributed body, or nullptr on one process.
+    Distribution* distribution = nullptr;
+
+    /// body(b, e) over chunks of this process's own particles.
+    template <class Body>
+    void for_owned(Body&& body) {
+        pool.for_ranges(state.owned_begin, state.owned_end(), std::forward<Body>(body));
+    }
+    /// ThreadPool::reduce over this process's own particles, combined over every process in
+    /// chunk order when distributed (the bits of one process).
+    template <class T, class Partial, class Combine>
+    T reduce_owned(T init, Partial&& partial, Combine&& combine) {
+        if (!distribution) return pool.template reduce<T>(state.owned_begin, state.owned_end(), init, partial, combine);
+        return ordered_reduce(*distribution, pool.template partials<T>(state.owned_begin, state.owned_end(), init, partial),
+                              init, combine);
+    }
 };
 
 /// A run that cannot continue: an inverted particle, a NaN, a singular moment matrix. Names

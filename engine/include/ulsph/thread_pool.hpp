@@ -80,10 +80,16 @@ public:
     /// by a body (in chunk order) is rethrown to the caller after all chunks have finished.
     template <class Body>
     void for_ranges(Index n, Body&& body, Index grain = default_grain) {
-        const Index chunks = chunk_count(n, grain);
+        for_ranges(Index(0), n, std::forward<Body>(body), grain);
+    }
+    /// The same over [begin, end), in chunks of `grain` from begin (a process's own particles of a
+    /// distributed body: its chunks are the ones one process would have, State::owned_begin).
+    template <class Body>
+    void for_ranges(Index begin, Index end, Body&& body, Index grain = default_grain) {
+        const Index chunks = chunk_count(end - begin, grain);
         auto task = [&](Index c) {
-            const Index b = c * grain;
-            const Index e = b + grain < n ? b + grain : n;
+            const Index b = begin + c * grain;
+            const Index e = b + grain < end ? b + grain : end;
             body(b, e);
         };
         run_chunks(chunks, task);
@@ -93,10 +99,13 @@ public:
     /// order on the calling thread.
     template <class T, class Partial, class Combine>
     T reduce(Index n, T init, Partial&& partial, Combine&& combine, Index grain = default_grain) {
-        const Index chunks = chunk_count(n, grain);
-        const auto count = static_cast<std::size_t>(chunks);
-        T* parts = nullptr;
+        return reduce<T>(Index(0), n, init, std::forward<Partial>(partial), std::forward<Combine>(combine), grain);
+    }
+    template <class T, class Partial, class Combine>
+    T reduce(Index begin, Index end, T init, Partial&& partial, Combine&& combine, Index grain = default_grain) {
+        const auto count = static_cast<std::size_t>(chunk_count(end - begin, grain));
         std::vector<T> owned;
+        T* parts = nullptr;
         if constexpr (std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T> &&
                       alignof(T) <= alignof(std::max_align_t)) {
             // Reused storage: a reduction allocates only when it needs more than any before it.
@@ -107,18 +116,30 @@ public:
             owned.assign(count, init);
             parts = owned.data();
         }
-        auto task = [&](Index c) {
-            const Index b = c * grain;
-            const Index e = b + grain < n ? b + grain : n;
-            parts[static_cast<std::size_t>(c)] = partial(b, e);
-        };
-        run_chunks(chunks, task);
+        run_partials(begin, end, partial, grain, parts);
         T acc = init;
         for (std::size_t c = 0; c < count; ++c) acc = combine(acc, parts[c]);
         return acc;
     }
+    /// The chunk partials of a reduction over [begin, end), in chunk order, uncombined (a
+    /// distributed reduction combines every process's in one order: ordered_reduce).
+    template <class T, class Partial>
+    std::vector<T> partials(Index begin, Index end, T init, Partial&& partial, Index grain = default_grain) {
+        std::vector<T> out(static_cast<std::size_t>(chunk_count(end - begin, grain)), init);
+        run_partials(begin, end, partial, grain, out.data());
+        return out;
+    }
 
 private:
+    template <class T, class Partial>
+    void run_partials(Index begin, Index end, Partial& partial, Index grain, T* parts) {
+        auto task = [&](Index c) {
+            const Index b = begin + c * grain;
+            const Index e = b + grain < end ? b + grain : end;
+            parts[static_cast<std::size_t>(c)] = partial(b, e);
+        };
+        run_chunks(chunk_count(end - begin, grain), task);
+    }
     void run_chunks(Index chunks, ChunkTask task);
     void worker_loop(int me);
     /// Claims and runs chunks of job `job` until none is left (none at all if it is over):

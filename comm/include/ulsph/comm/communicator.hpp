@@ -1,0 +1,70 @@
+/// MPI, as the distributed engine uses it: a communicator handed in by the host (or the world's,
+/// for the command line), and the reductions that keep a run's bits independent of the ranks.
+#pragma once
+
+#include "ulsph/distribution.hpp"
+
+#include <mpi.h>
+
+#include <string>
+#include <vector>
+
+namespace ulsph::comm {
+
+/// Initializes MPI for the lifetime of the object unless the host already did (then the host
+/// finalizes it). Requests MPI_THREAD_FUNNELED: only the thread that made the object calls MPI;
+/// the thread pool's workers never do.
+class Session {
+public:
+    Session(int* argc, char*** argv);
+    ~Session();
+    Session(const Session&) = delete;
+    Session& operator=(const Session&) = delete;
+
+private:
+    bool owns_ = false;
+};
+
+/// A communicator the engine does not own (MPI_COMM_WORLD or the host's).
+class Communicator {
+public:
+    explicit Communicator(MPI_Comm comm = MPI_COMM_WORLD);
+    /// From a Fortran handle (MPI_Fint), as the C API takes it.
+    static Communicator from_fortran(MPI_Fint comm) { return Communicator(MPI_Comm_f2c(comm)); }
+
+    MPI_Comm get() const { return comm_; }
+    int rank() const { return rank_; }
+    int size() const { return size_; }
+
+    /// Every rank's bytes, concatenated in rank order (MPI_Allgatherv).
+    std::vector<char> allgather_bytes(const void* data, std::size_t bytes) const;
+    /// The largest value over the ranks; exact, so the same on any rank count.
+    double max(double v) const;
+    double min(double v) const;
+    /// True on every rank if any rank passed true (a failure seen on one rank stops them all).
+    bool any(bool v) const;
+    void barrier() const;
+
+private:
+    MPI_Comm comm_;
+    int rank_ = 0;
+    int size_ = 1;
+};
+
+/// Distribution (engine/distribution.hpp) over an MPI communicator: ulsph::ordered_reduce over
+/// it gives every rank the one-process bits of a chunked reduction.
+class MpiDistribution final : public Distribution {
+public:
+    explicit MpiDistribution(Communicator comm) : comm_(comm) {}
+    std::vector<char> gather(const void* data, std::size_t bytes) override { return comm_.allgather_bytes(data, bytes); }
+    double max(double v) override { return comm_.max(v); }
+    const Communicator& communicator() const { return comm_; }
+
+private:
+    Communicator comm_;
+};
+
+/// The message of the MPI error code `code`.
+std::string error_string(int code);
+
+}  // namespace ulsph::comm

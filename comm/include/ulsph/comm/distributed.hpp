@@ -1,0 +1,73 @@
+/// A solver over several MPI processes: the body cut into contiguous runs of the engine's
+/// particle order (partition.hpp), each process's Solver holding its own particles and ghosts,
+/// halo exchanges as stages of the pipeline, and every reduction combined in the one-process
+/// order, so that a run's bits do not depend on the process count (or the thread count).
+///
+/// Today: the total Lagrangian formulation, with fixed and symmetry constraints and external
+/// forces; every process is handed the whole body (as the scene builder makes it) and keeps its
+/// part. The updated Lagrangian family and rigid contact are refused with a message.
+#pragma once
+
+#include "ulsph/comm/communicator.hpp"
+#include "ulsph/comm/partition.hpp"
+#include "ulsph/solver.hpp"
+
+#include <memory>
+#include <vector>
+
+namespace ulsph::comm {
+
+/// Which of a process's particles go to, and come from, each other process at an exchange:
+/// local indices, ascending (the same order on both sides).
+struct HaloPlan {
+    struct Peer {
+        int rank = 0;
+        std::vector<Index> send;  ///< own particles that are the peer's ghosts
+        std::vector<Index> recv;  ///< ghosts the peer owns
+    };
+    std::vector<Peer> peers;
+    Index ghosts() const;
+};
+
+template <int D>
+class DistributedSolver {
+public:
+    /// Every process passes the same whole body and settings. Throws std::invalid_argument for a
+    /// body or formulation this cannot distribute yet, naming it.
+    DistributedSolver(const Body<D>& body, const Settings& settings, Communicator comm, int threads = 1);
+    ~DistributedSolver();
+    DistributedSolver(const DistributedSolver&) = delete;
+    DistributedSolver& operator=(const DistributedSolver&) = delete;
+
+    void advance(std::int64_t steps);
+    /// q for every particle of the whole body, in the body's order, on every process.
+    std::vector<double> read_all(Quantity q);
+    Energies energies() const { return solver_->energies(); }
+
+    /// This process's solver (its own particles and ghosts, State::owned_begin).
+    Solver<D>& local() { return *solver_; }
+    const Partition& partition() const { return partition_; }
+    /// The partition's load balance (pairs plus a cost per particle, partition.hpp).
+    const Balance& balance() const { return balance_; }
+    const HaloPlan& halo() const { return halo_; }
+    const Communicator& communicator() const { return dist_->communicator(); }
+    /// Particles of the whole body.
+    Index size() const { return n_; }
+    /// What this process sends per step: bytes (positions and Lambda of the particles its peers
+    /// hold as ghosts) and messages.
+    std::size_t halo_bytes_per_step() const;
+    int halo_messages_per_step() const { return 2 * static_cast<int>(halo_.peers.size()); }
+
+private:
+    Index n_ = 0;
+    Partition partition_;
+    Balance balance_;
+    HaloPlan halo_;
+    std::unique_ptr<MpiDistribution> dist_;
+    std::unique_ptr<Solver<D>> solver_;
+};
+
+extern template class DistributedSolver<2>;
+extern template class DistributedSolver<3>;
+
+}  // namespace ulsph::comm

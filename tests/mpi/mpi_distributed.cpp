@@ -1,0 +1,119 @@
+// Run under mpirun by ctest (tests/CMakeLists.txt, with a timeout): a scene's body advanced by
+// comm::DistributedSolver on the launcher's ranks gives, bit for bit, what one Solver process
+// gives: positions, velocities, J and the energies after the steps, and the time step.
+//
+// Usage: mpi_distributed SCENE STEPS THREADS [section.key=value ...]
+//        mpi_distributed --fail SCENE THREADS [section.key=value ...]
+// --fail: the run must go unstable; every rank must stop with the one-process run's message.
+// Exits 0 when every check holds on every rank; rank 0 prints one line per check and a summary.
+#include "ulsph/comm/distributed.hpp"
+#include "ulsph/scenes.hpp"
+
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <string>
+#include <vector>
+
+using namespace ulsph;
+
+namespace {
+
+int failures = 0;
+
+void expect(const comm::Communicator& w, bool ok, const std::string& what) {
+    const bool all_ok = !w.any(!ok);
+    if (w.rank() == 0) std::printf("%s: %s\n", all_ok ? "ok  " : "FAIL", what.c_str());
+    if (!all_ok) ++failures;
+}
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+template <int D>
+std::vector<double> read_one(Solver<D>& s, Quantity q) {
+    std::vector<double> out(static_cast<std::size_t>(s.size() * quantity_components(q, D)));
+    s.read(q, out);
+    return out;
+}
+
+template <int D>
+void compare_steps(const comm::Communicator& world, const SceneConfig& config, std::int64_t steps, int threads) {
+    const SceneSetup<D> setup = build_scene<D>(config);
+    Solver<D> one(setup.body, config.settings, threads);
+    one.advance(steps);
+    comm::DistributedSolver<D> many(setup.body, config.settings, world, threads);
+    many.advance(steps);
+    const auto& p = many.partition();
+    std::string parts;
+    for (int r = 0; r < p.ranks(); ++r) {
+        if (r) parts += '/';
+        parts += std::to_string(p.size(r));
+    }
+    if (world.rank() == 0)
+        std::printf("scene %s: %lld particles on %d ranks (%s owned, %lld ghosts on rank 0), %d threads, %lld steps\n",
+                    config.name.c_str(), static_cast<long long>(many.size()), world.size(), parts.c_str(),
+                    static_cast<long long>(many.halo().ghosts()), threads, static_cast<long long>(steps));
+    for (Quantity q : {Quantity::Position, Quantity::Velocity, Quantity::J})
+        expect(world, same_bits(read_one(one, q), many.read_all(q)),
+               std::string(quantity_name(q)) + " of every particle is bitwise the one-process run's");
+    const Energies a = one.energies(), b = many.energies();
+    expect(world, a.kinetic == b.kinetic && a.strain == b.strain, "the energies are bitwise the one-process run's");
+    expect(world, one.dt() == many.local().dt() && one.time() == many.local().time(),
+           "the time step and the clock are the one-process run's");
+    expect(world, many.local().state().owned_count < many.size() || world.size() == 1,
+           "each rank holds a part of the body, not all of it");
+}
+
+template <int D>
+void compare_failure(const comm::Communicator& world, const SceneConfig& config, int threads) {
+    const SceneSetup<D> setup = build_scene<D>(config);
+    std::string alone, together;
+    try {
+        Solver<D> one(setup.body, config.settings, threads);
+        one.advance_to(config.end_time);
+    } catch (const SimulationFailure& e) {
+        alone = e.what();
+    }
+    try {
+        comm::DistributedSolver<D> many(setup.body, config.settings, world, threads);
+        many.local().advance_to(config.end_time);
+    } catch (const SimulationFailure& e) {
+        together = e.what();
+    }
+    if (world.rank() == 0) std::printf("one process: %s\n", alone.c_str());
+    expect(world, !alone.empty(), "the one-process run fails");
+    expect(world, together == alone, "every rank stops with the one-process run's failure message");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    try {
+        comm::Session session(&argc, &argv);
+        const comm::Communicator world;
+        std::vector<std::string> args(argv + 1, argv + argc);
+        const bool fail = !args.empty() && args[0] == "--fail";
+        if (fail) args.erase(args.begin());
+        const std::size_t fixed_args = fail ? 2 : 3;
+        if (args.size() < fixed_args) {
+            std::fprintf(stderr, "usage: mpi_distributed SCENE STEPS THREADS [key=value ...] | --fail SCENE THREADS [key=value ...]\n");
+            return 2;
+        }
+        std::vector<Override> overrides;
+        for (std::size_t k = fixed_args; k < args.size(); ++k) overrides.push_back(parse_override(args[k]));
+        const SceneConfig config = load_scene(args[0], overrides);
+        const int threads = std::stoi(args[fixed_args - 1]);
+        const std::int64_t steps = fail ? 0 : std::stoll(args[1]);
+        if (config.dimension == 2)
+            fail ? compare_failure<2>(world, config, threads) : compare_steps<2>(world, config, steps, threads);
+        else
+            fail ? compare_failure<3>(world, config, threads) : compare_steps<3>(world, config, steps, threads);
+        if (world.rank() == 0) std::printf("mpi_distributed: %d ranks, %d failures\n", world.size(), failures);
+        return failures == 0 ? 0 : 1;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "mpi_distributed: %s\n", e.what());
+        return 1;
+    }
+}
