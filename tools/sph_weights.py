@@ -151,17 +151,68 @@ def linear_filter(d, V, h, kern="cubic"):
     return om * np.einsum("ia,ija->ij", c, p)
 
 
+def point_gradient(d, V, h, kern="cubic"):
+    """Gp[s, j] = g_j(y_s): the corrected gradient at points y_s that are not particles (stress
+    points), d[s, j] = x_j - y_s, V the particles' volumes. The normalized form of Randles &
+    Libersky, grad psi(y) = L sum_j V_j (psi_j - psibar(y)) grad W_j(y), L = M^-1,
+    M = sum_j V_j grad W_j(y) (x) d_j (section 3's moment matrix, at a point without a particle);
+    there is no particle value at y, so psibar(y) = sum_j phi_j(y) psi_j is the linear-MLS
+    interpolant (linear_filter evaluated at y). Then g_j = L [V_j grad W_j(y) - phi_j(y) beta],
+    beta = sum_k V_k grad W_k(y): sum_j g_j = 0, and, because sum_j phi_j d_j = 0,
+    sum_j x_j (x) g_j = I on any point set (linear fields have their exact gradient)."""
+    dist, W, W1, W2, nb, pos, safe, e = _kernel_fields(d, h, kern)
+    gradW = W1[..., None] * e                           # grad wrt y of W(|y - x_j|)
+    L = _check_inv(np.einsum("j,sja,sjb->sab", V, gradW, d), "stress-point gradient")
+    beta = np.einsum("j,sja->sa", V, gradW)
+    phi = linear_filter(d, V, h, kern)
+    return np.einsum("sab,sjb->sja", L, V[None, :, None] * gradW - phi[..., None] * beta[:, None, :])
+
+
+def point_quadratic_mls(d, V, h, kern="cubic"):
+    """G2[s, j], H2[s, j] at points y_s that are not particles, d[s, j] = x_j - y_s: the
+    kernel-weighted least-squares fit of section 6.2 with the constant in the basis (there is no
+    particle value at y to subtract), p = [1, d1, d2, d1^2/2, d1 d2, d2^2/2] evaluated at d/h,
+    omega_j = V_j W(|d_j|), a_j = omega_j M^-1 p(d_j/h); the gradient weights a_1..2 / h and the
+    Hessian weights a_3..5 / h^2 are exact on every quadratic field."""
+    dist, W, W1, W2, nb, pos, safe, e = _kernel_fields(d, h, kern)
+    q1, q2 = d[..., 0] / h, d[..., 1] / h
+    p = np.stack([np.ones_like(q1), q1, q2, 0.5 * q1 * q1, q1 * q2, 0.5 * q2 * q2], axis=-1)
+    om = np.where(nb, V[None, :] * W, 0.0)
+    M = np.einsum("sj,sja,sjb->sab", om, p, p)
+    a = om[..., None] * np.einsum("sab,sjb->sja", _check_inv(M, "stress-point quadratic MLS"), p)
+    G2 = a[..., 1:3] / h
+    H2 = np.stack([np.stack([a[..., 3], a[..., 4]], -1), np.stack([a[..., 4], a[..., 5]], -1)], -2) / (h * h)
+    return G2, H2
+
+
 def bracket(G, Hest, Ginner, hvec):
-    """D[i, j] = Hest_j(x_i) h - sum_k Ginner_j(x_k) (g_k(x_i) . h)  (N x N x 2)."""
+    """D[i, j] = Hest_j(x_i) h - sum_k Ginner_j(x_k) (g_k(x_i) . h)  (N x M x 2): i and k run over
+    the points G is built on (N), j over the points the inner and Hessian weights gather from (M;
+    M = N for particles, the particles around stress points for stress_point_weights)."""
     gh = G @ hvec                                        # gh[i, k] = g_k(x_i) . h
     N = G.shape[0]
-    GG = (gh @ Ginner.reshape(N, -1)).reshape(G.shape)  # sum_k gh[i,k] Ginner[k, j, a]
+    GG = (gh @ Ginner.reshape(N, -1)).reshape(Ginner.shape)  # sum_k gh[i,k] Ginner[k, j, a]
     return Hest @ hvec - GG
 
 
 def stabilized(G, Hest, Ginner, eta, hvec):
     """s_j(x_i) = g_j(x_i) + eta D_j(x_i)."""
     return G + eta * bracket(G, Hest, Ginner, hvec)
+
+
+def stress_point_weights(d_sp, Vp, d_ss, Vs, h, kern="cubic", eta=0.0, hvec=None):
+    """S[s, j] = s_j(y_s): gradient weights at stress points y_s from the particles x_j,
+    d_sp[s, j] = x_j - y_s, d_ss[s, k] = y_k - y_s, Vp and Vs the particles' and the stress points'
+    volumes. eta = 0: point_gradient. Otherwise the quadratic-exact Hessian difference of
+    section 6.2 moved to the stress points: s_j = g_j + eta D_j with
+    D_j(y_s) = H2_j(y_s) h - sum_k G2_j(y_k) (gs_k(y_s) . h), H2, G2 from point_quadratic_mls and gs
+    the corrected gradient among the stress points (section 3, self weight included); D is zero on
+    every quadratic field, and sum_j s_j = 0, sum_j x_j (x) s_j = I still hold."""
+    G = point_gradient(d_sp, Vp, h, kern)
+    if eta == 0:
+        return G
+    G2, H2 = point_quadratic_mls(d_sp, Vp, h, kern)
+    return G + eta * bracket(corrected_gradient(d_ss, Vs, h, kern), H2, G2, hvec)
 
 
 def all_weights(d, V, h, kern="cubic", forms=("paper", "quad")):
@@ -247,6 +298,30 @@ def selftest(verbose=True):
             report("filter: affine fields reproduced", np.abs(Ph @ (Xj - Xj.mean(0)) - (Xj - Xj.mean(0))).max(), 1e-10)
             Dq = bracket(Wj["G"], *Wj["quad"], hvec)
             report("quad: D on quadratics", max(np.abs(np.einsum("ija,j->ia", Dq, f)).max() for f, _ in quads), 1e-9)
+    # stress points at the (jittered) cell centres of a jittered 12 x 12 set, no periodicity
+    rng = np.random.default_rng(7)
+    Xs = Xj[(X[:, 0] < 11) & (X[:, 1] < 11)] + 0.5 + rng.uniform(-0.1, 0.1, (121, 2))
+    dsp, dss = Xj[None, :, :] - Xs[:, None, :], separations(Xs)
+    Vs = np.ones(len(Xs))
+    Xc = Xj - Xs.mean(0)
+    quads = [(Xc[:, 0]**2, np.array([[2, 0], [0, 0.]])), (Xc[:, 0] * Xc[:, 1], np.array([[0, 1], [1, 0.]])),
+             (Xc[:, 1]**2, np.array([[0, 0], [0, 2.]]))]
+    Ys = Xs - Xs.mean(0)
+    for kern in ("cubic", "wendland"):
+        for hx in (1.3, 1.6):
+            print(f"stress points at jittered cell centres of the jittered 12 x 12 set, {kern}, h = {hx} dx:")
+            G2, H2 = point_quadratic_mls(dsp, V, hx, kern)
+            report("point H2 exact on quadratics", max(np.abs(np.einsum("sjab,j->sab", H2, f) - H).max()
+                                                       for f, H in quads), 1e-9)
+            report("point G2 exact on quadratics", max(np.abs(np.einsum("sja,j->sa", G2, f) - Ys @ H.T).max()
+                                                       for f, H in quads), 1e-9)
+            for eta in (0.0, 1.5):
+                Ss = stress_point_weights(dsp, V, dss, Vs, hx, kern, eta, hvec)
+                report(f"eta {eta}: |sum_j s_j(y_s)|", np.abs(Ss.sum(1)).max(), 1e-10)
+                report(f"eta {eta}: |sum_j x_j (x) s_j(y_s) - I|", np.abs(np.einsum("sja,jb->sba", Ss, Xj) - np.eye(2)).max(),
+                       1e-10)
+            Dq = bracket(corrected_gradient(dss, Vs, hx, kern), H2, G2, hvec)
+            report("stress-point D on quadratics", max(np.abs(np.einsum("sja,j->sa", Dq, f)).max() for f, _ in quads), 1e-9)
     # periodic: translation invariance and sum_i g_j(x_i) = 0
     Xp, _ = lattice(10)
     Wp = all_weights(separations(Xp, (10, 10)), np.ones(100), 1.6, "cubic")
