@@ -306,6 +306,14 @@ add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py 
     ${PROJECT_SOURCE_DIR}/tools)
 add_test(NAME "tools: sph_weights.py holds its own identities (and reproduces stabilization_2d.py when it is checked out beside the repository)"
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/sph_weights.py --selftest)
+# The stress-point variant of tools/linear_stability (under a minute; pure numpy, so not rerun
+# under the sanitizers): linear fields give the exact F at every stress point, the wave speeds
+# converge to the continuum's, the stiffness is block-circulant and two nonlinear runs of the
+# full scheme grow at the rate of its Floquet model.
+add_test(NAME "tools: linear_stability's stress-point model holds its checks (linear fields, wave speeds, Floquet against nonlinear runs)"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-stress-points --quick)
+set_tests_properties("tools: linear_stability's stress-point model holds its checks (linear fields, wave speeds, Floquet against nonlinear runs)"
+  PROPERTIES LABELS no_sanitize)
 # The documentation stays inside the repository: the rule is in check_doc_paths.py.
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
