@@ -337,7 +337,9 @@ if(ULSPH_HAVE_MPI)
   add_executable(mpi_selftest mpi/mpi_selftest.cpp)
   target_link_libraries(mpi_selftest PRIVATE ulsph::comm ulsph_warnings)
   # Open MPI's own switches as environment (other MPIs ignore them): root, and more ranks than cores.
-  set(ulsph_mpi_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1)
+  # Unbound: Open MPI binds each of at most 2 ranks to one core, where a rank's threads would share it.
+  set(ulsph_mpi_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
+      OMPI_MCA_hwloc_base_binding_policy=none)
   foreach(ranks 1 2 3)
     add_test(NAME "mpi: the partition, the ordered reductions and a raised flag agree on ${ranks} ranks"
       COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS}

@@ -92,6 +92,8 @@ struct PendingFailure {
 /// stage's, and of those the lowest process's, which owns the lowest particles (the failure one
 /// process would have stopped at).
 void agree_on_failure(Distribution& d, const PendingFailure& mine) {
+    // One small reduction per phase when nothing failed (the common case); the messages only then.
+    if (!(d.max(mine.stage >= 0 ? 1.0 : 0.0) > 0.0)) return;
     std::vector<char> bytes(4 * sizeof(std::int64_t) + sizeof(double) + mine.message.size());
     const std::int64_t head[4] = {mine.stage, mine.particle, mine.step, static_cast<std::int64_t>(mine.message.size())};
     std::memcpy(bytes.data(), head, sizeof(head));
