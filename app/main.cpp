@@ -6,6 +6,9 @@
 #include "ulsph/config.hpp"
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
+#ifdef ULSPH_WITH_MPI
+#include "ulsph/comm/distributed.hpp"
+#endif
 
 #include <CLI/CLI.hpp>
 
@@ -15,6 +18,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <memory>
 #include <new>
 #include <utility>
 #include <unistd.h>
@@ -94,17 +98,26 @@ int main(int argc, char** argv) {
         return code == 0 ? 0 : 2;
     }
 
-    // N copies of a one-process run would each run the whole scene into the same folder.
     int rank = 0;
-    if (const int ranks = launcher_ranks(rank); ranks > 1) {
+    const int ranks = launcher_ranks(rank);
+#ifdef ULSPH_WITH_MPI
+    // Several processes: the scene on every rank (comm::distributed_runs); rank 0 speaks and writes.
+    std::unique_ptr<ulsph::comm::Session> mpi;
+    if (ranks > 1) mpi = std::make_unique<ulsph::comm::Session>(&argc, &argv);
+#else
+    // N copies of a one-process run would each run the whole scene into the same folder.
+    if (ranks > 1) {
         if (rank == 0)
             std::fprintf(stderr,
-                         "ulsph: started as %d processes by an MPI launcher, but 'ulsph run' runs a scene on one "
-                         "process (its threads: --threads); the %d copies would each run the whole scene into the "
-                         "same output folder. Run it without mpirun.\n",
+                         "ulsph: started as %d processes by an MPI launcher, but this ulsph was built without MPI "
+                         "and runs a scene on one process (its threads: --threads); the %d copies would each run the "
+                         "whole scene into the same output folder. Run it without mpirun, or build with MPI "
+                         "(tools/setup installs Open MPI).\n",
                          ranks, ranks);
         return 2;
     }
+#endif
+    const bool speak = rank == 0;
 
     try {
         std::vector<ulsph::Override> overrides;
@@ -116,13 +129,25 @@ int main(int argc, char** argv) {
         opt.limits.max_memory_bytes = static_cast<double>(max_memory);
         opt.limits.max_wall_hours = max_hours;
         opt.stop = &stop_signal;
-        if (progress == "auto")
+#ifdef ULSPH_WITH_MPI
+        if (mpi) {
+            if (const std::string why = ulsph::comm::why_not_distributed(config); !why.empty()) {
+                if (speak) std::fprintf(stderr, "ulsph: the scene cannot run on %d ranks: %s\n", ranks, why.c_str());
+                return 2;
+            }
+            ulsph::comm::distributed_runs(opt, ulsph::comm::Communicator(MPI_COMM_WORLD));
+        }
+#endif
+        if (!speak)
+            opt.progress = ulsph::ProgressMode::Off;
+        else if (progress == "auto")
             opt.progress = isatty(fileno(stderr)) ? ulsph::ProgressMode::Update : ulsph::ProgressMode::Lines;
         else
             opt.progress = progress == "line" ? ulsph::ProgressMode::Lines
                            : progress == "update" ? ulsph::ProgressMode::Update
                                                   : ulsph::ProgressMode::Off;
-        std::cout << "ulsph " << ulsph::version << ": scene '" << config.name << "' (" << config.kind << ", "
+        if (speak)
+            std::cout << "ulsph " << ulsph::version << ": scene '" << config.name << "' (" << config.kind << ", "
                   << config.dimension << "-D, "
                   << (config.settings.formulation == ulsph::Formulation::Total     ? "total Lagrangian"
                       : config.settings.formulation == ulsph::Formulation::Updated ? "updated Lagrangian"
@@ -131,11 +156,14 @@ int main(int argc, char** argv) {
         ulsph::RunLimits limits = opt.limits;
         limits.threads = threads;
         const ulsph::RunEstimate estimate = ulsph::plan_run(config, limits, opt.thresholds);
-        std::cout << estimate.describe() << std::endl;
-        for (const auto& w : estimate.warnings) std::fprintf(stderr, "ulsph: warning: %s\n", w.c_str());
+        if (speak) {
+            std::cout << estimate.describe() << std::endl;
+            for (const auto& w : estimate.warnings) std::fprintf(stderr, "ulsph: warning: %s\n", w.c_str());
+        }
 
         install_signal_handlers();
         const ulsph::RunSummary s = ulsph::run_scene(config, opt);
+        if (!speak) return s.status == "interrupted" ? 128 + s.signal : s.ok() ? 0 : 3;
         std::printf("%s: %lld particles (%.1f neighbours each), %lld steps of dt = %.4g s, %d thread%s\n",
                     s.status.c_str(), static_cast<long long>(s.particles), s.neighbors_mean,
                     static_cast<long long>(s.steps), s.dt, s.threads, s.threads == 1 ? "" : "s");
@@ -144,6 +172,7 @@ int main(int argc, char** argv) {
                         "(%.1f bytes per particle-frame)\n",
                         s.wall_seconds, s.step_seconds, s.particle_steps_per_second, s.bytes_per_particle, s.frames,
                         s.bytes_per_particle_frame);
+        if (ranks > 1) std::printf("on %d MPI ranks of %d thread%s each\n", ranks, s.threads, s.threads == 1 ? "" : "s");
         std::printf("outputs in %s (%s)\n", s.out_dir.string().c_str(), file_list(s.out_dir).c_str());
         std::fflush(stdout);
         for (std::size_t k = estimate.warnings.size(); k < s.warnings.size(); ++k)
@@ -158,7 +187,7 @@ int main(int argc, char** argv) {
         }
         return 0;
     } catch (const ulsph::SceneError& e) {
-        std::fprintf(stderr, "ulsph: %s\n", e.what());
+        if (speak) std::fprintf(stderr, "ulsph: %s\n", e.what());  // every rank has the same
         return 2;
     } catch (const ulsph::OutputError& e) {
         std::fprintf(stderr, "ulsph: output error: %s\n", e.what());

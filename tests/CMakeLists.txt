@@ -97,8 +97,9 @@ if(TARGET ulsph)
   ulsph_cli_test("an unknown option is a bad argument" 2 "--bogus" run ${cylinder} --bogus)
   ulsph_cli_test("an unknown subcommand is a bad argument" 2 "A subcommand is required" bogus)
   ulsph_cli_test("--threads 0 is a bad argument" 2 "--threads" run ${cylinder} --threads 0)
-  # Started by an MPI launcher as several processes (Open MPI's and MPICH's variables), a
-  # one-process run refuses instead of running N copies into one folder.
+  # Started by an MPI launcher as several processes (Open MPI's and MPICH's variables), a build
+  # without MPI refuses instead of running N copies into one folder (with MPI: tests/mpi).
+  if(NOT ULSPH_HAVE_MPI)
   foreach(launcher "OMPI_COMM_WORLD_SIZE=2;OMPI_COMM_WORLD_RANK=0" "PMI_SIZE=3;PMI_RANK=0")
     string(REGEX MATCH "^[A-Z_]+" var "${launcher}")
     set(test "cli: started as several MPI processes (${var}), a run is refused before it writes anything")
@@ -108,6 +109,7 @@ if(TARGET ulsph)
         "-DARGS=run|${cylinder}|--out|${out}/cli_launcher_${var}" -DEXPECT_ABSENT=${out}/cli_launcher_${var} -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
     set_tests_properties("${test}" PROPERTIES ENVIRONMENT "${launcher}")
   endforeach()
+  endif()
   ulsph_cli_test("a fractional --threads is a bad argument" 2 "--threads" run ${cylinder} --threads 1.5)
   ulsph_cli_test("an unreadable --max-memory is a bad argument" 2 "--max-memory" run ${cylinder} --max-memory lots)
   ulsph_cli_test("--help exits 0" 0 "run a scene file" --help)
@@ -371,6 +373,32 @@ if(ULSPH_HAVE_MPI)
   endforeach()
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
+  # The command line under the launcher: the same history, frames and .pvd bytes as one process,
+  # a completed and a failed run (exit 3 on every rank, the failure in summary.json).
+  function(ulsph_mpi_run_test name ranks code)
+    string(REPLACE ";" "|" args "${ARGN}")
+    string(MAKE_C_IDENTIFIER "${name}" dir)
+    add_test(NAME "mpi: ${name}"
+      COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DRANKS=${ranks}
+        -DEXPECT_CODE=${code} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/${dir} "-DARGS=${args}"
+        -P ${CMAKE_CURRENT_SOURCE_DIR}/mpi/compare_run.cmake)
+    set_tests_properties("mpi: ${name}" PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+  endfunction()
+  if(TARGET ulsph)
+    ulsph_mpi_run_test("ulsph run of the TL cylinder on 2 ranks writes one process's history, frames and .pvd" 2 0
+      run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.2 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the TL plate on 3 ranks x 2 threads writes one process's history, frames and .pvd" 3 0
+      run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --threads 2)
+    ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's outputs and failure" 2 3
+      run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
+    add_test(NAME "mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
+      COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
+        "-DEXPECT_TEXT=cannot run on 2 ranks: only formulation.kind = .total. is distributed"
+        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=updated|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
+        -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+    set_tests_properties("mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
+      PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+  endif()
 else()
   # Skipped with a message (ctest prints it as "Not Run" / skipped, not as a pass).
   add_test(NAME "mpi: skipped, this build has no MPI (tools/setup installs Open MPI, or ULSPH_MPI=OFF)"

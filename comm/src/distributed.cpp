@@ -1,6 +1,7 @@
 #include "ulsph/comm/distributed.hpp"
 
 #include "ulsph/kernels/total_lagrangian.hpp"
+#include "ulsph/scenes.hpp"
 
 #include <algorithm>
 #include <cstring>
@@ -9,6 +10,14 @@
 #include <utility>
 
 namespace ulsph::comm {
+
+namespace {
+
+const char* const not_total = "only formulation.kind = \"total\" is distributed so far (the updated Lagrangian family "
+                              "rebuilds neighbours, which needs migration)";
+const char* const has_shapes = "rigid contact shapes are not distributed yet";
+
+}  // namespace
 
 Index HaloPlan::ghosts() const {
     Index g = 0;
@@ -94,11 +103,8 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     : dist_(std::make_unique<MpiDistribution>(comm)) {
     settings.validate();
     body.validate();
-    if (settings.formulation != Formulation::Total)
-        throw std::invalid_argument("distributed runs: only formulation.kind = \"total\" is distributed so far "
-                                    "(the updated Lagrangian family rebuilds neighbours, which needs migration)");
-    if (!body.shapes.empty())
-        throw std::invalid_argument("distributed runs: rigid contact shapes are not distributed yet");
+    if (settings.formulation != Formulation::Total) throw std::invalid_argument(std::string("distributed runs: ") + not_total);
+    if (!body.shapes.empty()) throw std::invalid_argument(std::string("distributed runs: ") + has_shapes);
     n_ = body.size();
     const int ranks = comm.size(), me = comm.rank();
 
@@ -179,6 +185,7 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     };
     part.fixed = localize(body.fixed);
     for (const auto& s : body.symmetry) part.symmetry.push_back({localize(s.particles), s.normal});
+    global_ = local;
     info.owned_begin = owned_begin;
     info.owned_count = g1 - g0;
     info.distribution = dist_.get();
@@ -232,6 +239,89 @@ std::vector<double> DistributedSolver<D>::read_all(Quantity q) {
         for (int c = 0; c < nc; ++c) out[b * static_cast<std::size_t>(nc) + static_cast<std::size_t>(c)] = recs[r + 1 + static_cast<std::size_t>(c)];
     }
     return out;
+}
+
+template <int D>
+void DistributedSolver<D>::gather_into(Solver<D>* whole) {
+    const State<D>& st = solver_->state();
+    const auto x = st.particles.vec(Field::Position);
+    const auto v = st.particles.vec(Field::Velocity);
+    constexpr std::size_t rec = 1 + 2 * D;
+    std::vector<double> mine;
+    mine.reserve(static_cast<std::size_t>(st.owned_count) * rec);
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        mine.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
+        for (int a = 0; a < D; ++a) mine.push_back(x.c[a][k]);
+        for (int a = 0; a < D; ++a) mine.push_back(v.c[a][k]);
+    }
+    const std::vector<char> all = dist_->gather(mine.data(), mine.size() * sizeof(double));
+    if (!whole) return;
+    std::vector<double> recs(all.size() / sizeof(double));
+    std::memcpy(recs.data(), all.data(), all.size());
+    State<D>& w = whole->mutable_state();
+    const auto wx = w.particles.vec(Field::Position);
+    const auto wv = w.particles.vec(Field::Velocity);
+    for (std::size_t r = 0; r + rec <= recs.size(); r += rec) {
+        const auto g = static_cast<Index>(recs[r]);  // the whole solver's internal order is the global one
+        for (int a = 0; a < D; ++a) wx.c[a][g] = recs[r + 1 + static_cast<std::size_t>(a)];
+        for (int a = 0; a < D; ++a) wv.c[a][g] = recs[r + 1 + D + static_cast<std::size_t>(a)];
+    }
+    w.step = st.step;
+    w.time = st.time;
+    w.dt = st.dt;
+    w.dt_prev = st.dt_prev;
+    w.time_base = st.time_base;
+    w.step_base = st.step_base;
+    whole->evaluate();
+}
+
+namespace {
+
+template <int D>
+class MpiSolverGroup final : public SolverGroup<D> {
+public:
+    MpiSolverGroup(const Body<D>& body, const Settings& settings, Communicator comm, int threads)
+        : comm_(comm), solver_(body, settings, comm, threads) {
+        if (comm.rank() == 0) {
+            // Only read at output times, its clock set from the ranks': no time-step bound of its own.
+            Settings s = settings;
+            s.dt_control = TimeStepControl::Cfl;
+            whole_ = std::make_unique<Solver<D>>(body, s, threads);
+        }
+    }
+    Solver<D>& stepper() override { return solver_.local(); }
+    const Solver<D>* gather() override {
+        solver_.gather_into(whole_.get());
+        return whole_.get();
+    }
+    int max_of(int v) override { return static_cast<int>(comm_.max(static_cast<double>(v))); }
+    int rank() const override { return comm_.rank(); }
+    int processes() const override { return comm_.size(); }
+
+private:
+    Communicator comm_;
+    DistributedSolver<D> solver_;
+    std::unique_ptr<Solver<D>> whole_;
+};
+
+}  // namespace
+
+void distributed_runs(RunOptions& options, Communicator comm) {
+    options.group_2d = [comm](const Body<2>& b, const Settings& s, int threads) -> std::unique_ptr<SolverGroup<2>> {
+        return std::make_unique<MpiSolverGroup<2>>(b, s, comm, threads);
+    };
+    options.group_3d = [comm](const Body<3>& b, const Settings& s, int threads) -> std::unique_ptr<SolverGroup<3>> {
+        return std::make_unique<MpiSolverGroup<3>>(b, s, comm, threads);
+    };
+    options.write_outputs = comm.rank() == 0;
+    if (comm.rank() != 0) options.progress = ProgressMode::Off;
+}
+
+std::string why_not_distributed(const SceneConfig& config) {
+    if (config.settings.formulation != Formulation::Total) return not_total;
+    const bool shapes = config.dimension == 2 ? !build_scene<2>(config).body.shapes.empty()
+                                              : !build_scene<3>(config).body.shapes.empty();
+    return shapes ? has_shapes : "";
 }
 
 template class DistributedSolver<2>;

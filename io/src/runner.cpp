@@ -152,15 +152,22 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     sum.dt = c.settings.time_step();
 
     const JsonObject info = scene_info(c, sum.estimate);
-    prepare_output_folder(sum.out_dir);
-    {
+    // Several processes: they all step, process 0 alone writes (opt.write_outputs).
+    const SolverGroupFactory<D>* factory = nullptr;
+    if constexpr (D == 2) factory = opt.group_2d ? &opt.group_2d : nullptr;
+    else factory = opt.group_3d ? &opt.group_3d : nullptr;
+    const bool writer = opt.write_outputs;
+    if (writer) prepare_output_folder(sum.out_dir);
+    if (writer) {
         JsonObject j = info;
         j.add("particles", sum.particles).add("threads", sum.threads).add("pid", static_cast<std::int64_t>(getpid()));
         j.add("status", "running").add("message", "started; this file is replaced when the run ends");
         write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
     }
 
-    std::unique_ptr<Solver<D>> solver;
+    std::unique_ptr<Solver<D>> own;
+    std::unique_ptr<SolverGroup<D>> group;
+    Solver<D>* solver = nullptr;  // this process's: own, or the group's stepper
     std::unique_ptr<HistoryWriter> history;
     std::unique_ptr<FrameWriter> frames;
     std::string failure_json;
@@ -170,7 +177,13 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     HistoryTable table;
     std::exception_ptr fatal;  // out of memory or an output error: summary first, then rethrown
     try {
-        solver = std::make_unique<Solver<D>>(setup.body, c.settings, opt.threads);
+        if (factory) {
+            group = (*factory)(setup.body, c.settings, opt.threads);
+            solver = &group->stepper();
+        } else {
+            own = std::make_unique<Solver<D>>(setup.body, c.settings, opt.threads);
+            solver = own.get();
+        }
         auto& sv = *solver;
         sum.threads = sv.threads();
         sum.dt = sv.dt();
@@ -188,9 +201,9 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
             if (c.settings.update_energy) cols.push_back("update_energy");
             cols.push_back("dt");
         }
-        history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
+        if (writer) history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
         table.columns = cols;
-        if (c.write_frames) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
+        if (c.write_frames && writer) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
         // The planned count at the solver's initial step (the operator bound may already have
         // shrunk it); the loop itself runs to end_time, since dt may change at reference updates.
@@ -203,13 +216,19 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
             const auto t0 = Clock::now();
             sv.evaluate();
             step_seconds += seconds_since(t0);
-            const int signal = opt.stop ? opt.stop->load(std::memory_order_relaxed) : 0;
+            int signal = opt.stop ? opt.stop->load(std::memory_order_relaxed) : 0;
+            // Every process ends at the same step: a signal seen by one stops them all.
+            if (group) signal = group->max_of(signal);
             const bool last = sv.time() >= c.end_time - 1e-9 * sv.dt() || signal != 0;
-            if (last || sv.time() >= next_output - 1e-6 * sv.dt()) {
-                const Energies e = sv.energies();
+            const bool due = last || sv.time() >= next_output - 1e-6 * sv.dt();
+            const Solver<D>* out = !due ? nullptr : group ? group->gather() : &sv;  // gather: every process
+            if (out && writer) {
+                const Solver<D>& osv = *out;  // the whole body (one process's, or gathered on process 0)
+                if (group && table.rows.empty()) sum.neighbors_mean = osv.state().neighbours.mean_neighbours();
+                const Energies e = osv.energies();
                 std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
-                for (const auto& p : setup.probes) row.push_back(p.eval(sv));
-                const std::vector<double> mode = sv.mode_indicator();
+                for (const auto& p : setup.probes) row.push_back(p.eval(osv));
+                const std::vector<double> mode = osv.mode_indicator();
                 double mmax = 0.0, msum = 0.0;
                 for (double m : mode) {
                     mmax = std::max(mmax, m);
@@ -226,7 +245,9 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 }
                 history->row(row);
                 table.rows.push_back(row);
-                if (frames) frames->write(sv.time(), frame_of<D>(sv, mode));
+                if (frames) frames->write(sv.time(), frame_of<D>(osv, mode));
+            }
+            if (due) {
                 // The next output time after this one, computed rather than stepped so that a
                 // tiny output.every cannot loop.
                 next_output = (std::floor((sv.time() + 1e-6 * sv.dt()) / c.output_every) + 1.0) * c.output_every;
@@ -336,12 +357,12 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     if (!failure_json.empty()) j.add_raw("failure", failure_json);
     if (fatal) {
         try {
-            write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
+            if (writer) write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
         } catch (...) {  // the original error is the one to report
         }
         std::rethrow_exception(fatal);
     }
-    write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
+    if (writer) write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
     return sum;
 }
 

@@ -10,7 +10,9 @@
 
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <iosfwd>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -22,6 +24,27 @@ enum class ProgressMode {
     Update,  ///< one line updated in place (a terminal)
 };
 
+/// One scene run by several processes (comm::distributed_runs makes these for the command line,
+/// so that this library needs no MPI). The runner steps `stepper()` on every process alike and
+/// writes its outputs from process 0, reading the whole body from `gather()`.
+template <int D>
+class SolverGroup {
+public:
+    virtual ~SolverGroup() = default;
+    /// This process's solver; evaluate() and step() are collective.
+    virtual Solver<D>& stepper() = 0;
+    /// Collective, after stepper().evaluate(): the whole body's evaluated state in a solver of its
+    /// own on process 0 (its probes, energies and frames are those of one process), nullptr on
+    /// the others.
+    virtual const Solver<D>* gather() = 0;
+    /// Collective: the largest v over the processes (a signal seen by one stops them all).
+    virtual int max_of(int v) = 0;
+    virtual int rank() const = 0;
+    virtual int processes() const = 0;
+};
+template <int D>
+using SolverGroupFactory = std::function<std::unique_ptr<SolverGroup<D>>(const Body<D>&, const Settings&, int threads)>;
+
 struct RunOptions {
     int threads = 0;                   ///< 0: every hardware thread
     std::filesystem::path out_dir;     ///< empty: out/<scene name>
@@ -32,6 +55,11 @@ struct RunOptions {
     /// Set (to a signal number) from elsewhere, e.g. a signal handler: the step loop ends
     /// cleanly after the current step with a final history row and frame, status "interrupted".
     const std::atomic<int>* stop = nullptr;
+    /// Set: the scene runs on several processes (SolverGroup); only process 0 writes.
+    SolverGroupFactory<2> group_2d;
+    SolverGroupFactory<3> group_3d;
+    /// False on the processes of a group other than 0: no output folder, files or summary.
+    bool write_outputs = true;
 };
 
 struct RunSummary {

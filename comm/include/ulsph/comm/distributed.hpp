@@ -10,9 +10,11 @@
 
 #include "ulsph/comm/communicator.hpp"
 #include "ulsph/comm/partition.hpp"
+#include "ulsph/runner.hpp"
 #include "ulsph/solver.hpp"
 
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace ulsph::comm {
@@ -40,6 +42,10 @@ public:
     DistributedSolver& operator=(const DistributedSolver&) = delete;
 
     void advance(std::int64_t steps);
+    /// Collective: copies the whole body's positions, velocities and clock into `whole` (a
+    /// one-process solver of the same body and settings, on the rank that passes it; nullptr on
+    /// the others) and evaluates it there: its probes, energies and frames are one process's.
+    void gather_into(Solver<D>* whole);
     /// q for every particle of the whole body, in the body's order, on every process.
     std::vector<double> read_all(Quantity q);
     Energies energies() const { return solver_->energies(); }
@@ -63,11 +69,21 @@ private:
     Partition partition_;
     Balance balance_;
     HaloPlan halo_;
+    std::vector<Index> global_;  ///< each local particle's place in the one-process order
     std::unique_ptr<MpiDistribution> dist_;
     std::unique_ptr<Solver<D>> solver_;
 };
 
 extern template class DistributedSolver<2>;
 extern template class DistributedSolver<3>;
+
+/// Sets `options` so that run_scene runs the scene on the communicator's ranks (TL: the others
+/// are refused with a message when the solver is built): every rank steps its part, rank 0
+/// gathers the whole body at output times and alone writes the outputs.
+void distributed_runs(RunOptions& options, Communicator comm);
+
+/// Why the scene cannot run on several ranks yet (its formulation, its rigid shapes), or "" if it
+/// can. Builds the scene's body to see its shapes.
+std::string why_not_distributed(const SceneConfig& config);
 
 }  // namespace ulsph::comm
