@@ -40,7 +40,14 @@ with open(os.path.join(out, "study.csv")) as f:
     rows = list(reader)
 check(not missing, f"study.csv lacks the columns {missing}")
 check(len(rows) == 4, f"study.csv has {len(rows)} rows, expected 2 spacings x 2 formulations")
-check({r["formulation"] for r in rows} == {"tl", "ul"}, f"formulations {sorted({r['formulation'] for r in rows})}")
+# The formulation column speaks the scene files' words (formulation.kind); the variant's keys have columns.
+check({r["formulation"] for r in rows} == {"total", "updated"}, f"formulations {sorted({r['formulation'] for r in rows})}")
+check("hessian" in reader.fieldnames, "study.csv lacks the column hessian")
+for r in rows:
+    want_k = "3" if r["formulation"] == "updated" else ""
+    check(r["update_every"] == want_k and r["hessian"] == "" and r["eta"] == "",
+          f"{r['key']}: update_every '{r['update_every']}', hessian '{r['hessian']}', eta '{r['eta']}' "
+          f"(expected '{want_k}', '', '')")
 check(any(r.get("pareto") == "yes" for r in rows), "no run is on the Pareto front")
 for r in rows:
     tag = f"{r['formulation']} dx {r['spacing']}"
@@ -64,7 +71,8 @@ md = open(os.path.join(out, "study.md")).read()
 check("tools/study plate --quick" in md and "CPU" in md and "Reference:" in md, "study.md lacks the command, "
       "CPU or reference")
 
-p = run(["plate", "--quick", "--out", out])
+# The scene files' words select the same runs as the short names (the cache is reused).
+p = run(["plate", "--quick", "--formulations", "total,updated", "--out", out])
 check(p.returncode == 0 and "4 runs (4 cached)" in p.stdout, f"the second call did not reuse the runs:\n{p.stdout}")
 p = run(["no_such_scene", "--out", out])
 check(p.returncode != 0 and "unknown scene 'no_such_scene'" in p.stderr, f"unknown scene: {p.stderr}")
