@@ -141,6 +141,14 @@ if(TARGET ulsph)
       "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.016 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
+  # A full disk, as a file-size limit of 16 blocks (8 or 16 kB as the shell counts them; the coarse
+  # cylinder's first frame is 31 kB, its summary and history under 3 kB): exit 4, with the file and
+  # the system's reason (test_run checks the folder it leaves).
+  add_test(NAME "cli: a run whose disk fills up exits 4 naming the file and the reason"
+    COMMAND ${CMAKE_COMMAND} -DPROGRAM=/bin/sh -DEXPECT_CODE=4
+      "-DEXPECT_TEXT=output error: error while writing [^ ]*cli_full_disk/frames/bending_cylinder_00000.vtu.tmp \\(File too large\\)"
+      "-DARGS=-c|trap '' XFSZ && ulimit -f 16 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.08 --set scene.end_time=0.01 --out ${out}/cli_full_disk"
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 endif()
 
 # Scene-parser fuzzing: a seeded random-mutation driver in every build (so also under the

@@ -3,11 +3,14 @@
 // failure hints) and reports the frames' size.
 #include "support.hpp"
 
+#include "ulsph/output.hpp"
 #include "ulsph/plan.hpp"
 #include "ulsph/runner.hpp"
 
 #include <doctest/doctest.h>
+#include <sys/resource.h>
 
+#include <csignal>
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -194,6 +197,89 @@ TEST_CASE("a rerun into the same folder removes the earlier frames and keeps oth
     CHECK(s.frame_bytes == bytes);
     CHECK(s.bytes_per_particle_frame == doctest::Approx(bytes / (double(s.particles) * 3)).epsilon(1e-12));
     CHECK(has(slurp(out / "summary.json"), "\"bytes_per_particle_frame\": "));
+    fs::remove_all(out);
+}
+
+namespace {
+
+/// A full disk, as far as this process's writes go: files cannot grow past `bytes` (RLIMIT_FSIZE,
+/// with SIGXFSZ ignored so that a write fails with EFBIG instead of killing the process), until
+/// the guard goes out of scope.
+class FileSizeLimit {
+public:
+    explicit FileSizeLimit(rlim_t bytes) {
+        getrlimit(RLIMIT_FSIZE, &old_);
+        old_handler_ = std::signal(SIGXFSZ, SIG_IGN);
+        rlimit r = old_;
+        r.rlim_cur = bytes;
+        ok_ = setrlimit(RLIMIT_FSIZE, &r) == 0;
+    }
+    ~FileSizeLimit() {
+        setrlimit(RLIMIT_FSIZE, &old_);
+        std::signal(SIGXFSZ, old_handler_);
+    }
+    bool ok() const { return ok_; }
+
+private:
+    rlimit old_{};
+    void (*old_handler_)(int) = SIG_DFL;
+    bool ok_ = false;
+};
+
+/// Every file under dir whose name ends in .tmp.
+std::vector<std::string> temporaries(const fs::path& dir) {
+    std::vector<std::string> found;
+    for (const auto& e : fs::recursive_directory_iterator(dir))
+        if (e.path().string().ends_with(".tmp")) found.push_back(e.path().string());
+    return found;
+}
+
+}  // namespace
+
+TEST_CASE("a write that fails on a full disk keeps the previous file and leaves no temporary") {
+    const fs::path out = fresh("full_disk_writer");
+    fs::create_directories(out);
+    write_file_atomically(out / "summary.json", "{\"status\": \"running\"}\n");
+    std::string message;
+    {
+        FileSizeLimit full(0);
+        REQUIRE(full.ok());
+        try {
+            write_file_atomically(out / "summary.json", "{\"status\": \"failed\"}\n");
+        } catch (const OutputError& e) {
+            message = e.what();
+        }
+    }
+    CHECK(has(message, "error while writing " + (out / "summary.json.tmp").string() + " (File too large)"));
+    CHECK(slurp(out / "summary.json") == "{\"status\": \"running\"}\n");
+    CHECK(temporaries(out).empty());
+    fs::remove_all(out);
+}
+
+TEST_CASE("a run whose disk fills up records the failure in summary.json and leaves no temporary") {
+    const fs::path out = fresh("full_disk_run");
+    RunOptions opt;
+    opt.threads = 1;
+    opt.out_dir = out;
+    // The coarse cylinder's frames are 31 kB at rest and 62 kB after 20 steps, the summary and the
+    // history under 3 kB: the first frame fails.
+    const SceneConfig c = scene("bending_cylinder", {{"discretization.spacing", "0.08"}, {"scene.end_time", "0.01"}});
+    std::string message;
+    {
+        FileSizeLimit full(16 * 1024);
+        REQUIRE(full.ok());
+        try {
+            run_scene(c, opt);
+        } catch (const OutputError& e) {
+            message = e.what();
+        }
+    }
+    CHECK(has(message, "error while writing " + (out / "frames" / "bending_cylinder_00000.vtu.tmp").string() +
+                           " (File too large)"));
+    const std::string summary = slurp(out / "summary.json");
+    CHECK(has(summary, "\"status\": \"failed\""));
+    CHECK(has(summary, "\"message\": \"output error: error while writing "));
+    CHECK(temporaries(out).empty());
     fs::remove_all(out);
 }
 

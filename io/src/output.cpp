@@ -3,8 +3,10 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <iomanip>
 #include <sstream>
 #include <stdexcept>
@@ -60,6 +62,10 @@ void on_disk(const std::filesystem::path& p, const char* what, F&& f) {
     }
 }
 
+/// Why the last write failed, as the system says it ("No space left on device", "File too large"),
+/// when it said anything; errno is cleared before each write that uses this.
+std::string write_failure() { return errno != 0 ? std::strerror(errno) : "disk full?"; }
+
 /// Whether the first 4 kB of a file contain `needle`.
 bool head_contains(const std::filesystem::path& p, const std::string& needle) {
     std::ifstream in(p, std::ios::binary);
@@ -97,26 +103,39 @@ void prepare_output_folder(const std::filesystem::path& dir) {
 
 void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
     const std::filesystem::path tmp = file.string() + ".tmp";
+    // A failed write removes its partial temporary: on a full disk the previous file (if any) is
+    // what stays, with no .tmp beside it.
+    const auto give_up = [&tmp](const std::string& why) {
+        std::error_code ignored;
+        std::filesystem::remove(tmp, ignored);
+        throw OutputError(why);
+    };
     {
+        errno = 0;
         std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-        if (!out) throw OutputError("cannot write " + tmp.string());
+        if (!out) give_up("cannot write " + tmp.string() + " (" + write_failure() + ")");
         out << text;
         out.flush();
-        if (!out) throw OutputError("error while writing " + tmp.string() + " (disk full?)");
+        out.close();
+        if (!out) give_up("error while writing " + tmp.string() + " (" + write_failure() + ")");
     }
-    on_disk(file, "rename a temporary file to", [&] { std::filesystem::rename(tmp, file); });
+    std::error_code ec;
+    std::filesystem::rename(tmp, file, ec);
+    if (ec) give_up("cannot rename a temporary file to " + file.string() + ": " + ec.message());
 }
 
 HistoryWriter::HistoryWriter(const std::filesystem::path& file, std::vector<std::string> columns)
     : out_(file, std::ios::trunc), file_(file), columns_(std::move(columns)) {
     if (!out_) throw OutputError("cannot write " + file.string());
     for (std::size_t k = 0; k < columns_.size(); ++k) out_ << (k ? "," : "") << columns_[k];
+    errno = 0;
     out_ << '\n';
     out_.flush();
-    if (!out_) throw OutputError("error while writing " + file.string() + " (disk full?)");
+    if (!out_) throw OutputError("error while writing " + file.string() + " (" + write_failure() + ")");
 }
 
 void HistoryWriter::row(const std::vector<double>& values) {
+    errno = 0;
     char buf[40];
     for (std::size_t k = 0; k < values.size(); ++k) {
         std::snprintf(buf, sizeof(buf), "%.12g", values[k]);
@@ -124,7 +143,7 @@ void HistoryWriter::row(const std::vector<double>& values) {
     }
     out_ << '\n';
     out_.flush();  // a stopped run keeps every completed row
-    if (!out_) throw OutputError("error while writing " + file_.string() + " (disk full?)");
+    if (!out_) throw OutputError("error while writing " + file_.string() + " (" + write_failure() + ")");
 }
 
 FrameWriter::FrameWriter(std::filesystem::path dir, std::string stem) : dir_(std::move(dir)), stem_(std::move(stem)) {

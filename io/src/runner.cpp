@@ -334,15 +334,39 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     if (sum.signal) j.add("signal", sum.signal);
     j.add_raw("warnings", json_strings(sum.warnings));
     if (!failure_json.empty()) j.add_raw("failure", failure_json);
-    if (fatal) {
+    // On a full disk the summary may not fit: then the scene's settings with the status and message
+    // only (a smaller file may still fit). When neither does, summary.json stays the last one
+    // written (status "running") and the error says so. The run's own error is the one reported.
+    const std::filesystem::path summary_file = sum.out_dir / "summary.json";
+    const auto try_write = [&summary_file](const JsonObject& o) {
         try {
-            write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
-        } catch (...) {  // the original error is the one to report
+            write_file_atomically(summary_file, o.str() + "\n");
+            return std::string();
+        } catch (const OutputError& e) {
+            return std::string(e.what());
         }
-        std::rethrow_exception(fatal);
+    };
+    std::string unwritten = try_write(j);
+    if (unwritten.empty() && !fatal) return sum;
+    if (!fatal) {  // the run ended, its summary does not fit
+        sum.status = "failed";
+        sum.message = "output error: " + unwritten;
+        fatal = std::make_exception_ptr(OutputError(unwritten));
     }
-    write_file_atomically(sum.out_dir / "summary.json", j.str() + "\n");
-    return sum;
+    if (!unwritten.empty()) {
+        JsonObject small = info;
+        small.add("particles", sum.particles).add("status", sum.status).add("message", sum.message);
+        unwritten = try_write(small);
+    }
+    if (!unwritten.empty()) {
+        try {
+            std::rethrow_exception(fatal);
+        } catch (const OutputError& e) {
+            throw OutputError(std::string(e.what()) + "; summary.json could not be updated either (" + unwritten +
+                              "): it is the one written at the start, status \"running\"");
+        }
+    }
+    std::rethrow_exception(fatal);
 }
 
 }  // namespace

@@ -88,7 +88,8 @@ std::string json_escape(const std::string& s);
 std::string json_number(double v);
 
 /// Writes text to file through a temporary name and a rename, so readers never see half a file.
-/// Throws OutputError.
+/// Throws OutputError, naming the file and the system's reason ("No space left on device"), after
+/// removing the partial temporary: a failed write leaves the previous file, if any, as it was.
 void write_file_atomically(const std::filesystem::path& file, const std::string& text);
 
 }  // namespace ulsph
