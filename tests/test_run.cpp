@@ -138,9 +138,47 @@ TEST_CASE("plan_run warns about a fixed dt above the stability limit and a long 
     CHECK(e.warnings.empty());
     RunLimits one_thread;  // the estimate divides by the threads: fix them
     one_thread.threads = 1;
-    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.003"}}), one_thread);
+    // cfl 0.001: 2.3e6 steps of 1.25e6 pairs, about 2.3 h at TL's 2.9 ns per pair-step (the
+    // calibrated model; the old one made cfl 0.003 take over an hour, it now takes 0.8 h).
+    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.001"}}), one_thread);
     REQUIRE(e.warnings.size() == 1);
     CHECK(has(e.warnings[0], "estimated wall time about"));
+}
+
+TEST_CASE("the wall-time estimate is pairs x steps x the model's cost per pair-step, and says what it assumes") {
+    RunLimits one, two;
+    one.threads = 1;
+    two.threads = 2;
+    const auto est = [&](const std::string& name, std::vector<Override> o, const RunLimits& l) {
+        return plan_run(scene(name, std::move(o)), l);
+    };
+    const RunEstimate tl = est("bending_cylinder", {}, one);
+    CHECK(tl.wall_seconds == doctest::Approx(tl.pairs * tl.steps * tl.pair_step_ns * 1e-9).epsilon(1e-12));
+    CHECK(tl.pair_step_ns == pair_cost(3, Formulation::Total, HessianForm::Paper).step_ns);
+    CHECK(has(tl.describe(), " on 1 thread (assumes "));
+    CHECK(has(tl.describe(), " ns per neighbour pair per step on one core for TL in 3-D, measured on AMD EPYC)"));
+    const RunEstimate tl2 = est("bending_cylinder", {}, two);
+    CHECK(tl2.speedup == thread_speedup(2));
+    CHECK(tl2.speedup > 1.0);
+    CHECK(tl2.speedup <= 2.0);
+    CHECK(tl2.wall_seconds == doctest::Approx(tl.wall_seconds / tl2.speedup).epsilon(1e-12));
+    CHECK(has(tl2.describe(), "; 2 threads at "));
+    // Updates cost: every 3 steps more than never, the updated form without updates as TL.
+    const RunEstimate ul3 = est("bending_cylinder", {{"formulation.kind", "updated"}}, one);
+    const RunEstimate ul0 = est("bending_cylinder", {{"formulation.kind", "updated"}, {"formulation.update_every", "0"}}, one);
+    CHECK(ul0.pair_step_ns == tl.pair_step_ns);
+    CHECK(ul3.pair_step_ns > ul0.pair_step_ns);
+    CHECK(has(ul3.describe(), "for UL in 3-D, updates every 3 steps,"));
+    CHECK(has(ul0.describe(), "for UL in 3-D, no updates,"));
+    const RunEstimate st3 = est("bending_cylinder", {{"formulation.kind", "stabilized"}}, one);
+    CHECK(st3.pair_step_ns > ul3.pair_step_ns);
+    // The rings' quadratic Hessian difference costs more than the paper's form.
+    const RunEstimate quad = est("rubber_rings", {}, one);
+    const RunEstimate paper = est("rubber_rings", {{"formulation.hessian", "paper"}}, one);
+    CHECK(quad.pair_step_ns > paper.pair_step_ns);
+    CHECK(has(quad.describe(), "for stabilized UL (quadratic Hessian) in 2-D, updates every 3 steps,"));
+    CHECK(pair_step_ns(PairCost{2.0, 30.0}, 3) == 12.0);
+    CHECK(pair_step_ns(PairCost{2.0, 30.0}, 0) == 2.0);
 }
 
 TEST_CASE("geometry that does not fit is an error naming the key") {

@@ -93,14 +93,6 @@ MemoryModel memory_model(int D, Formulation f) {
     return m;
 }
 
-/// Particle-steps per second per thread with 69 neighbours per particle (the default
-/// cylinder), from docs/data/formulations.json (2 threads: TL 2.47 M, UL 1.04 to 1.53 M,
-/// stabilized 0.47 to 0.67 M), rounded down; the cost of a step scales with the neighbours.
-double throughput_per_thread(Formulation f, double neighbours) {
-    const double rate = f == Formulation::Total ? 1.0e6 : f == Formulation::Updated ? 0.5e6 : 0.2e6;
-    return rate * 69.0 / std::max(neighbours, 1.0);
-}
-
 /// Bytes of one frame per particle on disk (compressed appended VTU), rounded up from the
 /// cylinder's measured value (summary.json "bytes_per_particle_frame").
 constexpr double frame_bytes_per_particle = 60.0;
@@ -118,7 +110,48 @@ double read_number(const std::string& file) {
 
 std::string where(const SceneConfig& c, const std::string& key) { return c.file.string() + ": key '" + key + "'"; }
 
+/// The fit of the run-time model (docs/PERFORMANCE.md, "The run estimate"), ns per neighbour pair
+/// on one core: each step, and each reference update (divided by update_every in the estimate).
+/// Without updates the updated form's step costs what TL's does (measured: 2.73 against 2.92 ns
+/// in 3-D, 5.49 against 5.15-5.56 in 2-D), so it shares TL's figure.
+struct ModelFit {
+    double tl_step[2];        ///< 2-D, 3-D
+    double ul_update[2];
+    double stab_step[2];      ///< the paper's Hessian difference
+    double stab_update[2];
+    double quadratic_step;    ///< factors of the quadratic Hessian difference (2-D rings only)
+    double quadratic_update;
+    double speedup_per_thread;  ///< assumed, beyond the first
+};
+constexpr ModelFit fit{{3.9, 2.9}, {17.0, 12.0}, {10.5, 8.1}, {27.0, 23.0}, 2.0, 7.0, 0.8};
+
 }  // namespace
+
+/// The run-time model: one core's CPU time per neighbour pair (the interior lattice count,
+/// RunEstimate::pairs) per step, fitted to the scenes' runs at one thread on calibration_cpu
+/// (tools/estimate_calibration). It takes in the per-particle work, the output rows, the frames
+/// and, through the reference updates' share, the neighbour rebuilds and the stabilized form's
+/// power iterations. 2-D pairs cost more than 3-D ones: a 2-D particle has 20 interior neighbours
+/// against 80, so its per-particle work weighs more per pair.
+PairCost pair_cost(int D, Formulation f, HessianForm h) {
+    const int d = D == 3 ? 1 : 0;
+    PairCost c;
+    if (f == Formulation::Stabilized) {
+        const bool quadratic = h == HessianForm::Quadratic;
+        c.step_ns = fit.stab_step[d] * (quadratic ? fit.quadratic_step : 1.0);
+        c.update_ns = fit.stab_update[d] * (quadratic ? fit.quadratic_update : 1.0);
+    } else {
+        c.step_ns = fit.tl_step[d];
+        c.update_ns = f == Formulation::Updated ? fit.ul_update[d] : 0.0;
+    }
+    return c;
+}
+
+double pair_step_ns(const PairCost& c, int update_every) {
+    return c.step_ns + (update_every > 0 ? c.update_ns / update_every : 0.0);
+}
+
+double thread_speedup(int threads) { return 1.0 + fit.speedup_per_thread * std::max(0, threads - 1); }
 
 double lattice_neighbours(int D, double h_over_dx) {
     const double r = 2.0 * h_over_dx;  // support radius in spacings
@@ -195,7 +228,10 @@ std::string RunEstimate::describe() const {
     if (w < 120.0) s << num(std::ceil(w), 3) << " s";
     else if (w < 7200.0) s << num(std::round(w / 60.0), 3) << " min";
     else s << num(w / 3600.0, 3) << " h";
-    s << " on " << threads << " thread" << (threads == 1 ? "" : "s");
+    s << " on " << threads << " thread" << (threads == 1 ? "" : "s") << " (assumes " << num(pair_step_ns, 2)
+      << " ns per neighbour pair per step on one core for " << cost_basis << ", measured on " << calibration_cpu;
+    if (threads > 1) s << "; " << threads << " threads at " << num(speedup, 2) << "x";
+    s << ")";
     return s.str();
 }
 
@@ -246,7 +282,17 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
     e.courant = e.dt * s.material.wave_speed() / s.spacing;
     e.steps = std::ceil(c.end_time / e.dt - 1e-9);
     const std::string step_key = s.dt ? "discretization.dt" : "discretization.cfl";
-    e.wall_seconds = e.particles * e.steps / (throughput_per_thread(s.formulation, e.neighbours) * e.threads);
+    e.pair_step_ns = pair_step_ns(pair_cost(D, s.formulation, s.hessian), s.update_every);
+    e.cost_basis = std::string(s.formulation == Formulation::Total     ? "TL"
+                               : s.formulation == Formulation::Updated ? "UL"
+                               : s.hessian == HessianForm::Quadratic   ? "stabilized UL (quadratic Hessian)"
+                                                                       : "stabilized UL") +
+                   " in " + std::to_string(D) + "-D" +
+                   (s.formulation == Formulation::Total ? ""
+                    : s.update_every > 0                ? ", updates every " + std::to_string(s.update_every) + " steps"
+                                                        : ", no updates");
+    e.speedup = thread_speedup(e.threads);
+    e.wall_seconds = e.pairs * e.steps * e.pair_step_ns * 1e-9 / e.speedup;
     const double hours = e.wall_seconds / 3600.0;
     if (!(e.steps < 1e12) || hours > limits.max_wall_hours)
         throw SceneError(where(c, step_key) + ": the run needs " + num(e.steps) + " steps of dt = " + num(e.dt) +

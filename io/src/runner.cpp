@@ -103,6 +103,8 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("steps", est.steps)
         .add("courant", est.courant)
         .add("wall_seconds", est.wall_seconds)
+        .add("pair_step_ns", est.pair_step_ns)
+        .add("speedup", est.speedup)
         .add("frame_bytes", est.frame_bytes);
     info.add_raw("estimate", e.str(2));
     return info;

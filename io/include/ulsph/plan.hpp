@@ -41,12 +41,29 @@ struct RunEstimate {
     double steps = 0.0;
     double outputs = 0.0;         ///< history rows (and frames, if written)
     double frame_bytes = 0.0;     ///< all frames on disk, roughly
-    double wall_seconds = 0.0;    ///< rough: particle-steps over a measured throughput
+    double wall_seconds = 0.0;    ///< rough: pairs x steps x pair_step_ns / speedup
+    double pair_step_ns = 0.0;    ///< the model's CPU time per neighbour pair per step, one core
+    double speedup = 1.0;         ///< the model's speed-up at `threads`
+    std::string cost_basis;       ///< what pair_step_ns is the cost of ("TL in 3-D", ...)
     int threads = 0;
     std::vector<std::string> warnings;  ///< said before the run starts
-    /// One line: particles, pairs, memory and limit, steps, wall time.
+    /// One line: particles, pairs, memory and limit, steps, wall time and what it assumes.
     std::string describe() const;
 };
+
+/// The CPU the run-time model was measured on (lscpu's model name).
+inline constexpr const char* calibration_cpu = "AMD EPYC";
+/// The run-time model's CPU time per neighbour pair per step on one core [ns]: step_ns every step,
+/// update_ns at each reference update (docs/PERFORMANCE.md, "The run estimate").
+struct PairCost {
+    double step_ns = 0.0;
+    double update_ns = 0.0;
+};
+PairCost pair_cost(int dimension, Formulation formulation, HessianForm hessian);
+/// step_ns + update_ns / update_every (update_every 0: never updated).
+double pair_step_ns(const PairCost& cost, int update_every);
+/// The model's speed-up of `threads` threads over one.
+double thread_speedup(int threads);
 
 /// Interior neighbour count of a lattice particle for support 2 h: offsets k != 0 with
 /// |k| < 2 h_over_dx, counted exactly up to a support of 40 spacings and from the ball's volume beyond.
