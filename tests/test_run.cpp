@@ -3,11 +3,14 @@
 // failure hints) and reports the frames' size.
 #include "support.hpp"
 
+#include "ulsph/output.hpp"
 #include "ulsph/plan.hpp"
 #include "ulsph/runner.hpp"
 
 #include <doctest/doctest.h>
+#include <sys/resource.h>
 
+#include <csignal>
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -135,9 +138,47 @@ TEST_CASE("plan_run warns about a fixed dt above the stability limit and a long 
     CHECK(e.warnings.empty());
     RunLimits one_thread;  // the estimate divides by the threads: fix them
     one_thread.threads = 1;
-    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.003"}}), one_thread);
+    // cfl 0.001: 2.3e6 steps of 1.25e6 pairs, about 2.3 h at TL's 2.9 ns per pair-step (the
+    // calibrated model; the old one made cfl 0.003 take over an hour, it now takes 0.8 h).
+    e = plan_run(scene("bending_cylinder", {{"discretization.cfl", "0.001"}}), one_thread);
     REQUIRE(e.warnings.size() == 1);
     CHECK(has(e.warnings[0], "estimated wall time about"));
+}
+
+TEST_CASE("the wall-time estimate is pairs x steps x the model's cost per pair-step, and says what it assumes") {
+    RunLimits one, two;
+    one.threads = 1;
+    two.threads = 2;
+    const auto est = [&](const std::string& name, std::vector<Override> o, const RunLimits& l) {
+        return plan_run(scene(name, std::move(o)), l);
+    };
+    const RunEstimate tl = est("bending_cylinder", {}, one);
+    CHECK(tl.wall_seconds == doctest::Approx(tl.pairs * tl.steps * tl.pair_step_ns * 1e-9).epsilon(1e-12));
+    CHECK(tl.pair_step_ns == pair_cost(3, Formulation::Total, HessianForm::Paper).step_ns);
+    CHECK(has(tl.describe(), " on 1 thread (assumes "));
+    CHECK(has(tl.describe(), " ns per neighbour pair per step on one core for TL in 3-D, measured on AMD EPYC)"));
+    const RunEstimate tl2 = est("bending_cylinder", {}, two);
+    CHECK(tl2.speedup == thread_speedup(2));
+    CHECK(tl2.speedup > 1.0);
+    CHECK(tl2.speedup <= 2.0);
+    CHECK(tl2.wall_seconds == doctest::Approx(tl.wall_seconds / tl2.speedup).epsilon(1e-12));
+    CHECK(has(tl2.describe(), "; 2 threads at "));
+    // Updates cost: every 3 steps more than never, the updated form without updates as TL.
+    const RunEstimate ul3 = est("bending_cylinder", {{"formulation.kind", "updated"}}, one);
+    const RunEstimate ul0 = est("bending_cylinder", {{"formulation.kind", "updated"}, {"formulation.update_every", "0"}}, one);
+    CHECK(ul0.pair_step_ns == tl.pair_step_ns);
+    CHECK(ul3.pair_step_ns > ul0.pair_step_ns);
+    CHECK(has(ul3.describe(), "for UL in 3-D, updates every 3 steps,"));
+    CHECK(has(ul0.describe(), "for UL in 3-D, no updates,"));
+    const RunEstimate st3 = est("bending_cylinder", {{"formulation.kind", "stabilized"}}, one);
+    CHECK(st3.pair_step_ns > ul3.pair_step_ns);
+    // The rings' quadratic Hessian difference costs more than the paper's form.
+    const RunEstimate quad = est("rubber_rings", {}, one);
+    const RunEstimate paper = est("rubber_rings", {{"formulation.hessian", "paper"}}, one);
+    CHECK(quad.pair_step_ns > paper.pair_step_ns);
+    CHECK(has(quad.describe(), "for stabilized UL (quadratic Hessian) in 2-D, updates every 3 steps,"));
+    CHECK(pair_step_ns(PairCost{2.0, 30.0}, 3) == 12.0);
+    CHECK(pair_step_ns(PairCost{2.0, 30.0}, 0) == 2.0);
 }
 
 TEST_CASE("geometry that does not fit is an error naming the key") {
@@ -194,6 +235,89 @@ TEST_CASE("a rerun into the same folder removes the earlier frames and keeps oth
     CHECK(s.frame_bytes == bytes);
     CHECK(s.bytes_per_particle_frame == doctest::Approx(bytes / (double(s.particles) * 3)).epsilon(1e-12));
     CHECK(has(slurp(out / "summary.json"), "\"bytes_per_particle_frame\": "));
+    fs::remove_all(out);
+}
+
+namespace {
+
+/// A full disk, as far as this process's writes go: files cannot grow past `bytes` (RLIMIT_FSIZE,
+/// with SIGXFSZ ignored so that a write fails with EFBIG instead of killing the process), until
+/// the guard goes out of scope.
+class FileSizeLimit {
+public:
+    explicit FileSizeLimit(rlim_t bytes) {
+        getrlimit(RLIMIT_FSIZE, &old_);
+        old_handler_ = std::signal(SIGXFSZ, SIG_IGN);
+        rlimit r = old_;
+        r.rlim_cur = bytes;
+        ok_ = setrlimit(RLIMIT_FSIZE, &r) == 0;
+    }
+    ~FileSizeLimit() {
+        setrlimit(RLIMIT_FSIZE, &old_);
+        std::signal(SIGXFSZ, old_handler_);
+    }
+    bool ok() const { return ok_; }
+
+private:
+    rlimit old_{};
+    void (*old_handler_)(int) = SIG_DFL;
+    bool ok_ = false;
+};
+
+/// Every file under dir whose name ends in .tmp.
+std::vector<std::string> temporaries(const fs::path& dir) {
+    std::vector<std::string> found;
+    for (const auto& e : fs::recursive_directory_iterator(dir))
+        if (e.path().string().ends_with(".tmp")) found.push_back(e.path().string());
+    return found;
+}
+
+}  // namespace
+
+TEST_CASE("a write that fails on a full disk keeps the previous file and leaves no temporary") {
+    const fs::path out = fresh("full_disk_writer");
+    fs::create_directories(out);
+    write_file_atomically(out / "summary.json", "{\"status\": \"running\"}\n");
+    std::string message;
+    {
+        FileSizeLimit full(0);
+        REQUIRE(full.ok());
+        try {
+            write_file_atomically(out / "summary.json", "{\"status\": \"failed\"}\n");
+        } catch (const OutputError& e) {
+            message = e.what();
+        }
+    }
+    CHECK(has(message, "error while writing " + (out / "summary.json.tmp").string() + " (File too large)"));
+    CHECK(slurp(out / "summary.json") == "{\"status\": \"running\"}\n");
+    CHECK(temporaries(out).empty());
+    fs::remove_all(out);
+}
+
+TEST_CASE("a run whose disk fills up records the failure in summary.json and leaves no temporary") {
+    const fs::path out = fresh("full_disk_run");
+    RunOptions opt;
+    opt.threads = 1;
+    opt.out_dir = out;
+    // The coarse cylinder's frames are 31 kB at rest and 62 kB after 20 steps, the summary and the
+    // history under 3 kB: the first frame fails.
+    const SceneConfig c = scene("bending_cylinder", {{"discretization.spacing", "0.08"}, {"scene.end_time", "0.01"}});
+    std::string message;
+    {
+        FileSizeLimit full(16 * 1024);
+        REQUIRE(full.ok());
+        try {
+            run_scene(c, opt);
+        } catch (const OutputError& e) {
+            message = e.what();
+        }
+    }
+    CHECK(has(message, "error while writing " + (out / "frames" / "bending_cylinder_00000.vtu.tmp").string() +
+                           " (File too large)"));
+    const std::string summary = slurp(out / "summary.json");
+    CHECK(has(summary, "\"status\": \"failed\""));
+    CHECK(has(summary, "\"message\": \"output error: error while writing "));
+    CHECK(temporaries(out).empty());
     fs::remove_all(out);
 }
 
