@@ -407,6 +407,11 @@ if(ULSPH_HAVE_MPI)
       run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --threads 2)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's outputs and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
+    add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/mpi/check_interrupt_mpi.py ${MPIEXEC_EXECUTABLE}
+        $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
+    set_tests_properties("mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
+      PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
     add_test(NAME "mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
       COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
         "-DEXPECT_TEXT=cannot run on 2 ranks: only formulation.kind = .total. is distributed"

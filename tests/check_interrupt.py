@@ -15,9 +15,6 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tools"))
 import vtu  # noqa: E402
 
-ulsph, scene, out = sys.argv[1:4]
-
-
 def wait_for(cond, what, limit=120.0):
     """Polls until cond() holds; only a safety limit, no timing is asserted."""
     t0 = time.monotonic()
@@ -34,7 +31,7 @@ def rows(path):
         return []
 
 
-def check(sig, name):
+def check(ulsph, scene, out, sig, name):
     d = os.path.join(out, name)
     shutil.rmtree(d, ignore_errors=True)
     p = subprocess.Popen([ulsph, "run", scene, "--set", "discretization.spacing=0.06", "--set", "output.every=0.002",
@@ -71,5 +68,6 @@ def signalled(p, sig, name, d):
           f"{len(h)} rows and frames")
 
 
-for sig, name in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")):
-    check(sig, name)
+if __name__ == "__main__":
+    for sig, name in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")):
+        check(*sys.argv[1:4], sig, name)

@@ -1,0 +1,47 @@
+"""A signal to the MPI launcher ends a run on several ranks truthfully: every rank stops at the
+same step (a signal seen by one stops all), rank 0 writes the final history row, frame and an
+"interrupted" summary, and no rank is left running.
+
+Open MPI's mpirun passes SIGINT and SIGTERM on to the ranks as SIGTERM, and exits nonzero itself.
+
+Usage: check_interrupt_mpi.py MPIEXEC ULSPH SCENE OUT_DIR"""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tools"))
+from check_interrupt import rows, wait_for  # noqa: E402
+import vtu  # noqa: E402
+
+mpiexec, ulsph, scene, out = sys.argv[1:5]
+d = os.path.join(out, "interrupted")
+shutil.rmtree(d, ignore_errors=True)
+p = subprocess.Popen([mpiexec, "-n", "2", ulsph, "run", scene, "--set", "discretization.spacing=0.06",
+                      "--set", "output.every=0.002", "--threads", "1", "--progress", "off", "--out", d],
+                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+try:
+    hist = os.path.join(d, "history.csv")
+    wait_for(lambda: len(rows(hist)) >= 3 or p.poll() is not None, "three history rows")
+    assert p.poll() is None, f"the run ended before the signal: {p.communicate()}"
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+finally:
+    if p.poll() is None:
+        p.kill()
+        p.wait()
+assert p.returncode != 0, (p.returncode, stdout, stderr)
+s = json.load(open(os.path.join(d, "summary.json")))
+assert s["status"] == "interrupted" and s["signal"] in (signal.SIGINT, signal.SIGTERM), (s["status"], stderr)
+h = rows(hist)
+assert abs(float(h[-1]["time"]) - s["final_time"]) <= 1e-9, (h[-1]["time"], s["final_time"])
+assert s["steps"] < s["planned_steps"], (s["steps"], s["planned_steps"])
+frames = vtu.index(os.path.join(d, "bending_cylinder.pvd"))
+assert len(frames) == len(h) == s["frames"], (len(frames), len(h), s["frames"])
+last = vtu.read(os.path.join(d, frames[-1][1]))
+assert abs(last["time"] - s["final_time"]) <= 1e-9 and last["n"] == s["particles"]
+print(f"2 ranks: launcher exit {p.returncode}, interrupted by signal {s['signal']} at step {s['steps']} of "
+      f"{s['planned_steps']}, {len(h)} rows and frames")
