@@ -45,6 +45,19 @@ def check(ulsph, scene, out, sig, name):
             p.wait()
 
 
+def stopped_outputs(d, s):
+    """The history's last row is at the time the run stopped, before its planned end; the .pvd
+    lists a frame per row and the last one decodes at that time. Returns the history rows."""
+    h = rows(os.path.join(d, "history.csv"))
+    assert abs(float(h[-1]["time"]) - s["final_time"]) <= 1e-9, (h[-1]["time"], s["final_time"])
+    assert s["steps"] < s["planned_steps"], (s["steps"], s["planned_steps"])
+    frames = vtu.index(os.path.join(d, "bending_cylinder.pvd"))
+    assert len(frames) == len(h) == s["frames"], (len(frames), len(h), s["frames"])
+    last = vtu.read(os.path.join(d, frames[-1][1]))
+    assert abs(last["time"] - s["final_time"]) <= 1e-9 and last["n"] == s["particles"]
+    return h
+
+
 def signalled(p, sig, name, d):
     hist = os.path.join(d, "history.csv")
     wait_for(lambda: len(rows(hist)) >= 3 or p.poll() is not None, "three history rows")
@@ -57,13 +70,7 @@ def signalled(p, sig, name, d):
     s = json.load(open(os.path.join(d, "summary.json")))
     assert s["status"] == "interrupted" and s["signal"] == sig, s["status"]
     assert f"interrupted by signal {int(sig)}" in stderr, stderr
-    h = rows(hist)
-    assert abs(float(h[-1]["time"]) - s["final_time"]) <= 1e-9, (h[-1]["time"], s["final_time"])
-    assert s["steps"] < s["planned_steps"], (s["steps"], s["planned_steps"])
-    frames = vtu.index(os.path.join(d, "bending_cylinder.pvd"))
-    assert len(frames) == len(h) == s["frames"], (len(frames), len(h), s["frames"])
-    last = vtu.read(os.path.join(d, frames[-1][1]))
-    assert abs(last["time"] - s["final_time"]) <= 1e-9 and last["n"] == s["particles"]
+    h = stopped_outputs(d, s)
     print(f"{name}: exit {p.returncode}, interrupted at step {s['steps']} of {s['planned_steps']}, "
           f"{len(h)} rows and frames")
 

@@ -13,9 +13,7 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tools"))
-from check_interrupt import rows, wait_for  # noqa: E402
-import vtu  # noqa: E402
+from check_interrupt import rows, stopped_outputs, wait_for  # noqa: E402
 
 mpiexec, ulsph, scene, out = sys.argv[1:5]
 d = os.path.join(out, "interrupted")
@@ -36,12 +34,6 @@ finally:
 assert p.returncode != 0, (p.returncode, stdout, stderr)
 s = json.load(open(os.path.join(d, "summary.json")))
 assert s["status"] == "interrupted" and s["signal"] in (signal.SIGINT, signal.SIGTERM), (s["status"], stderr)
-h = rows(hist)
-assert abs(float(h[-1]["time"]) - s["final_time"]) <= 1e-9, (h[-1]["time"], s["final_time"])
-assert s["steps"] < s["planned_steps"], (s["steps"], s["planned_steps"])
-frames = vtu.index(os.path.join(d, "bending_cylinder.pvd"))
-assert len(frames) == len(h) == s["frames"], (len(frames), len(h), s["frames"])
-last = vtu.read(os.path.join(d, frames[-1][1]))
-assert abs(last["time"] - s["final_time"]) <= 1e-9 and last["n"] == s["particles"]
+h = stopped_outputs(d, s)
 print(f"2 ranks: launcher exit {p.returncode}, interrupted by signal {s['signal']} at step {s['steps']} of "
       f"{s['planned_steps']}, {len(h)} rows and frames")
