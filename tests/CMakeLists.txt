@@ -304,6 +304,9 @@ add_test(NAME "reference: C++ weights match tools/sph_weights.py on the 12 x 12 
 add_test(NAME "reference: C++ quadratic-form weights match tools/sph_weights.py on the 12 x 12 grid"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_quadratic_2d.py $<TARGET_FILE:dump_weights_2d>
     ${PROJECT_SOURCE_DIR}/tools)
+# The punch's force error per depth band (tools/results punch) is runlib.band_mean's.
+add_test(NAME "tools: runlib.band_mean averages a history over a band and gives none for a band it does not cover"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_runlib.py ${PROJECT_SOURCE_DIR}/tools)
 add_test(NAME "tools: sph_weights.py holds its own identities (and reproduces stabilization_2d.py when it is checked out beside the repository)"
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/sph_weights.py --selftest)
 # The documentation stays inside the repository: the rule is in check_doc_paths.py.

@@ -1,7 +1,7 @@
 """Shared helpers of the study tools: where the ulsph binary is, the machine a figure was measured
 on, cached `ulsph run` invocations with an optional wall limit, and the measurements of a history.
 
-Used by tools/study. Debian's /usr/bin/python3 with numpy (tools/setup).
+Used by tools/study, tools/fe_reference and tools/results. Debian's /usr/bin/python3 with numpy (tools/setup).
 """
 import csv
 import datetime
@@ -146,3 +146,15 @@ def cached_run(cmd, out, wall_limit=None):
     with open(record_path, "w") as f:
         json.dump(rec, f, indent=1)
     return True, rec
+
+
+def band_mean(x, y, lo, hi, samples=201):
+    """Mean of y(x) over the band [lo, hi] (y interpolated linearly between the samples, x
+    non-decreasing; the trapezoid rule on `samples` points), or None when x does not cover the
+    whole band."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if len(x) < 2 or x.min() > lo + 1e-12 * max(1.0, abs(lo)) or x.max() < hi - 1e-12 * max(1.0, abs(hi)):
+        return None
+    s = np.linspace(lo, hi, samples)
+    v = np.interp(s, x, y)
+    return float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(s)) / (hi - lo))
