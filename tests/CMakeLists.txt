@@ -390,6 +390,13 @@ if(ULSPH_HAVE_MPI)
     ulsph_mpi_test("TL plate on ${ranks} ranks x ${threads} threads is bitwise one process" ${ranks}
       $<TARGET_FILE:mpi_distributed> ${plate} 40 ${threads} discretization.spacing=0.002)
   endforeach()
+  # Rigid contact: the punch (symmetry walls and the moving tool) and the rings (a wall).
+  set(punch ${PROJECT_SOURCE_DIR}/scenes/punch.toml)
+  set(rings ${PROJECT_SOURCE_DIR}/scenes/rubber_rings.toml)
+  ulsph_mpi_test("TL punch with rigid contact on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${punch} 300 1 formulation.kind=total discretization.spacing=0.0005)
+  ulsph_mpi_test("TL rings with wall contact on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${rings} 300 2 formulation.kind=total discretization.spacing=0.002)
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
   # The command line under the launcher: the same history, frames and .pvd bytes as one process,
@@ -408,6 +415,8 @@ if(ULSPH_HAVE_MPI)
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.2 --threads 1)
     ulsph_mpi_run_test("ulsph run of the TL plate on 3 ranks x 2 threads writes one process's history, frames and .pvd" 3 0
       run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --threads 2)
+    ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force, frames and .pvd" 2 0
+      run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's outputs and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"

@@ -1,7 +1,6 @@
 #include "ulsph/comm/distributed.hpp"
 
 #include "ulsph/kernels/total_lagrangian.hpp"
-#include "ulsph/scenes.hpp"
 
 #include <algorithm>
 #include <cstring>
@@ -15,7 +14,6 @@ namespace {
 
 const char* const not_total = "only formulation.kind = \"total\" is distributed so far (the updated Lagrangian family "
                               "rebuilds neighbours, which needs migration)";
-const char* const has_shapes = "rigid contact shapes are not distributed yet";
 
 }  // namespace
 
@@ -104,7 +102,6 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     settings.validate();
     body.validate();
     if (settings.formulation != Formulation::Total) throw std::invalid_argument(std::string("distributed runs: ") + not_total);
-    if (!body.shapes.empty()) throw std::invalid_argument(std::string("distributed runs: ") + has_shapes);
     n_ = body.size();
     const int ranks = comm.size(), me = comm.rank();
 
@@ -185,6 +182,7 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     };
     part.fixed = localize(body.fixed);
     for (const auto& s : body.symmetry) part.symmetry.push_back({localize(s.particles), s.normal});
+    part.shapes = body.shapes;  // each rank's contact stage acts on its own particles
     global_ = local;
     info.owned_begin = owned_begin;
     info.owned_count = g1 - g0;
@@ -272,6 +270,8 @@ void DistributedSolver<D>::gather_into(Solver<D>* whole) {
     w.dt_prev = st.dt_prev;
     w.time_base = st.time_base;
     w.step_base = st.step_base;
+    if (const Contact<D>* c = solver_->contact())  // every rank holds the shapes' whole impulse
+        for (std::size_t k = 0; k < c->shapes().size(); ++k) whole->contact()->set_impulse(k, c->impulse(k));
     whole->evaluate();
 }
 
@@ -318,10 +318,7 @@ void distributed_runs(RunOptions& options, Communicator comm) {
 }
 
 std::string why_not_distributed(const SceneConfig& config) {
-    if (config.settings.formulation != Formulation::Total) return not_total;
-    const bool shapes = config.dimension == 2 ? !build_scene<2>(config).body.shapes.empty()
-                                              : !build_scene<3>(config).body.shapes.empty();
-    return shapes ? has_shapes : "";
+    return config.settings.formulation != Formulation::Total ? not_total : "";
 }
 
 template class DistributedSolver<2>;

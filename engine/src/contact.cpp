@@ -77,8 +77,10 @@ void Contact<D>::run(StepContext<D>& ctx) {
             double p[D];
         };
         Sum zero{};
-        const Sum got = ctx.pool.template reduce<Sum>(
-            s.n, zero,
+        // Own particles only, the sums combined in the one-process order over the processes of a
+        // distributed body: every process gets the same impulse.
+        const Sum got = ctx.reduce_owned(
+            zero,
             [&](Index b, Index e) {
                 Sum acc{};
                 for (Index i = b; i < e; ++i) {

@@ -50,6 +50,8 @@ public:
     const std::vector<RigidShape<D>>& shapes() const { return shapes_; }
     /// Total momentum the contact with shape k has given to the body since t = 0.
     const Vec<D>& impulse(std::size_t k) const { return impulse_[k]; }
+    /// Sets the momentum given so far to shape k (a copy of a distributed run's, for its outputs).
+    void set_impulse(std::size_t k, const Vec<D>& p) { impulse_[k] = p; }
 
 private:
     std::vector<RigidShape<D>> shapes_;

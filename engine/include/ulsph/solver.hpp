@@ -209,6 +209,7 @@ public:
     std::size_t bytes() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
     const Contact<D>* contact() const { return contact_; }
+    Contact<D>* contact() { return contact_; }
     ThreadPool& pool() { return *pool_; }
 
 private:

@@ -3,9 +3,9 @@
 /// halo exchanges as stages of the pipeline, and every reduction combined in the one-process
 /// order, so that a run's bits do not depend on the process count (or the thread count).
 ///
-/// Today: the total Lagrangian formulation, with fixed and symmetry constraints and external
-/// forces; every process is handed the whole body (as the scene builder makes it) and keeps its
-/// part. The updated Lagrangian family and rigid contact are refused with a message.
+/// Today: the total Lagrangian formulation, with fixed and symmetry constraints, rigid contact and
+/// external forces; every process is handed the whole body (as the scene builder makes it) and
+/// keeps its part. The updated Lagrangian family is refused with a message.
 #pragma once
 
 #include "ulsph/comm/communicator.hpp"
@@ -82,8 +82,7 @@ extern template class DistributedSolver<3>;
 /// gathers the whole body at output times and alone writes the outputs.
 void distributed_runs(RunOptions& options, Communicator comm);
 
-/// Why the scene cannot run on several ranks yet (its formulation, its rigid shapes), or "" if it
-/// can. Builds the scene's body to see its shapes.
+/// Why the scene cannot run on several ranks yet (its formulation), or "" if it can.
 std::string why_not_distributed(const SceneConfig& config);
 
 }  // namespace ulsph::comm
