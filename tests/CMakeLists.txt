@@ -397,6 +397,10 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${punch} 300 1 formulation.kind=total discretization.spacing=0.0005)
   ulsph_mpi_test("TL rings with wall contact on 2 ranks x 2 threads is bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> ${rings} 300 2 formulation.kind=total discretization.spacing=0.002)
+  ulsph_mpi_test("each of 3 ranks passing its own particles in its own order gets one process's bits (punch)" 3
+    $<TARGET_FILE:mpi_distributed> --parts ${punch} 200 1 formulation.kind=total discretization.spacing=0.0005)
+  ulsph_mpi_test("each of 2 ranks passing its own particles in its own order gets one process's bits (cylinder)" 2
+    $<TARGET_FILE:mpi_distributed> --parts ${cyl} 40 1 discretization.spacing=0.08)
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
   # The command line under the launcher: the same history, frames and .pvd bytes as one process,

@@ -3,6 +3,7 @@
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <algorithm>
+#include <type_traits>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -200,6 +201,80 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
 
 template <int D>
 DistributedSolver<D>::~DistributedSolver() = default;
+
+namespace {
+
+/// Every rank's values of one array, concatenated in rank order, on every rank.
+template <class T>
+std::vector<T> gather_all(const Communicator& comm, const std::vector<T>& mine) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const std::vector<char> bytes = comm.allgather_bytes(mine.data(), mine.size() * sizeof(T));
+    std::vector<T> out(bytes.size() / sizeof(T));
+    std::memcpy(static_cast<void*>(out.data()), bytes.data(), bytes.size());
+    return out;
+}
+
+/// The same for D-vectors (Eigen's are not trivially copyable): through their components.
+template <int D>
+std::vector<Vec<D>> gather_all(const Communicator& comm, const std::vector<Vec<D>>& mine) {
+    std::vector<double> flat;
+    flat.reserve(mine.size() * D);
+    for (const Vec<D>& v : mine)
+        for (int a = 0; a < D; ++a) flat.push_back(v[a]);
+    const std::vector<double> all = gather_all(comm, flat);
+    std::vector<Vec<D>> out(all.size() / D);
+    for (std::size_t k = 0; k < out.size(); ++k)
+        for (int a = 0; a < D; ++a) out[k][a] = all[k * D + static_cast<std::size_t>(a)];
+    return out;
+}
+
+}  // namespace
+
+template <int D>
+std::unique_ptr<DistributedSolver<D>> DistributedSolver<D>::from_parts(const Body<D>& mine, const Settings& settings,
+                                                                       Communicator comm, int threads) {
+    mine.validate();
+    const std::vector<Index> counts = gather_all(comm, std::vector<Index>{mine.size()});
+    Index offset = 0;
+    for (int r = 0; r < comm.rank(); ++r) offset += counts[static_cast<std::size_t>(r)];
+    auto shifted = [offset](const std::vector<Index>& v) {
+        std::vector<Index> out(v);
+        for (Index& i : out) i += offset;
+        return out;
+    };
+    const int velocities = static_cast<int>(comm.max(mine.velocity.empty() ? 0.0 : 1.0));
+    const int masses = static_cast<int>(comm.max(mine.mass.empty() ? 0.0 : 1.0));
+    if ((velocities && mine.velocity.empty() && mine.size() > 0) || (masses && mine.mass.empty() && mine.size() > 0))
+        throw std::invalid_argument("DistributedSolver::from_parts: some processes give velocities or masses and "
+                                    "this one does not: give them on every process or on none");
+    Body<D> whole;
+    whole.position = gather_all<D>(comm, mine.position);
+    whole.velocity = gather_all<D>(comm, mine.velocity);
+    whole.volume = gather_all(comm, mine.volume);
+    whole.mass = gather_all(comm, mine.mass);
+    whole.fixed = gather_all(comm, shifted(mine.fixed));
+    // Symmetry sets by their place in each process's list (the same sets on every process).
+    const std::vector<Index> nsets = gather_all(comm, std::vector<Index>{static_cast<Index>(mine.symmetry.size())});
+    for (Index k : nsets)
+        if (k != static_cast<Index>(mine.symmetry.size()))
+            throw std::invalid_argument("DistributedSolver::from_parts: every process must give the same number of "
+                                        "symmetry sets (their particles may differ)");
+    for (const auto& s : mine.symmetry) whole.symmetry.push_back({gather_all(comm, shifted(s.particles)), s.normal});
+    whole.shapes = mine.shapes;  // the same tools on every process
+    auto s = std::make_unique<DistributedSolver>(whole, settings, comm, threads);
+    s->mine_begin_ = offset;
+    s->mine_count_ = mine.size();
+    return s;
+}
+
+template <int D>
+std::vector<double> DistributedSolver<D>::read_mine(Quantity q) {
+    if (mine_count_ < 0) throw std::logic_error("read_mine: this solver was not made by from_parts");
+    const std::vector<double> all = read_all(q);
+    const auto nc = static_cast<std::size_t>(quantity_components(q, D));
+    return {all.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(mine_begin_) * nc),
+            all.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(mine_begin_ + mine_count_) * nc)};
+}
 
 template <int D>
 std::size_t DistributedSolver<D>::halo_bytes_per_step() const {

@@ -4,7 +4,9 @@
 //
 // Usage: mpi_distributed SCENE STEPS THREADS [section.key=value ...]
 //        mpi_distributed --fail SCENE THREADS [section.key=value ...]
+//        mpi_distributed --parts SCENE STEPS THREADS [section.key=value ...]
 // --fail: the run must go unstable; every rank must stop with the one-process run's message.
+// --parts: each rank passes its own slice of the body (DistributedSolver::from_parts).
 // Exits 0 when every check holds on every rank; rank 0 prints one line per check and a summary.
 #include "ulsph/comm/distributed.hpp"
 #include "ulsph/scenes.hpp"
@@ -66,6 +68,60 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
            "each rank holds a part of the body, not all of it");
 }
 
+/// A host's own split: rank r holds a contiguous slice of the scene's body, in reverse order (its
+/// own order); DistributedSolver::from_parts must give each rank, in that order, what one process
+/// gives on the whole body the slices make in rank order.
+template <int D>
+void compare_parts(const comm::Communicator& world, const SceneConfig& config, std::int64_t steps, int threads) {
+    const SceneSetup<D> setup = build_scene<D>(config);
+    const Body<D>& body = setup.body;
+    const Index n = body.size(), R = world.size();
+    std::vector<Index> order;  // the whole body the slices make: slice by slice, each reversed
+    Index my_begin = 0, my_end = 0;
+    for (Index r = 0; r < R; ++r) {
+        const Index b = r * n / R, e = (r + 1) * n / R;
+        if (r == world.rank()) my_begin = static_cast<Index>(order.size()), my_end = my_begin + (e - b);
+        for (Index i = e - 1; i >= b; --i) order.push_back(i);
+    }
+    std::vector<Index> place(static_cast<std::size_t>(n));
+    for (Index k = 0; k < n; ++k) place[static_cast<std::size_t>(order[static_cast<std::size_t>(k)])] = k;
+    auto subset = [&](Index from, Index to) {  // the particles order[from, to), renumbered from 0
+        Body<D> part;
+        for (Index k = from; k < to; ++k) {
+            const auto o = static_cast<std::size_t>(order[static_cast<std::size_t>(k)]);
+            part.position.push_back(body.position[o]);
+            if (!body.velocity.empty()) part.velocity.push_back(body.velocity[o]);
+            part.volume.push_back(body.volume[o]);
+            if (!body.mass.empty()) part.mass.push_back(body.mass[o]);
+        }
+        auto local = [&](const std::vector<Index>& list) {
+            std::vector<Index> out;
+            for (Index i : list)
+                if (const Index k = place[static_cast<std::size_t>(i)]; k >= from && k < to) out.push_back(k - from);
+            return out;
+        };
+        part.fixed = local(body.fixed);
+        for (const auto& s : body.symmetry) part.symmetry.push_back({local(s.particles), s.normal});
+        part.shapes = body.shapes;
+        return part;
+    };
+    Solver<D> one(subset(0, n), config.settings, threads);
+    one.advance(steps);
+    auto many = comm::DistributedSolver<D>::from_parts(subset(my_begin, my_end), config.settings, world, threads);
+    many->advance(steps);
+    if (world.rank() == 0)
+        std::printf("scene %s: %lld particles, each rank's own slice in its own (reversed) order, %lld steps\n",
+                    config.name.c_str(), static_cast<long long>(n), static_cast<long long>(steps));
+    for (Quantity q : {Quantity::Position, Quantity::Velocity}) {
+        const std::vector<double> all = read_one(one, q);
+        const auto nc = static_cast<std::size_t>(quantity_components(q, D));
+        const std::vector<double> mine(all.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(my_begin) * nc),
+                                       all.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(my_end) * nc));
+        expect(world, same_bits(mine, many->read_mine(q)),
+               std::string(quantity_name(q)) + " of each rank's own particles, in its order, is bitwise one process's");
+    }
+}
+
 template <int D>
 void compare_failure(const comm::Communicator& world, const SceneConfig& config, int threads) {
     const SceneSetup<D> setup = build_scene<D>(config);
@@ -95,7 +151,8 @@ int main(int argc, char** argv) {
         const comm::Communicator world;
         std::vector<std::string> args(argv + 1, argv + argc);
         const bool fail = !args.empty() && args[0] == "--fail";
-        if (fail) args.erase(args.begin());
+        const bool parts = !args.empty() && args[0] == "--parts";
+        if (fail || parts) args.erase(args.begin());
         const std::size_t fixed_args = fail ? 2 : 3;
         if (args.size() < fixed_args) {
             std::fprintf(stderr, "usage: mpi_distributed SCENE STEPS THREADS [key=value ...] | --fail SCENE THREADS [key=value ...]\n");
@@ -107,9 +164,11 @@ int main(int argc, char** argv) {
         const int threads = std::stoi(args[fixed_args - 1]);
         const std::int64_t steps = fail ? 0 : std::stoll(args[1]);
         if (config.dimension == 2)
-            fail ? compare_failure<2>(world, config, threads) : compare_steps<2>(world, config, steps, threads);
+            fail ? compare_failure<2>(world, config, threads)
+            : parts ? compare_parts<2>(world, config, steps, threads) : compare_steps<2>(world, config, steps, threads);
         else
-            fail ? compare_failure<3>(world, config, threads) : compare_steps<3>(world, config, steps, threads);
+            fail ? compare_failure<3>(world, config, threads)
+            : parts ? compare_parts<3>(world, config, steps, threads) : compare_steps<3>(world, config, steps, threads);
         if (world.rank() == 0) std::printf("mpi_distributed: %d ranks, %d failures\n", world.size(), failures);
         return failures == 0 ? 0 : 1;
     } catch (const std::exception& e) {

@@ -37,6 +37,15 @@ public:
     /// Every process passes the same whole body and settings. Throws std::invalid_argument for a
     /// body or formulation this cannot distribute yet, naming it.
     DistributedSolver(const Body<D>& body, const Settings& settings, Communicator comm, int threads = 1);
+    /// A host's own particles on each process (a host code that has split its body already): the
+    /// whole body is every process's `mine` in rank order (indices in `fixed` and `symmetry` are
+    /// the process's own; every process passes the same shapes and the same number of symmetry
+    /// sets), so the results are those of one process on that
+    /// whole body. read_mine() gives back this process's particles in its own order.
+    static std::unique_ptr<DistributedSolver> from_parts(const Body<D>& mine, const Settings& settings,
+                                                          Communicator comm, int threads = 1);
+    /// q for this process's own particles of from_parts(), in the order it gave them.
+    std::vector<double> read_mine(Quantity q);
     ~DistributedSolver();
     DistributedSolver(const DistributedSolver&) = delete;
     DistributedSolver& operator=(const DistributedSolver&) = delete;
@@ -66,6 +75,7 @@ public:
 
 private:
     Index n_ = 0;
+    Index mine_begin_ = 0, mine_count_ = -1;  ///< from_parts: this process's particles in the whole body
     Partition partition_;
     Balance balance_;
     HaloPlan halo_;
