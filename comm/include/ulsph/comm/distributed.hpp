@@ -31,6 +31,9 @@ struct HaloPlan {
     Index ghosts() const;
 };
 
+/// Every call that steps, evaluates or reads (advance, read_all, read_mine, energies, gather_into,
+/// and the local solver's advance, evaluate and read) is collective: every process of the
+/// communicator makes it, in the same order, or they wait for each other forever.
 template <int D>
 class DistributedSolver {
 public:
