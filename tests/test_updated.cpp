@@ -160,6 +160,7 @@ TEST_CASE("stabilized: the first evaluation after an update takes F = F^r exactl
     solver.mutable_state().particles.vec(Field::Position).c[1][7] += 1e-6 * dx;
     ThreadPool pool(1);
     StepContext<3> ctx{solver.mutable_state(), pool, solver.settings()};
+    StabilizedIncrement<3>().run(ctx);  // pass 1 (f0), then pass 2 (F), as the Evaluate phase runs them
     StabilizedDeformationGradient<3>().run(ctx);
     CHECK(!same(Field::DefGrad, Field::RefDefGrad));
     CHECK(ps.mat(Field::IncDefGrad0).get(5) != Mat<3>::Identity());

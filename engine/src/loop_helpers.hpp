@@ -45,11 +45,14 @@ bool positions_equal_reference(StepContext<D>& ctx) {
     const auto& ps = std::as_const(ctx.state.particles);
     const auto x = ps.vec(Field::Position);
     const auto xr = ps.vec(Field::RefPosition);
-    return first_failure(ctx.pool, ctx.state.n, [&](Index i) {
-               for (int a = 0; a < D; ++a)
-                   if (x.c[a][i] != xr.c[a][i]) return true;
-               return false;
-           }) < 0;
+    const bool differ = first_failure(ctx.pool, ctx.state.n, [&](Index i) {
+                            for (int a = 0; a < D; ++a)
+                                if (x.c[a][i] != xr.c[a][i]) return true;
+                            return false;
+                        }) >= 0;
+    // A distributed body decides as one process would: over every process's particles.
+    if (ctx.distribution) return !(ctx.distribution->max(differ ? 1.0 : 0.0) > 0.0);
+    return !differ;
 }
 
 }  // namespace ulsph::detail

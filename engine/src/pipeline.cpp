@@ -58,8 +58,10 @@ void Pipeline<D>::assemble(State<D>& state) const {
     // right before every Update, so the Update phase may read what that stage writes.
     std::vector<bool> evaluated(field_count, false);
     const auto& evaluate = stages_[static_cast<int>(Phase::Evaluate)];
-    if (!evaluate.empty())
-        for (Field f : evaluate.front().stage->access().writes) evaluated[static_cast<std::size_t>(f)] = true;
+    const std::size_t lone = update_inputs_.empty() ? std::min<std::size_t>(1, evaluate.size())
+                                                    : count_through(Phase::Evaluate, update_inputs_);
+    for (std::size_t k = 0; k < lone; ++k)
+        for (Field f : evaluate[k].stage->access().writes) evaluated[static_cast<std::size_t>(f)] = true;
     for (int k = 0; k < phase_count; ++k)
         for (const auto& e : stages_[k]) {
             const Access acc = e.stage->access();
@@ -129,12 +131,35 @@ void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
 }
 
 template <int D>
-void Pipeline<D>::run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed) {
+std::size_t Pipeline<D>::count_through(Phase phase, const std::string& last) const {
+    const auto& list = stages_[static_cast<int>(phase)];
+    for (std::size_t k = 0; k < list.size(); ++k)
+        if (list[k].timing.name == last) return k + 1;
+    return list.size();
+}
+
+template <int D>
+void Pipeline<D>::run_through(Phase phase, const std::string& last, StepContext<D>& ctx) {
+    const std::size_t count = count_through(phase, last);
+    if (!ctx.distribution) return run_stages(phase, ctx, {}, count);
+    PendingFailure failed;
+    run_stages(
+        phase, ctx,
+        [&](std::size_t k, const SimulationFailure& e) {
+            if (failed.stage < 0) failed = {static_cast<std::int64_t>(k), e.particle(), e.step(), e.time(), e.what()};
+        },
+        count);
+    agree_on_failure(*ctx.distribution, failed);
+}
+
+template <int D>
+void Pipeline<D>::run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed, std::size_t count) {
     auto& list = stages_[static_cast<int>(phase)];
-    for (std::size_t k = 0; k < list.size();) {
+    const std::size_t stop = std::min(count, list.size());
+    for (std::size_t k = 0; k < stop;) {
         const auto t0 = std::chrono::steady_clock::now();
         std::size_t end = k + 1;
-        while (list[k].stage->by_ranges() && end < list.size() && list[end].stage->by_ranges()) ++end;
+        while (list[k].stage->by_ranges() && end < stop && list[end].stage->by_ranges()) ++end;
         if (end == k + 1) {
             if (failed) {
                 try {

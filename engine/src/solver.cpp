@@ -161,6 +161,7 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
         state_.owned_count = part->owned_count;
         distribution_ = part->distribution;
         global_index_ = part->global_index;
+        part_update_ = part->reference_update;
         internal_of_original_.resize(static_cast<std::size_t>(n));
         for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(k)] = k;
     } else {
@@ -308,6 +309,7 @@ void Solver<D>::set_external_force(std::span<const double> forces) {
         // Before the kick: the Evaluate phase, and the time-step bound, see the internal force alone.
         pipeline_.provide(Field::ExternalForce);
         pipeline_.insert_before(Phase::Advance, "kick", std::make_unique<ApplyExternalForce<D>>());
+        host_stages_ = true;
         ps.allocate(Field::ExternalForce, n);
         pipeline_.assemble(state_);
     }
@@ -361,6 +363,7 @@ Stage<D>& Solver<D>::add_stage(Phase phase, std::unique_ptr<Stage<D>> stage) {
     if (phase == Phase::Setup)
         throw std::invalid_argument("add_stage: stage '" + stage->name() + "' cannot join the Setup phase, which has run");
     Stage<D>& s = pipeline_.add(phase, std::move(stage));
+    host_stages_ = true;
     pipeline_.assemble(state_);
     evaluated_ = false;
     return s;
@@ -376,6 +379,33 @@ std::vector<std::string> Solver<D>::field_names() const {
 
 template <int D>
 Solver<D>::~Solver() = default;
+
+namespace {
+
+/// Stages run one after another as one (the stabilized F's two passes, for ReferenceRebase).
+template <int D>
+class StageSequence final : public Stage<D> {
+public:
+    explicit StageSequence(std::vector<std::unique_ptr<Stage<D>>> stages) : stages_(std::move(stages)) {}
+    std::string name() const override { return stages_.back()->name(); }
+    Access access() const override {
+        Access a;
+        for (const auto& s : stages_) {
+            const Access b = s->access();
+            a.reads.insert(a.reads.end(), b.reads.begin(), b.reads.end());
+            a.writes.insert(a.writes.end(), b.writes.begin(), b.writes.end());
+        }
+        return a;
+    }
+    void run(StepContext<D>& ctx) override {
+        for (auto& s : stages_) s->run(ctx);
+    }
+
+private:
+    std::vector<std::unique_ptr<Stage<D>>> stages_;
+};
+
+}  // namespace
 
 template <int D>
 void Solver<D>::build_pipeline(const Body<D>& body) {
@@ -403,7 +433,12 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         // the old reference: the solver runs this stage alone just before every due update.
         auto gradient = [&]() -> std::unique_ptr<Stage<D>> {
             if (quad) return std::make_unique<QuadraticStabilizedDeformationGradient<D>>();
-            if (stab) return std::make_unique<StabilizedDeformationGradient<D>>();
+            if (stab) {
+                std::vector<std::unique_ptr<Stage<D>>> passes;
+                passes.push_back(std::make_unique<StabilizedIncrement<D>>());
+                passes.push_back(std::make_unique<StabilizedDeformationGradient<D>>());
+                return std::make_unique<StageSequence<D>>(std::move(passes));
+            }
             return std::make_unique<DeformationGradient<D>>(Field::RefPosition);
         };
         const bool filtered = settings_.reference == ReferenceKind::Filtered;
@@ -415,12 +450,19 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Update);
         if (filtered) p.template emplace<ReferenceRebase<D>>(Phase::Update, gradient());
-        gradient_ = &p.add(Phase::Evaluate, gradient());
+        if (stab && !quad) {  // two stages: a distributed body exchanges f0 between them
+            p.template emplace<StabilizedIncrement<D>>(Phase::Evaluate);
+            p.template emplace<StabilizedDeformationGradient<D>>(Phase::Evaluate);
+        } else {
+            p.add(Phase::Evaluate, gradient());
+        }
+        p.set_update_inputs(p.stage_names(Phase::Evaluate).back());
         if (quad) {
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
             p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
         } else if (stab) {
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
+            p.template emplace<StabilizedStressFactor<D>>(Phase::Evaluate);
             p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
         } else {
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true);
@@ -450,11 +492,100 @@ void Solver<D>::update_reference() {
     StepContext<D> ctx{state_, *pool_, settings_, distribution_};
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).
-    gradient_->run(ctx);
-    ++gradient_evaluations_;
-    pipeline_.run(Phase::Update, ctx);
+    run_gradient_alone(ctx);
+    run_update(ctx);
     last_update_step_ = state_.step;
     ++updates_;
+    evaluated_ = false;
+}
+
+template <int D>
+void Solver<D>::run_gradient_alone(StepContext<D>& ctx) {
+    // The Evaluate stages through the F stage: a distributed body's exchanges before it included.
+    pipeline_.run_through(Phase::Evaluate, pipeline_.update_inputs(), ctx);
+    ++gradient_evaluations_;
+}
+
+template <int D>
+void Solver<D>::run_update(StepContext<D>& ctx) {
+    if (part_update_)
+        part_update_(*this);  // may replace the part: ctx refers to the same state object
+    else
+        pipeline_.run(Phase::Update, ctx);
+}
+
+template <int D>
+void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
+                       const std::function<void(State<D>&, std::array<std::vector<double>, D>&)>& fill) {
+    if (host_stages_)
+        throw std::logic_error("repart: this solver has host stages or external forces, which a re-partition "
+                               "does not carry over");
+    part_body.validate();
+    const Index n = part_body.size();
+    if (static_cast<Index>(part.body_index.size()) != n || static_cast<Index>(part.global_index.size()) != n ||
+        part.owned_begin < 0 || part.owned_count < 0 || part.owned_begin + part.owned_count > n || !part.distribution)
+        throw std::invalid_argument("repart: a body part needs one body index per particle, an owned range inside "
+                                    "the part and a distribution");
+    std::vector<Vec<D>> impulses;
+    if (contact_)
+        for (std::size_t k = 0; k < contact_->shapes().size(); ++k) impulses.push_back(contact_->impulse(k));
+    // A fresh state with the old clock.
+    State<D> fresh;
+    fresh.n = n;
+    fresh.take_clock(state_);
+    fresh.reference_generation = state_.reference_generation + 1;
+    fresh.original_id = part.body_index;
+    fresh.owned_begin = part.owned_begin;
+    fresh.owned_count = part.owned_count;
+    state_ = std::move(fresh);
+    distribution_ = part.distribution;
+    global_index_ = part.global_index;
+    part_update_ = part.reference_update;
+    internal_of_original_.resize(static_cast<std::size_t>(n));
+    for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(k)] = k;
+    initial_neighbours_.reset();
+    for (auto& p : power_) p.clear();  // fill() gives it, if there is one
+
+    auto& ps = state_.particles;
+    for (Field f : {Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume}) ps.allocate(f, n);
+    for (Index k = 0; k < n; ++k) {
+        const auto o = static_cast<std::size_t>(k);
+        ps.vec(Field::Position).set(k, part_body.position[o]);
+        ps.vec(Field::InitialPosition).set(k, part_body.position[o]);
+        ps.vec(Field::Velocity).set(k, part_body.velocity.empty() ? Vec<D>::Zero() : part_body.velocity[o]);
+        ps.scalar(Field::Volume)[k] = part_body.volume[o];
+        ps.scalar(Field::Mass)[k] = part_body.mass.empty() ? settings_.material.density * part_body.volume[o] : part_body.mass[o];
+    }
+    pipeline_ = Pipeline<D>({Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume});
+    constraints_.clear();
+    contact_ = nullptr;
+    build_pipeline(part_body);
+    if (part.add_stages) part.add_stages(pipeline_);
+    pipeline_.assemble(state_);
+    for (std::size_t k = 0; k < impulses.size() && contact_; ++k) contact_->set_impulse(k, impulses[k]);
+    fill(state_, power_);
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
+    pipeline_.run(Phase::Update, ctx);
+    evaluated_ = false;
+}
+
+template <int D>
+void Solver<D>::adopt_reference(const std::vector<Vec<D>>& xr, const std::vector<Mat<D>>& F, std::int64_t step) {
+    if (settings_.formulation == Formulation::Total)
+        throw std::logic_error("adopt_reference: a total Lagrangian solver has no reference updates");
+    const Index n = state_.n;
+    if (static_cast<Index>(xr.size()) != n || static_cast<Index>(F.size()) != n)
+        throw std::invalid_argument("adopt_reference: one position and one deformation gradient per particle");
+    const auto x = state_.particles.vec(Field::Position);
+    const auto Fv = state_.particles.mat(Field::DefGrad);
+    for (Index i = 0; i < n; ++i) {
+        x.set(i, xr[static_cast<std::size_t>(i)]);
+        Fv.set(i, F[static_cast<std::size_t>(i)]);
+    }
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
+    pipeline_.run(Phase::Update, ctx);  // x^r = x, F^r = F, V^r = det F V^0, neighbours, corrections
+    last_update_step_ = step;
+    strain_due_ = false;
     evaluated_ = false;
 }
 
@@ -670,6 +801,12 @@ void Solver<D>::measure_incremental_strain() {
 
 template <int D>
 std::vector<double> Solver<D>::mode_indicator() const {
+    if (settings_.formulation != Formulation::Total && !initial_neighbours_) {
+        // A re-partitioned part (Solver::repart): its initial neighbours, on demand.
+        initial_neighbours_ = std::make_unique<NeighbourList>();
+        build_neighbours<D>(state_.particles.vec(Field::InitialPosition), state_.n, settings_.support_radius(), *pool_,
+                            *initial_neighbours_);
+    }
     const NeighbourList& nl = initial_neighbours_ ? *initial_neighbours_ : state_.neighbours;
     const kernels::Kernel<D> kernel(settings_.kernel, settings_.smoothing_length());
     const auto x = state_.particles.vec(Field::Position);
@@ -710,10 +847,9 @@ void Solver<D>::evaluate() {
             evaluated_ = true;
             before = energies().total();
         } else {
-            gradient_->run(ctx);
-            ++gradient_evaluations_;
+            run_gradient_alone(ctx);
         }
-        pipeline_.run(Phase::Update, ctx);
+        run_update(ctx);
         last_update_step_ = state_.step;
         ++updates_;
         strain_due_ = false;

@@ -56,6 +56,13 @@ public:
     /// SimulationFailure is held until the phase has run on every process, then every process
     /// throws the same one (the earliest stage's, the lowest process's).
     void run(Phase phase, StepContext<D>& ctx);
+    /// Runs the phase's stages in order up to and including the first one named `last` (as run()
+    /// does, failures included); all of them if none is.
+    void run_through(Phase phase, const std::string& last, StepContext<D>& ctx);
+    /// The Evaluate stages the solver runs alone, through the one named `last` (the F stage), right
+    /// before every reference update: the Update phase may read what they write (assemble()).
+    void set_update_inputs(std::string last) { update_inputs_ = std::move(last); }
+    const std::string& update_inputs() const { return update_inputs_; }
     bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
 
     /// The fields the stages of a phase write, in stage order, each once.
@@ -73,7 +80,10 @@ public:
 
 private:
     using FailureSink = std::function<void(std::size_t, const SimulationFailure&)>;
-    void run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed = {});
+    void run_stages(Phase phase, StepContext<D>& ctx, const FailureSink& failed = {},
+                    std::size_t count = static_cast<std::size_t>(-1));
+    std::size_t count_through(Phase phase, const std::string& last) const;
+    std::string update_inputs_;
     struct Entry {
         std::unique_ptr<Stage<D>> stage;
         StageTiming timing;

@@ -74,6 +74,9 @@ struct Energies {
 /// particle order (ascending global_index), its own ones the consecutive run
 /// [owned_begin, owned_begin + owned_count).
 template <int D>
+class Solver;
+
+template <int D>
 struct BodyPart {
     Index owned_begin = 0;
     Index owned_count = 0;
@@ -82,6 +85,10 @@ struct BodyPart {
     Distribution* distribution = nullptr;
     /// Places the exchange stages before the pipeline is assembled and the set-up runs.
     std::function<void(Pipeline<D>&)> add_stages;
+    /// Updated Lagrangian: run at every reference update in place of the Update phase, F just
+    /// evaluated with the old reference. A distributed body re-partitions there (comm/): it gives
+    /// the solver its new part through Solver::repart().
+    std::function<void(Solver<D>&)> reference_update;
 };
 
 template <int D>
@@ -206,6 +213,25 @@ public:
     /// The estimate of omega_max^2 after each iteration of the last max_eigenvalue() call.
     const std::vector<double>& power_estimates() const { return power_estimates_; }
 
+    /// A distributed updated Lagrangian body's re-partition at a reference update (called from
+    /// BodyPart::reference_update; comm/ does it): this process's particles become `part_body`
+    /// with `part` (its own and its ghosts, in the engine order), the clock, counters, time-step
+    /// state and contact impulses carry on. `fill` then sets what the body does not give for
+    /// every particle of the part: InitialPosition (X), DefGrad (F with the old reference) and
+    /// the power-iteration vector (left empty if there was none); the Update phase then runs on
+    /// the new part. Host stages and
+    /// external forces do not carry over: a solver that has them refuses (std::logic_error).
+    void repart(const Body<D>& part_body, BodyPart<D> part,
+                const std::function<void(State<D>&, std::array<std::vector<double>, D>& power)>& fill);
+    /// A one-process copy of a distributed updated Lagrangian run (comm/ keeps one on rank 0 for
+    /// the outputs): takes the reference configuration of the run's last update, made at step
+    /// `step` from positions `xr` and deformation gradients `F` (internal order), and rebuilds the
+    /// neighbours and corrections as that update did; the copy's own updates wait until after it.
+    void adopt_reference(const std::vector<Vec<D>>& xr, const std::vector<Mat<D>>& F, std::int64_t step);
+    /// The power-iteration vector of the time-step bound, per component, by internal index
+    /// (empty before the first bound).
+    const std::array<std::vector<double>, D>& power_vector() const { return power_; }
+
     std::size_t bytes() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
     const Contact<D>* contact() const { return contact_; }
@@ -226,7 +252,10 @@ private:
     std::vector<Constraint<D>*> constraints_;
     Contact<D>* contact_ = nullptr;
     /// Updated Lagrangian: the Evaluate phase's F stage (update_reference() runs it before the update).
-    Stage<D>* gradient_ = nullptr;
+    std::function<void(Solver<D>&)> part_update_;  ///< BodyPart::reference_update
+    bool host_stages_ = false;                     ///< add_stage or external forces were used
+    void run_gradient_alone(StepContext<D>& ctx);
+    void run_update(StepContext<D>& ctx);
     std::vector<Index> internal_of_original_;
     Distribution* distribution_ = nullptr;  ///< a distributed body's processes (nullptr: one process)
     std::vector<Index> global_index_;       ///< a body part's places in the one-process order
@@ -235,7 +264,7 @@ private:
     Index host_slot(Index i) const {
         return global_index_.empty() ? state_.original_id[static_cast<std::size_t>(i)] : i;
     }
-    std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
+    mutable std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     /// Bounds the highest frequency and sets dt (METHOD.md 6.3); see Settings::dt_control.
     void control_time_step(int iterations, double tolerance);
     /// Up to `iterations` warm-started power iterations, fewer once one moves the estimate by at

@@ -216,23 +216,39 @@ private:
 ///   f0_k = sum_j x_j (x) g_j(x_k);
 ///   f_i  = f0_i + eta [ sum_j x_j (x) (Hhat_j(x_i) h) - sum_k f0_k (g_k(x_i) . h) ];
 /// F = f F^r. The stabilized weights s_j reach neighbours of neighbours and are never stored.
-/// Pass 2 is kernels::stabilized_gradient. Right after a reference update, with x = x^r bit for
-/// bit, it takes f0 = I and F = F^r without the passes (equal to them up to round-off).
+/// Two stages, so that a distributed body can exchange its ghosts' f0 between them: this one,
+/// pass 1, writes f0 of its own particles into the field and into State::gradient_record (the
+/// pass-2 gather records, x^r and V^r packed once per reference, x every step). Right after a
+/// reference update, with x = x^r bit for bit, it takes f0 = I without the pass (equal to it up
+/// to round-off).
 template <int D>
-class StabilizedDeformationGradient final : public Stage<D> {
+class StabilizedIncrement final : public Stage<D> {
 public:
-    std::string name() const override { return "stabilized_deformation_gradient"; }
+    std::string name() const override { return "stabilized_increment"; }
     Access access() const override {
-        return {{Field::Position, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::HessianPairWeight,
-                 Field::Correction, Field::CorrectedH, Field::HessianA, Field::RefDefGrad, Field::Neighbours},
-                {Field::IncDefGrad0, Field::DefGrad}};
+        return {{Field::Position, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
+                 Field::Neighbours},
+                {Field::IncDefGrad0}};
     }
     void run(StepContext<D>& ctx) override;
 
 private:
     AlignedBuffer pack1_;  ///< pass-1 gather records [x, x^r] (kernels::gradient_record)
-    AlignedBuffer pack_;   ///< pass-2 gather records [x, V^r, x^r, f0] (kernels::stabilized_gradient_record)
     std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r lanes
+};
+
+/// Pass 2 of the stabilized F (kernels::stabilized_gradient), from State::gradient_record: F = f F^r.
+/// Right after a reference update, with x = x^r bit for bit, F = F^r.
+template <int D>
+class StabilizedDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::HessianPairWeight, Field::CorrectedH,
+                 Field::HessianA, Field::RefDefGrad, Field::IncDefGrad0, Field::Neighbours},
+                {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
@@ -243,24 +259,35 @@ private:
 ///                  - eta V_i [sum_j (P_j (wa_ij (dX_ij . h) dX_ij + w_ij h) - Gamma_j dX_ij)
 ///                             + P_i Hhat_i(x_i) h],   Gamma_j = V_j P_j Ah_j,
 ///           the last bracket being sum_i V_i P_i Hhat_j(x_i) h gathered at j. Writes only particle i.
-/// The passes are kernels::stabilized_stress_factor and kernels::stabilized_force.
+/// Two stages (a distributed body exchanges its ghosts' records between them): this one, the Q
+/// pass (kernels::stabilized_stress_factor), reads State::stress_record and writes the pass-2
+/// records, State::force_record.
+template <int D>
+class StabilizedStressFactor final : public Stage<D> {
+public:
+    std::string name() const override { return "stabilized_stress_factor"; }
+    Access access() const override {
+        return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
+                 Field::CorrectedH, Field::HessianA, Field::GradSum, Field::Neighbours},
+                {}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
+};
+
+/// Pass 2 of the stabilized force (kernels::stabilized_force), from State::force_record.
 template <int D>
 class StabilizedForce final : public Stage<D> {
 public:
     std::string name() const override { return "stabilized_internal_force"; }
     Access access() const override {
-        return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::HessianPairWeight,
-                 Field::Correction, Field::CorrectedH, Field::HessianA, Field::HessianSelf, Field::GradSum,
+        return {{Field::RefVolume, Field::PairWeight, Field::HessianPairWeight, Field::HessianSelf, Field::GradSum,
                  Field::Neighbours},
                 {Field::Force}};
     }
     void run(StepContext<D>& ctx) override;
-
-private:
-    /// Pass-2 gather records [Lambda' | P 1, x^r, Gamma = V P Ah, P] (kernels::stabilized_force_record);
-    /// the Q pass reads State::stress_record.
-    AlignedBuffer records_;
-    std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
 };
 
 /// Quadratic-exact Hessian-difference weights (METHOD.md section 6.2), at every reference update:

@@ -31,6 +31,11 @@ struct State {
     double time_base = 0.0;
     std::int64_t step_base = 0;
     double time_at(std::int64_t k) const { return time_base + static_cast<double>(k - step_base) * dt; }
+    /// Takes another state's clock (time, step, dt, dt_prev and the base of the time-step run).
+    template <int E>
+    void take_clock(const State<E>& o) {
+        time = o.time, dt = o.dt, dt_prev = o.dt_prev, step = o.step, time_base = o.time_base, step_base = o.step_base;
+    }
     /// Bumped by every stage that sets the reference configuration (ReferenceInit, ReferenceUpdate,
     /// FilteredReferenceUpdate): stages keep what depends on the reference alone (x^r, V^r and
     /// the corrections rebuilt after it) packed until it changes.
@@ -43,6 +48,12 @@ struct State {
     /// them: Lambda for InternalForce (kernels::force_record), P^r for StabilizedForce's Q pass
     /// (kernels::stabilized_stress_record, the same layout). Empty until the force stage has run.
     AlignedBuffer stress_record;
+    /// The stabilized F's pass-2 gather records [x, V^r, x^r, f0] (kernels::stabilized_gradient_record),
+    /// written by StabilizedIncrement, read by StabilizedDeformationGradient.
+    AlignedBuffer gradient_record;
+    /// The stabilized force's pass-2 gather records (kernels::stabilized_force_record), written by
+    /// StabilizedStressFactor (the Q pass), read by StabilizedForce.
+    AlignedBuffer force_record;
     /// A process's part of a distributed body (distribution.hpp): its own particles are
     /// [owned_begin, owned_end()), the rest are ghosts, which the stages read as neighbours but
     /// never compute (exchange stages fill them). One process owns every particle.
