@@ -403,6 +403,22 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> --parts ${cyl} 40 1 discretization.spacing=0.08)
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
+  # The updated Lagrangian family: every reference update re-partitions the ranks (neighbours of
+  # the new reference, new ghosts, the exchanges of f0, P and the force records when stabilized).
+  ulsph_mpi_test("UL cylinder on 3 ranks re-partitions at every update and is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${cyl} 30 1 discretization.spacing=0.08 formulation.kind=updated formulation.update_every=5)
+  ulsph_mpi_test("stabilized cylinder on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=4)
+  ulsph_mpi_test("stabilized plate updated every step on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
+  ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${punch} 300 1)
+  ulsph_mpi_test("stabilized rings (paper form) with wall contact on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${rings} 300 2 formulation.hessian=paper)
+  ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
+    $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
+  ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
+    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1)
   # The command line under the launcher: the same history, frames and .pvd bytes as one process,
   # a completed and a failed run (exit 3 on every rank, the failure in summary.json).
   function(ulsph_mpi_run_test name ranks code)
@@ -428,12 +444,12 @@ if(ULSPH_HAVE_MPI)
         $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
     set_tests_properties("mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
       PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
-    add_test(NAME "mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
+    add_test(NAME "mpi: ulsph run of the quadratic Hessian form on 2 ranks is refused before it writes anything"
       COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
-        "-DEXPECT_TEXT=cannot run on 2 ranks: only formulation.kind = .total. is distributed"
-        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=updated|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
+        "-DEXPECT_TEXT=cannot run on 2 ranks: the quadratic Hessian form"
+        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.hessian=quadratic|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
         -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-    set_tests_properties("mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
+    set_tests_properties("mpi: ulsph run of the quadratic Hessian form on 2 ranks is refused before it writes anything"
       PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
   endif()
 else()

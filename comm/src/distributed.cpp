@@ -1,5 +1,6 @@
 #include "ulsph/comm/distributed.hpp"
 
+#include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <algorithm>
@@ -10,13 +11,6 @@
 #include <utility>
 
 namespace ulsph::comm {
-
-namespace {
-
-const char* const not_total = "only formulation.kind = \"total\" is distributed so far (the updated Lagrangian family "
-                              "rebuilds neighbours, which needs migration)";
-
-}  // namespace
 
 Index HaloPlan::ghosts() const {
     Index g = 0;
@@ -30,16 +24,60 @@ void check(int code, const char* what) {
     if (code != MPI_SUCCESS) throw std::runtime_error(std::string("MPI: ") + what + " failed: " + error_string(code));
 }
 
-/// Copies the owners' values of some particle fields into the ghosts, peer by peer, with
-/// nonblocking sends and receives. A stage of its own, placed by the pipeline before the stage
-/// that gathers them. With `records`, it also refreshes the ghosts' entries of the force stage's
-/// gather records of the stress (State::stress_record) from the exchanged Lambda.
+/// Sends each peer the values of its ghosts (per particle, `width` doubles that `pack` writes) and
+/// hands the received ones to `unpack`, with nonblocking sends and receives.
+class Exchanger {
+public:
+    Exchanger(const HaloPlan& plan, MPI_Comm comm, int tag) : plan_(plan), comm_(comm), tag_(tag) {}
+    template <class Pack, class Unpack>
+    void run(std::size_t width, Pack&& pack, Unpack&& unpack) {
+        send_.resize(plan_.peers.size());
+        recv_.resize(plan_.peers.size());
+        std::vector<MPI_Request> requests;
+        requests.reserve(2 * plan_.peers.size());
+        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
+            const auto& peer = plan_.peers[p];
+            recv_[p].resize(peer.recv.size() * width);
+            requests.emplace_back();
+            check(MPI_Irecv(recv_[p].data(), static_cast<int>(recv_[p].size()), MPI_DOUBLE, peer.rank, tag_, comm_,
+                            &requests.back()),
+                  "MPI_Irecv");
+        }
+        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
+            const auto& peer = plan_.peers[p];
+            auto& buf = send_[p];
+            buf.resize(peer.send.size() * width);
+            for (std::size_t k = 0; k < peer.send.size(); ++k) pack(peer.send[k], buf.data() + k * width);
+            requests.emplace_back();
+            check(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, peer.rank, tag_, comm_,
+                            &requests.back()),
+                  "MPI_Isend");
+        }
+        check(MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE), "MPI_Waitall");
+        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
+            const auto& peer = plan_.peers[p];
+            for (std::size_t k = 0; k < peer.recv.size(); ++k) unpack(peer.recv[k], recv_[p].data() + k * width);
+        }
+    }
+
+private:
+    const HaloPlan& plan_;
+    MPI_Comm comm_;
+    int tag_;
+    std::vector<std::vector<double>> send_, recv_;
+};
+
+/// Copies the owners' values of some particle fields into the ghosts. A stage of its own, placed
+/// by the pipeline before the stage that gathers them. `repack(state, i)`, if given, then refreshes
+/// ghost i's entries of a gather-record buffer from the exchanged fields (when that buffer exists).
 template <int D>
 class HaloExchange final : public Stage<D> {
 public:
+    using Repack = std::function<void(State<D>&, Index)>;
     HaloExchange(std::string name, std::vector<Field> fields, const HaloPlan& plan, MPI_Comm comm, int tag,
-                 bool records = false)
-        : name_(std::move(name)), fields_(std::move(fields)), plan_(plan), comm_(comm), tag_(tag), records_(records) {}
+                 Repack repack = {})
+        : name_(std::move(name)), fields_(std::move(fields)), exchange_(plan, comm, tag), plan_(plan),
+          repack_(std::move(repack)) {}
     std::string name() const override { return name_; }
     Access access() const override { return {fields_, fields_}; }
 
@@ -49,87 +87,170 @@ public:
         for (Field f : fields_)
             for (int a = 0; a < component_count<D>(field_info(f).shape); ++a) cols.push_back(s.particles.component(f, a));
         const std::size_t nc = cols.size();
-        send_.resize(plan_.peers.size());
-        recv_.resize(plan_.peers.size());
-        std::vector<MPI_Request> requests;
-        requests.reserve(2 * plan_.peers.size());
-        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
-            const auto& peer = plan_.peers[p];
-            recv_[p].resize(peer.recv.size() * nc);
-            requests.emplace_back();
-            check(MPI_Irecv(recv_[p].data(), static_cast<int>(recv_[p].size()), MPI_DOUBLE, peer.rank, tag_, comm_,
-                            &requests.back()),
-                  "MPI_Irecv");
-        }
-        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
-            const auto& peer = plan_.peers[p];
-            auto& buf = send_[p];
-            buf.resize(peer.send.size() * nc);
-            for (std::size_t k = 0; k < peer.send.size(); ++k)
-                for (std::size_t c = 0; c < nc; ++c) buf[k * nc + c] = cols[c][peer.send[k]];
-            requests.emplace_back();
-            check(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, peer.rank, tag_, comm_,
-                            &requests.back()),
-                  "MPI_Isend");
-        }
-        check(MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE), "MPI_Waitall");
-        for (std::size_t p = 0; p < plan_.peers.size(); ++p) {
-            const auto& peer = plan_.peers[p];
-            for (std::size_t k = 0; k < peer.recv.size(); ++k)
-                for (std::size_t c = 0; c < nc; ++c) cols[c][peer.recv[k]] = recv_[p][k * nc + c];
-        }
-        if (records_ && s.stress_record.size() == kernels::force_record::stride * s.n) {
-            const auto Lam = std::as_const(s.particles).mat(Field::StressCorrection).c;
+        exchange_.run(
+            nc, [&](Index i, double* out) { for (std::size_t c = 0; c < nc; ++c) out[c] = cols[c][i]; },
+            [&](Index i, const double* in) { for (std::size_t c = 0; c < nc; ++c) cols[c][i] = in[c]; });
+        if (repack_)
             for (const auto& peer : plan_.peers)
-                for (Index i : peer.recv) kernels::force_record::pack_stress<D>(Lam, {i, i + 1}, s.stress_record.data());
-        }
+                for (Index i : peer.recv) repack_(s, i);
     }
 
 private:
     std::string name_;
     std::vector<Field> fields_;
+    Exchanger exchange_;
     const HaloPlan& plan_;
-    MPI_Comm comm_;
-    int tag_;
-    bool records_;
-    std::vector<std::vector<double>> send_, recv_;
+    Repack repack_;
 };
+
+/// Copies the owners' rows of a gather-record buffer of the state (`stride` doubles per
+/// particle) into the ghosts' rows: records a stage computes for its own particles and the next
+/// one gathers from neighbours (the stabilized force's pass-2 records).
+template <int D>
+class HaloRecords final : public Stage<D> {
+public:
+    HaloRecords(std::string name, AlignedBuffer State<D>::*buffer, std::size_t stride, const HaloPlan& plan,
+                MPI_Comm comm, int tag)
+        : name_(std::move(name)), buffer_(buffer), stride_(stride), exchange_(plan, comm, tag) {}
+    std::string name() const override { return name_; }
+    Access access() const override { return {}; }
+    void run(StepContext<D>& ctx) override {
+        double* rec = (ctx.state.*buffer_).data();
+        const std::size_t w = stride_;
+        exchange_.run(
+            w, [&](Index i, double* out) { std::copy(rec + i * w, rec + (i + 1) * w, out); },
+            [&](Index i, const double* in) { std::copy(in, in + w, rec + i * w); });
+    }
+
+private:
+    std::string name_;
+    AlignedBuffer State<D>::*buffer_;
+    std::size_t stride_;
+    Exchanger exchange_;
+};
+
+/// The exchange stages of a formulation, with their tags (the same on every process).
+template <int D>
+void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& halo, MPI_Comm c) {
+    p.insert_before(Phase::Evaluate, p.stage_names(Phase::Evaluate).front(),
+                    std::make_unique<HaloExchange<D>>("halo_positions", std::vector<Field>{Field::Position}, halo, c, 101));
+    if (settings.formulation != Formulation::Stabilized) {
+        p.insert_before(Phase::Evaluate, "internal_force",
+                        std::make_unique<HaloExchange<D>>(
+                            "halo_stress", std::vector<Field>{Field::StressCorrection}, halo, c, 102,
+                            [](State<D>& s, Index i) {
+                                if (s.stress_record.size() != kernels::force_record::stride * s.n) return;
+                                const auto Lam = std::as_const(s.particles).mat(Field::StressCorrection).c;
+                                kernels::force_record::pack_stress<D>(Lam, {i, i + 1}, s.stress_record.data());
+                            }));
+        return;
+    }
+    namespace sr = kernels::stabilized_gradient_record;
+    namespace qr = kernels::stabilized_stress_record;
+    namespace fr = kernels::stabilized_force_record;
+    p.insert_before(Phase::Evaluate, "stabilized_deformation_gradient",
+                    std::make_unique<HaloExchange<D>>(
+                        "halo_increment", std::vector<Field>{Field::IncDefGrad0}, halo, c, 103, [](State<D>& s, Index i) {
+                            if (s.gradient_record.size() != sr::stride * s.n) return;
+                            const auto f0 = std::as_const(s.particles).mat(Field::IncDefGrad0).c;
+                            sr::pack_increment<D>(f0, {i, i + 1}, s.gradient_record.data());
+                        }));
+    p.insert_before(Phase::Evaluate, "stabilized_stress_factor",
+                    std::make_unique<HaloExchange<D>>(
+                        "halo_stress", std::vector<Field>{Field::Piola}, halo, c, 102, [](State<D>& s, Index i) {
+                            if (s.stress_record.size() != qr::stride * s.n) return;
+                            const auto P = std::as_const(s.particles).mat(Field::Piola).c;
+                            qr::pack_stress<D>(P, {i, i + 1}, s.stress_record.data());
+                        }));
+    p.insert_before(Phase::Evaluate, "stabilized_internal_force",
+                    std::make_unique<HaloRecords<D>>("halo_force_records", &State<D>::force_record,
+                                                     static_cast<std::size_t>(fr::stride), halo, c, 104));
+    // l = L h of the ghosts, which the Q pass gathers: after every correction.
+    for (Phase ph : {Phase::Setup, Phase::Update})
+        p.add(ph, std::make_unique<HaloExchange<D>>("halo_correction", std::vector<Field>{Field::CorrectedH}, halo, c, 105));
+}
+
+std::string why_not(const Settings& s) {
+    if (s.formulation == Formulation::Stabilized && s.hessian == HessianForm::Quadratic)
+        return "the quadratic Hessian form (formulation.hessian = \"quadratic\") is not distributed yet: its "
+               "stages gather per-pair weights through reverse pairs, which no exchange carries (use \"paper\")";
+    if (s.formulation != Formulation::Total && s.reference == ReferenceKind::Filtered)
+        return "the filtered reference (formulation.reference = \"filtered\") is not distributed yet: its update "
+               "filters positions over the old neighbours, which no exchange carries";
+    return "";
+}
 
 }  // namespace
 
 template <int D>
+struct DistributedSolver<D>::Dynamic {
+    std::vector<Vec<D>> x, v;   ///< positions and velocities (v^{n-1/2}), global order
+    std::vector<Mat<D>> F;      ///< F with the old reference (updates only)
+    std::array<std::vector<double>, D> power;  ///< the bound's power-iteration vector (updates only; may be empty)
+};
+
+template <int D>
 DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& settings, Communicator comm, int threads)
-    : dist_(std::make_unique<MpiDistribution>(comm)) {
+    : settings_(settings), dist_(std::make_unique<MpiDistribution>(comm)) {
     settings.validate();
     body.validate();
-    if (settings.formulation != Formulation::Total) throw std::invalid_argument(std::string("distributed runs: ") + not_total);
+    if (const std::string why = why_not(settings); !why.empty())
+        throw std::invalid_argument("distributed runs: " + why);
     n_ = body.size();
-    const int ranks = comm.size(), me = comm.rank();
+    body_ = body;
+    const int ranks = comm.size();
 
-    // The one-process order and neighbours (the initial configuration: TL never rebuilds them).
+    // The one-process order and the initial configuration's neighbours (TL's for the whole run,
+    // the first reference's of the updated family).
     ThreadPool pool(threads);
     FieldStore<D> X;
     X.allocate(Field::Position, n_);
     for (Index i = 0; i < n_; ++i) X.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
-    const std::vector<Index> order = spatial_order<D>(std::as_const(X).vec(Field::Position), n_, settings.support_radius());
+    order_ = spatial_order<D>(std::as_const(X).vec(Field::Position), n_, settings.support_radius());
+    inverse_.assign(static_cast<std::size_t>(n_), 0);
+    for (Index k = 0; k < n_; ++k) inverse_[static_cast<std::size_t>(order_[static_cast<std::size_t>(k)])] = k;
+    Dynamic now;
+    now.x.resize(static_cast<std::size_t>(n_));
+    now.v.assign(static_cast<std::size_t>(n_), Vec<D>::Zero());
     FieldStore<D> Xo;
     Xo.allocate(Field::Position, n_);
-    for (Index k = 0; k < n_; ++k) Xo.vec(Field::Position).set(k, body.position[static_cast<std::size_t>(order[static_cast<std::size_t>(k)])]);
-    NeighbourList nl;
-    build_neighbours<D>(std::as_const(Xo).vec(Field::Position), n_, settings.support_radius(), pool, nl);
+    for (Index k = 0; k < n_; ++k) {
+        const auto o = static_cast<std::size_t>(order_[static_cast<std::size_t>(k)]);
+        now.x[static_cast<std::size_t>(k)] = body.position[o];
+        if (!body.velocity.empty()) now.v[static_cast<std::size_t>(k)] = body.velocity[o];
+        Xo.vec(Field::Position).set(k, body.position[o]);
+    }
+    build_neighbours<D>(std::as_const(Xo).vec(Field::Position), n_, settings.support_radius(), pool, initial_);
 
-    const std::vector<double> loads = pair_loads(nl.offsets);
+    const std::vector<double> loads = pair_loads(initial_.offsets);
     partition_ = partition_by_load(loads, ranks, ThreadPool::default_grain);
     balance_ = comm::balance(partition_, loads);
+    Body<D> part;
+    BodyPart<D> info;
+    make_part(initial_, now, part, info);
+    solver_ = std::make_unique<Solver<D>>(part, settings, threads, std::move(info));
+}
+
+template <int D>
+void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynamic& now, Body<D>& part,
+                                     BodyPart<D>& info) {
+    const int me = dist_->communicator().rank(), ranks = dist_->communicator().size();
     const Index g0 = partition_.begin(me), g1 = partition_.end(me);
+    // Neighbours of particle i in the reference and, for the updated family, the initial configuration
+    // (the zero-energy-mode indicator's), in the global order.
+    const bool two = &reference != &initial_;
+    auto for_neighbours = [&](Index i, auto&& f) {
+        for (Index p = reference.begin(i); p < reference.end(i); ++p) f(static_cast<Index>(reference.indices[static_cast<std::size_t>(p)]));
+        if (two)
+            for (Index p = initial_.begin(i); p < initial_.end(i); ++p) f(static_cast<Index>(initial_.indices[static_cast<std::size_t>(p)]));
+    };
 
     // This process's particles: its own run and the ghosts its own particles reach, in global order.
     std::vector<Index> local;
     for (Index i = g0; i < g1; ++i)
-        for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-            const Index j = nl.indices[static_cast<std::size_t>(p)];
+        for_neighbours(i, [&](Index j) {
             if (j < g0 || j >= g1) local.push_back(j);
-        }
+        });
     for (Index i = g0; i < g1; ++i) local.push_back(i);
     std::sort(local.begin(), local.end());
     local.erase(std::unique(local.begin(), local.end()), local.end());
@@ -141,62 +262,148 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
 
     // The halo, from the one-process lists (symmetric: a particle of mine is a ghost of the peer
     // exactly when it has a neighbour the peer owns).
+    halo_.peers.clear();
     std::vector<HaloPlan::Peer> peers(static_cast<std::size_t>(ranks));
     for (int r = 0; r < ranks; ++r) peers[static_cast<std::size_t>(r)].rank = r;
     for (std::size_t k = 0; k < local.size(); ++k) {
         const Index g = local[k];
         if (g < g0 || g >= g1) peers[static_cast<std::size_t>(partition_.owner(g))].recv.push_back(static_cast<Index>(k));
     }
+    std::vector<int> to;
     for (Index i = g0; i < g1; ++i) {
-        int last = -1;
-        std::vector<int> to;
-        for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-            const int q = partition_.owner(nl.indices[static_cast<std::size_t>(p)]);
+        to.clear();
+        for_neighbours(i, [&](Index j) {
+            const int q = partition_.owner(j);
             if (q != me) to.push_back(q);
-        }
+        });
         std::sort(to.begin(), to.end());
-        for (int q : to)
-            if (q != last) peers[static_cast<std::size_t>(q)].send.push_back(local_of(i)), last = q;
+        to.erase(std::unique(to.begin(), to.end()), to.end());
+        for (int q : to) peers[static_cast<std::size_t>(q)].send.push_back(local_of(i));
     }
     for (auto& p : peers)
         if (!p.send.empty() || !p.recv.empty()) halo_.peers.push_back(std::move(p));
 
     // The part's body, in the local (global) order; constraints kept where they are local.
-    std::vector<Index> inverse(static_cast<std::size_t>(n_));
-    for (Index k = 0; k < n_; ++k) inverse[static_cast<std::size_t>(order[static_cast<std::size_t>(k)])] = k;
-    Body<D> part;
-    BodyPart<D> info;
+    part = Body<D>{};
+    info = BodyPart<D>{};
     for (Index g : local) {
-        const std::size_t o = static_cast<std::size_t>(order[static_cast<std::size_t>(g)]);
-        part.position.push_back(body.position[o]);
-        if (!body.velocity.empty()) part.velocity.push_back(body.velocity[o]);
-        part.volume.push_back(body.volume[o]);
-        if (!body.mass.empty()) part.mass.push_back(body.mass[o]);
+        const auto o = static_cast<std::size_t>(order_[static_cast<std::size_t>(g)]);
+        part.position.push_back(now.x[static_cast<std::size_t>(g)]);
+        part.velocity.push_back(now.v[static_cast<std::size_t>(g)]);
+        part.volume.push_back(body_.volume[o]);
+        if (!body_.mass.empty()) part.mass.push_back(body_.mass[o]);
         info.body_index.push_back(static_cast<Index>(o));
         info.global_index.push_back(g);
     }
     auto localize = [&](const std::vector<Index>& list) {
         std::vector<Index> out;
         for (Index b : list)
-            if (const Index l = local_of(inverse[static_cast<std::size_t>(b)]); l >= 0) out.push_back(l);
+            if (const Index l = local_of(inverse_[static_cast<std::size_t>(b)]); l >= 0) out.push_back(l);
         return out;
     };
-    part.fixed = localize(body.fixed);
-    for (const auto& s : body.symmetry) part.symmetry.push_back({localize(s.particles), s.normal});
-    part.shapes = body.shapes;  // each rank's contact stage acts on its own particles
+    part.fixed = localize(body_.fixed);
+    for (const auto& sym : body_.symmetry) part.symmetry.push_back({localize(sym.particles), sym.normal});
+    part.shapes = body_.shapes;  // each rank's contact stage acts on its own particles
     global_ = local;
     info.owned_begin = owned_begin;
     info.owned_count = g1 - g0;
     info.distribution = dist_.get();
-    const MPI_Comm c = comm.get();
-    info.add_stages = [this, c](Pipeline<D>& p) {
-        p.insert_before(Phase::Evaluate, "deformation_gradient",
-                        std::make_unique<HaloExchange<D>>("halo_positions", std::vector<Field>{Field::Position}, halo_, c, 101));
-        p.insert_before(Phase::Evaluate, "internal_force",
-                        std::make_unique<HaloExchange<D>>("halo_stress", std::vector<Field>{Field::StressCorrection}, halo_,
-                                                          c, 102, true));
-    };
-    solver_ = std::make_unique<Solver<D>>(part, settings, threads, std::move(info));
+    const MPI_Comm c = dist_->communicator().get();
+    info.add_stages = [this, c](Pipeline<D>& p) { add_exchanges<D>(p, settings_, halo_, c); };
+    if (settings_.formulation != Formulation::Total)
+        info.reference_update = [this](Solver<D>& s) { reference_update(s); };
+}
+
+template <int D>
+void DistributedSolver<D>::reference_update(Solver<D>& s) {
+    // F with the old reference has just been evaluated for this process's own particles. Each
+    // process's own x, v, F and power-iteration vector go to every process, in the global order.
+    const State<D>& st = s.state();
+    const auto& pw = s.power_vector();
+    const bool power = !pw[0].empty();  // every process bounds the step together: all or none have one
+    const std::size_t rec = 1 + 2 * D + D * D + (power ? D : 0);
+    std::vector<double> mine;
+    mine.reserve(static_cast<std::size_t>(st.owned_count) * rec);
+    const auto x = st.particles.vec(Field::Position);
+    const auto v = st.particles.vec(Field::Velocity);
+    const auto F = st.particles.mat(Field::DefGrad);
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        mine.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
+        for (int a = 0; a < D; ++a) mine.push_back(x.c[a][k]);
+        for (int a = 0; a < D; ++a) mine.push_back(v.c[a][k]);
+        const Mat<D> Fk = F.get(k);
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) mine.push_back(Fk(a, b));
+        if (power)
+            for (int a = 0; a < D; ++a) mine.push_back(pw[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
+    }
+    const std::vector<char> bytes = dist_->gather(mine.data(), mine.size() * sizeof(double));
+    std::vector<double> all(bytes.size() / sizeof(double));
+    std::memcpy(all.data(), bytes.data(), bytes.size());
+    Dynamic now;
+    const auto N = static_cast<std::size_t>(n_);
+    now.x.resize(N);
+    now.v.resize(N);
+    now.F.resize(N);
+    if (power)
+        for (auto& p : now.power) p.resize(N);
+    for (std::size_t r = 0; r + rec <= all.size(); r += rec) {
+        const auto g = static_cast<std::size_t>(all[r]);
+        const double* q = all.data() + r + 1;
+        for (int a = 0; a < D; ++a) now.x[g][a] = q[a];
+        for (int a = 0; a < D; ++a) now.v[g][a] = q[D + a];
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) now.F[g](a, b) = q[2 * D + a * D + b];
+        if (power)
+            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][g] = q[2 * D + D * D + a];
+    }
+
+    // The new reference's neighbours (x^r = x), as one process builds them.
+    FieldStore<D> Xr;
+    Xr.allocate(Field::Position, n_);
+    for (Index g = 0; g < n_; ++g) Xr.vec(Field::Position).set(g, now.x[static_cast<std::size_t>(g)]);
+    NeighbourList reference;
+    build_neighbours<D>(std::as_const(Xr).vec(Field::Position), n_, settings_.support_radius(), s.pool(), reference);
+
+    // The load has moved with the neighbour counts: cut again past the threshold.
+    const std::vector<double> loads = pair_loads(reference.offsets, rebalance_particle_cost_);
+    balance_ = comm::balance(partition_, loads);
+    worst_imbalance_ = std::max(worst_imbalance_, balance_.imbalance());
+    if (balance_.imbalance() > rebalance_threshold_) {
+        // Only a cut that is better by rebalance_gain: the chunk boundaries may allow no better one.
+        Partition cut = partition_by_load(loads, dist_->communicator().size(), ThreadPool::default_grain);
+        const Balance b = comm::balance(cut, loads);
+        if (cut.cuts != partition_.cuts && b.imbalance() < balance_.imbalance() - rebalance_gain_) {
+            partition_ = std::move(cut);
+            balance_ = b;
+            ++rebalances_;
+        }
+    }
+    ++repartitions_;
+    Body<D> part;
+    BodyPart<D> info;
+    make_part(reference, now, part, info);
+    s.repart(part, std::move(info), [&](State<D>& fresh, std::array<std::vector<double>, D>& pv) {
+        const auto X = fresh.particles.vec(Field::InitialPosition);
+        const auto Fn = fresh.particles.mat(Field::DefGrad);
+        for (Index k = 0; k < fresh.n; ++k) {
+            const auto g = static_cast<std::size_t>(global_[static_cast<std::size_t>(k)]);
+            X.set(k, body_.position[static_cast<std::size_t>(order_[g])]);
+            Fn.set(k, now.F[g]);
+        }
+        if (power)
+            for (int a = 0; a < D; ++a) {
+                auto& out = pv[static_cast<std::size_t>(a)];
+                out.resize(static_cast<std::size_t>(fresh.n));
+                for (Index k = 0; k < fresh.n; ++k)
+                    out[static_cast<std::size_t>(k)] = now.power[static_cast<std::size_t>(a)][static_cast<std::size_t>(global_[static_cast<std::size_t>(k)])];
+            }
+    });
+    if (dist_->communicator().rank() == 0) {  // for the output copy
+        ref_x_ = std::move(now.x);
+        ref_F_ = std::move(now.F);
+        ref_step_ = st.step;
+    }
 }
 
 template <int D>
@@ -277,10 +484,19 @@ std::vector<double> DistributedSolver<D>::read_mine(Quantity q) {
 }
 
 template <int D>
+int DistributedSolver<D>::exchanges_per_step() const {
+    return settings_.formulation == Formulation::Stabilized ? 4 : 2;
+}
+
+template <int D>
 std::size_t DistributedSolver<D>::halo_bytes_per_step() const {
     std::size_t sent = 0;
     for (const auto& p : halo_.peers) sent += p.send.size();
-    return sent * static_cast<std::size_t>(D + D * D) * sizeof(double);
+    // Per ghost: x, then Lambda (TL, UL) or f0, P and the force records (stabilized).
+    const std::size_t per = settings_.formulation == Formulation::Stabilized
+                                ? D + 2 * D * D + kernels::stabilized_force_record::stride
+                                : D + D * D;
+    return sent * per * sizeof(double);
 }
 
 template <int D>
@@ -329,6 +545,7 @@ void DistributedSolver<D>::gather_into(Solver<D>* whole) {
     }
     const std::vector<char> all = dist_->gather(mine.data(), mine.size() * sizeof(double));
     if (!whole) return;
+    reference_into(whole);  // the updated family: the copy's reference first (it moves x)
     std::vector<double> recs(all.size() / sizeof(double));
     std::memcpy(recs.data(), all.data(), all.size());
     State<D>& w = whole->mutable_state();
@@ -339,15 +556,18 @@ void DistributedSolver<D>::gather_into(Solver<D>* whole) {
         for (int a = 0; a < D; ++a) wx.c[a][g] = recs[r + 1 + static_cast<std::size_t>(a)];
         for (int a = 0; a < D; ++a) wv.c[a][g] = recs[r + 1 + D + static_cast<std::size_t>(a)];
     }
-    w.step = st.step;
-    w.time = st.time;
-    w.dt = st.dt;
-    w.dt_prev = st.dt_prev;
-    w.time_base = st.time_base;
-    w.step_base = st.step_base;
+    w.take_clock(st);
     if (const Contact<D>* c = solver_->contact())  // every rank holds the shapes' whole impulse
         for (std::size_t k = 0; k < c->shapes().size(); ++k) whole->contact()->set_impulse(k, c->impulse(k));
     whole->evaluate();
+}
+
+template <int D>
+void DistributedSolver<D>::reference_into(Solver<D>* whole) {
+    // Rank 0 kept the last update's x^r and F (reference_update): no communication.
+    if (!whole || ref_step_ < 0 || whole_ref_step_ == ref_step_) return;
+    whole->adopt_reference(ref_x_, ref_F_, ref_step_);
+    whole_ref_step_ = ref_step_;
 }
 
 namespace {
@@ -392,9 +612,9 @@ void distributed_runs(RunOptions& options, Communicator comm) {
     if (comm.rank() != 0) options.progress = ProgressMode::Off;
 }
 
-std::string why_not_distributed(const SceneConfig& config) {
-    return config.settings.formulation != Formulation::Total ? not_total : "";
-}
+std::string why_not_distributed(const Settings& settings) { return why_not(settings); }
+
+std::string why_not_distributed(const SceneConfig& config) { return why_not(config.settings); }
 
 template class DistributedSolver<2>;
 template class DistributedSolver<3>;

@@ -5,8 +5,12 @@
 // Usage: mpi_distributed SCENE STEPS THREADS [section.key=value ...]
 //        mpi_distributed --fail SCENE THREADS [section.key=value ...]
 //        mpi_distributed --parts SCENE STEPS THREADS [section.key=value ...]
+//        mpi_distributed --rebalance SCENE STEPS THREADS [section.key=value ...]
 // --fail: the run must go unstable; every rank must stop with the one-process run's message.
 // --parts: each rank passes its own slice of the body (DistributedSolver::from_parts).
+// --rebalance (before SCENE): every reference update adopts the fresh cut of particle counts
+// (a huge particle cost, not the set-up's cut by load) when it differs, so particles
+// change owner (and the test asks that some did).
 // Exits 0 when every check holds on every rank; rank 0 prints one line per check and a summary.
 #include "ulsph/comm/distributed.hpp"
 #include "ulsph/scenes.hpp"
@@ -22,6 +26,7 @@ using namespace ulsph;
 namespace {
 
 int failures = 0;
+bool rebalance_always = false;
 
 void expect(const comm::Communicator& w, bool ok, const std::string& what) {
     const bool all_ok = !w.any(!ok);
@@ -46,6 +51,8 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
     Solver<D> one(setup.body, config.settings, threads);
     one.advance(steps);
     comm::DistributedSolver<D> many(setup.body, config.settings, world, threads);
+    // Every update adopts the fresh cut of particle counts alone (not the set-up's load cut): particles migrate.
+    if (rebalance_always) many.set_rebalancing(-1.0, -1.0, 1e6);
     many.advance(steps);
     const auto& p = many.partition();
     std::string parts;
@@ -57,7 +64,18 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
         std::printf("scene %s: %lld particles on %d ranks (%s owned, %lld ghosts on rank 0), %d threads, %lld steps\n",
                     config.name.c_str(), static_cast<long long>(many.size()), world.size(), parts.c_str(),
                     static_cast<long long>(many.halo().ghosts()), threads, static_cast<long long>(steps));
-    for (Quantity q : {Quantity::Position, Quantity::Velocity, Quantity::J})
+    if (config.settings.formulation != Formulation::Total) {
+        if (world.rank() == 0)
+            std::printf("%lld reference updates, %lld re-partitions (%lld rebalanced; worst imbalance %.3f)\n",
+                        static_cast<long long>(one.reference_updates()), static_cast<long long>(many.repartitions()),
+                        static_cast<long long>(many.rebalances()), many.worst_imbalance());
+        expect(world, one.reference_updates() > 0 && many.repartitions() == one.reference_updates() &&
+                          many.local().reference_updates() == one.reference_updates(),
+               "every reference update of the one-process run re-partitioned the ranks");
+        if (rebalance_always) expect(world, many.rebalances() > 0, "some re-partitions moved the cuts (particles migrated)");
+    }
+    for (Quantity q : {Quantity::Position, Quantity::Velocity, Quantity::J, Quantity::DeformationGradient,
+                       Quantity::ModeIndicator})
         expect(world, same_bits(read_one(one, q), many.read_all(q)),
                std::string(quantity_name(q)) + " of every particle is bitwise the one-process run's");
     const Energies a = one.energies(), b = many.energies();
@@ -153,6 +171,7 @@ int main(int argc, char** argv) {
         const bool fail = !args.empty() && args[0] == "--fail";
         const bool parts = !args.empty() && args[0] == "--parts";
         if (fail || parts) args.erase(args.begin());
+        if (!args.empty() && args[0] == "--rebalance") rebalance_always = true, args.erase(args.begin());
         const std::size_t fixed_args = fail ? 2 : 3;
         if (args.size() < fixed_args) {
             std::fprintf(stderr, "usage: mpi_distributed SCENE STEPS THREADS [key=value ...] | --fail SCENE THREADS [key=value ...]\n");

@@ -3,9 +3,14 @@
 /// halo exchanges as stages of the pipeline, and every reduction combined in the one-process
 /// order, so that a run's bits do not depend on the process count (or the thread count).
 ///
-/// Today: the total Lagrangian formulation, with fixed and symmetry constraints, rigid contact and
-/// external forces; every process is handed the whole body (as the scene builder makes it) and
-/// keeps its part. The updated Lagrangian family is refused with a message.
+/// The total Lagrangian formulation, the standard updated Lagrangian and the stabilized one (the
+/// paper's Hessian difference), with fixed and symmetry constraints and rigid contact; every
+/// process is handed the whole body (as the scene builder makes it) and keeps its part. At every
+/// reference update of the updated family, the processes re-partition: each one's particles go
+/// to every process, which builds the neighbours of the new reference as one process would, cuts
+/// the order again when the load imbalance passed the threshold, and keeps its new part and
+/// ghosts (Solver::repart). The quadratic Hessian form and the filtered reference are refused
+/// with a message.
 #pragma once
 
 #include "ulsph/comm/communicator.hpp"
@@ -71,12 +76,47 @@ public:
     const Communicator& communicator() const { return dist_->communicator(); }
     /// Particles of the whole body.
     Index size() const { return n_; }
-    /// What this process sends per step: bytes (positions and Lambda of the particles its peers
-    /// hold as ghosts) and messages.
+    /// What this process sends per step: bytes (what the exchanges send of the particles its
+    /// peers hold as ghosts: TL and UL positions and Lambda, stabilized positions, f0, P and the
+    /// force records) and messages.
     std::size_t halo_bytes_per_step() const;
-    int halo_messages_per_step() const { return 2 * static_cast<int>(halo_.peers.size()); }
+    int halo_messages_per_step() const { return 2 * exchanges_per_step() * static_cast<int>(halo_.peers.size()); }
+    /// Exchange stages per Evaluate: 2 (TL, UL), 4 (stabilized).
+    int exchanges_per_step() const;
+    /// Re-partitions at reference updates (updated Lagrangian), and how many of them moved the
+    /// cuts (particles changed owner): the imbalance had passed the threshold (default 0.05) and
+    /// a new cut lowered it by more than the gain (default 0.01; with 256-particle chunks, small
+    /// parts cannot always do better).
+    std::int64_t repartitions() const { return repartitions_; }
+    std::int64_t rebalances() const { return rebalances_; }
+    /// The largest imbalance a re-partition met before rebalancing (0 before any).
+    double worst_imbalance() const { return worst_imbalance_; }
+    /// The re-partition's rule, and the particle cost of its loads (pair_loads; tests change it
+    /// to move the cuts).
+    void set_rebalancing(double threshold, double gain, double particle_cost = particle_cost_in_pairs) {
+        rebalance_threshold_ = threshold, rebalance_gain_ = gain, rebalance_particle_cost_ = particle_cost;
+    }
+    /// Collective (rank 0 passes the copy): brings a one-process copy of the body (gather_into's)
+    /// to the last reference update's configuration, if it is not there yet.
+    void reference_into(Solver<D>* whole);
 
 private:
+    struct Dynamic;  ///< x, v (and F, the power vector at an update) in the one-process order
+    void make_part(const NeighbourList& reference, const Dynamic& now, Body<D>& part, BodyPart<D>& info);
+    void reference_update(Solver<D>& s);
+
+    Settings settings_;
+    Body<D> body_;               ///< the whole body as given
+    std::vector<Index> order_;   ///< order_[global] = index in the body
+    std::vector<Index> inverse_; ///< inverse_[body index] = global
+    NeighbourList initial_;      ///< the initial configuration's neighbours, in the global order
+    std::int64_t repartitions_ = 0, rebalances_ = 0;
+    double worst_imbalance_ = 0.0;
+    double rebalance_threshold_ = 0.05, rebalance_gain_ = 0.01, rebalance_particle_cost_ = particle_cost_in_pairs;
+    // The last update's reference (rank 0 only, for the output copy) and the copy's place.
+    std::vector<Vec<D>> ref_x_;
+    std::vector<Mat<D>> ref_F_;
+    std::int64_t ref_step_ = -1, whole_ref_step_ = -1;
     Index n_ = 0;
     Index mine_begin_ = 0, mine_count_ = -1;  ///< from_parts: this process's particles in the whole body
     Partition partition_;
@@ -95,6 +135,9 @@ extern template class DistributedSolver<3>;
 /// gathers the whole body at output times and alone writes the outputs.
 void distributed_runs(RunOptions& options, Communicator comm);
 
+/// Why the settings cannot run on several ranks yet (the quadratic Hessian form, the filtered
+/// reference), or "" if they can.
+std::string why_not_distributed(const Settings& settings);
 /// Why the scene cannot run on several ranks yet (its formulation), or "" if it can.
 std::string why_not_distributed(const SceneConfig& config);
 
