@@ -126,24 +126,29 @@ target_include_directories(ulsph_io PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(ulsph_io PUBLIC ulsph::engine PRIVATE tomlplusplus::tomlplusplus ZLIB::ZLIB)
 
-# ulsph::c: the C API (ulsph/ulsph.h), a shared library holding the engine and io inside it. Only
-# the ulsph_* functions are exported; the static libraries' symbols stay hidden in it.
-add_library(ulsph_c SHARED capi/src/ulsph_c.cpp)
-add_library(ulsph::c ALIAS ulsph_c)
-set_target_properties(ulsph_c PROPERTIES EXPORT_NAME c OUTPUT_NAME ulsph_c C_VISIBILITY_PRESET hidden
-  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
-ulsph_library_options(ulsph_c)
-target_include_directories(ulsph_c PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/capi/include>
-  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(ulsph_c PRIVATE ulsph::io)
-target_link_options(ulsph_c PRIVATE LINKER:--exclude-libs,ALL)
-# Compiled with sanitizers (tools/build --sanitize), the library links their runtimes itself, so
-# that a host built without them (Python) can load it.
+# A C API library: a shared library holding the static libraries it links inside it. Only the
+# ulsph_* functions are exported; the static libraries' symbols stay hidden in it. Compiled with
+# sanitizers (tools/build --sanitize), it links their runtimes itself, so that a host built
+# without them (Python) can load it.
 string(REGEX MATCHALL "-fsanitize=[^ ]+" ulsph_sanitizers "${CMAKE_CXX_FLAGS}")
-if(ulsph_sanitizers)
-  target_link_options(ulsph_c PRIVATE ${ulsph_sanitizers})
-endif()
+function(ulsph_c_library target export source)
+  add_library(${target} SHARED ${source})
+  add_library(ulsph::${export} ALIAS ${target})
+  set_target_properties(${target} PROPERTIES EXPORT_NAME ${export} OUTPUT_NAME ${target} C_VISIBILITY_PRESET hidden
+    CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+  ulsph_library_options(${target})
+  target_include_directories(${target} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/capi/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_options(${target} PRIVATE LINKER:--exclude-libs,ALL)
+  if(ulsph_sanitizers)
+    target_link_options(${target} PRIVATE ${ulsph_sanitizers})
+  endif()
+endfunction()
+
+# ulsph::c: the C API (ulsph/ulsph.h), holding the engine and io.
+ulsph_c_library(ulsph_c c capi/src/ulsph_c.cpp)
+target_link_libraries(ulsph_c PRIVATE ulsph::io)
 
 # MPI (comm/: the partition over ranks and the communicator; distributed runs): AUTO builds it
 # when MPI is found, ON requires it, OFF leaves it out. A build without it compiles nothing of
@@ -163,8 +168,15 @@ elseif(MPI_CXX_FOUND)
   add_library(ulsph_comm comm/src/partition.cpp comm/src/communicator.cpp comm/src/distributed.cpp)
   add_library(ulsph::comm ALIAS ulsph_comm)
   ulsph_library_options(ulsph_comm)
-  target_include_directories(ulsph_comm PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/comm/include>)
+  set_target_properties(ulsph_comm PROPERTIES EXPORT_NAME comm OUTPUT_NAME ulsph_comm)
+  target_include_directories(ulsph_comm PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/comm/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(ulsph_comm PUBLIC ulsph::io ulsph::engine MPI::MPI_CXX)
+  # ulsph::c_mpi: the C API of the distributed engine (ulsph/ulsph_mpi.h), a shared library of its
+  # own holding the engine, io and comm inside it, so that ulsph::c never needs MPI. Its MPI link
+  # interface is the host's MPI target, which the package config adds (ulsphConfig.cmake.in).
+  ulsph_c_library(ulsph_c_mpi c_mpi capi/src/ulsph_c_mpi.cpp)
+  target_link_libraries(ulsph_c_mpi PRIVATE ulsph::comm PUBLIC $<BUILD_INTERFACE:MPI::MPI_CXX>)
   message(STATUS "ulsph: MPI ${MPI_CXX_VERSION} (${MPIEXEC_EXECUTABLE}): building comm/ and the MPI tests")
 else()
   message(STATUS "ulsph: MPI not found (tools/setup installs Open MPI): comm/ and the MPI tests are not built")
@@ -182,7 +194,8 @@ if(ULSPH_BUILD_APP)
   install(TARGETS ulsph RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
-# --- installation and the exported package: find_package(ulsph) gives ulsph::engine, ulsph::io and ulsph::c ---
+# --- installation and the exported package: find_package(ulsph) gives ulsph::engine, ulsph::io and ulsph::c,
+# and with MPI (a package built with ULSPH_HAVE_MPI) ulsph::comm and ulsph::c_mpi ---
 set(ULSPH_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/ulsph)
 install(TARGETS ulsph_engine EXPORT ulsphEngineTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
@@ -193,9 +206,24 @@ install(TARGETS ulsph_io EXPORT ulsphIoTargets
 install(TARGETS ulsph_c EXPORT ulsphCTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-# radial_simd.hpp needs xsimd and is the engine's own business: not installed.
-install(DIRECTORY engine/include/ulsph kernels/include/ulsph io/include/ulsph capi/include/ulsph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
-  PATTERN radial_simd.hpp EXCLUDE)
+# radial_simd.hpp needs xsimd and is the engine's own business: not installed; ulsph_mpi.h only
+# with its library.
+set(ulsph_header_dirs engine/include/ulsph kernels/include/ulsph io/include/ulsph capi/include/ulsph)
+set(ulsph_header_exclude PATTERN radial_simd.hpp EXCLUDE)
+if(NOT ULSPH_HAVE_MPI)
+  list(APPEND ulsph_header_exclude PATTERN ulsph_mpi.h EXCLUDE)
+else()
+  list(APPEND ulsph_header_dirs comm/include/ulsph)
+  install(TARGETS ulsph_comm EXPORT ulsphCommTargets
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS ulsph_c_mpi EXPORT ulsphCMpiTargets
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT ulsphCommTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+  install(EXPORT ulsphCMpiTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
+endif()
+install(DIRECTORY ${ulsph_header_dirs} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} ${ulsph_header_exclude})
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/ulsph/config.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/ulsph)
 install(EXPORT ulsphEngineTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})
 install(EXPORT ulsphIoTargets NAMESPACE ulsph:: DESTINATION ${ULSPH_CMAKE_DIR})

@@ -403,6 +403,17 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> --parts ${cyl} 40 1 discretization.spacing=0.08)
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
+  # The C API of the distributed engine (ulsph_mpi.h) against the one-process C API, and its
+  # refusals, on 2 and 3 ranks.
+  add_executable(c_api_mpi mpi/c_api_mpi.cpp)
+  target_link_libraries(c_api_mpi PRIVATE ulsph::c_mpi ulsph::c ulsph_warnings)
+  foreach(ranks 2 3)
+    add_test(NAME "mpi: the C API on ${ranks} ranks, each passing its own particles, is bitwise one process's and refuses a wrong argument on every rank"
+      COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS} $<TARGET_FILE:c_api_mpi>
+              ${MPIEXEC_POSTFLAGS})
+    set_tests_properties("mpi: the C API on ${ranks} ranks, each passing its own particles, is bitwise one process's and refuses a wrong argument on every rank"
+      PROPERTIES TIMEOUT 120 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}" PASS_REGULAR_EXPRESSION "c_api_mpi: ${ranks} ranks, 0 failures")
+  endforeach()
   # The command line under the launcher: the same history, frames and .pvd bytes as one process,
   # a completed and a failed run (exit 3 on every rank, the failure in summary.json).
   function(ulsph_mpi_run_test name ranks code)

@@ -2,6 +2,8 @@
 // code with the C++ message kept as this thread's last error, and nothing throws across.
 #include "ulsph/ulsph.h"
 
+#include "status.hpp"
+
 #include "ulsph/output.hpp"
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
@@ -23,52 +25,13 @@ struct ulsph_solver {
 
 namespace {
 
-thread_local std::string last_error;
-thread_local int last_status = 0;
-
-/// Records a failure of `function`; never throws (without memory for the message, it stays empty).
-int fail(const char* function, int status, const char* prefix, const char* what) noexcept {
-    last_status = status;
-    try {
-        last_error = std::string(function) + ": " + prefix + what;
-    } catch (...) {
-        last_error.clear();
-    }
-    return status;
-}
-
-/// Runs body, mapping what it throws to a status code (README, "Exit codes", as the CLI does).
-template <class Body>
-int guarded(const char* function, Body&& body) noexcept {
-    try {
-        body();
-        return 0;
-    } catch (const ulsph::SimulationFailure& e) {
-        return fail(function, 3, "", e.what());
-    } catch (const ulsph::SceneError& e) {
-        return fail(function, 2, "", e.what());
-    } catch (const std::invalid_argument& e) {  // SettingError, a bad body or argument
-        return fail(function, 2, "", e.what());
-    } catch (const std::bad_alloc&) {
-        return fail(function, 4, "", "out of memory (lower the resolution: raise discretization.spacing)");
-    } catch (const ulsph::OutputError& e) {
-        return fail(function, 4, "output error: ", e.what());
-    } catch (const std::filesystem::filesystem_error& e) {
-        return fail(function, 4, "output error: ", e.what());
-    } catch (const std::logic_error& e) {  // a host stage reading a field nothing provides
-        return fail(function, 2, "", e.what());
-    } catch (const std::exception& e) {
-        return fail(function, 1, "internal error: ", e.what());
-    } catch (...) {
-        return fail(function, 1, "internal error: ", "an unknown exception");
-    }
-}
-
-[[noreturn]] void bad_argument(const std::string& what) { throw std::invalid_argument(what); }
-
-void require(const void* p, const char* name) {
-    if (!p) bad_argument(std::string(name) + " is NULL");
-}
+using ulsph::capi::fail;
+using ulsph::capi::guarded;
+using ulsph::capi::last_error;
+using ulsph::capi::last_status;
+using ulsph::capi::bad_argument;
+using ulsph::capi::count_of;
+using ulsph::capi::require;
 
 /// Calls f with the solver of either dimension.
 template <class F>
@@ -76,8 +39,6 @@ decltype(auto) visit(const ulsph_solver* s, F&& f) {
     require(s, "the solver");
     return std::visit([&](auto& p) -> decltype(auto) { return f(*p); }, s->solver);
 }
-
-std::size_t count_of(long n, int per_particle) { return static_cast<std::size_t>(n) * static_cast<std::size_t>(per_particle); }
 
 template <int D>
 ulsph_solver* make(std::unique_ptr<ulsph::Solver<D>> solver) {
