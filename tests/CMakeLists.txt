@@ -414,6 +414,20 @@ if(ULSPH_HAVE_MPI)
     set_tests_properties("mpi: the C API on ${ranks} ranks, each passing its own particles, is bitwise one process's and refuses a wrong argument on every rank"
       PROPERTIES TIMEOUT 120 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}" PASS_REGULAR_EXPRESSION "c_api_mpi: ${ranks} ranks, 0 failures")
   endforeach()
+  # The hosts of examples/ on 2 ranks, built against the installed package (tests/installed): each
+  # rank's own particles against the same particles of a one-process run, bitwise. The Python host
+  # says it skips when mpi4py is missing (ctest reports it skipped).
+  set(c_cantilever_mpi "examples: a C host's cantilever on 2 ranks through ulsph_mpi.h, each rank its own particles, is bitwise one process's")
+  set(python_host_mpi "examples: a Python host on 2 ranks through libulsph_c_mpi.so and mpi4py's comm.py2f() is bitwise one process's")
+  add_test(NAME ${c_cantilever_mpi}
+    COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 ${MPIEXEC_PREFLAGS} ${examples_bin}/cantilever_mpi ${MPIEXEC_POSTFLAGS})
+  add_test(NAME ${python_host_mpi}
+    COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 ${MPIEXEC_PREFLAGS} /usr/bin/python3 ${MPIEXEC_POSTFLAGS}
+      ${PROJECT_SOURCE_DIR}/examples/python_host.py --mpi ${installed}/prefix/lib/libulsph_c.so
+      ${installed}/prefix/lib/libulsph_c_mpi.so ${cyl} discretization.spacing=0.08 scene.end_time=0.05)
+  set_tests_properties(${c_cantilever_mpi} ${python_host_mpi} PROPERTIES FIXTURES_REQUIRED installed TIMEOUT 120
+    LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+  set_tests_properties(${python_host_mpi} PROPERTIES SKIP_REGULAR_EXPRESSION "skipping the two-rank run")
   # The command line under the launcher: the same history, frames and .pvd bytes as one process,
   # a completed and a failed run (exit 3 on every rank, the failure in summary.json).
   function(ulsph_mpi_run_test name ranks code)
