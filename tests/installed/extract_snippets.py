@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """Writes every ```cpp, ```c and ```python block of the given Markdown files to OUT_DIR as its own
-file, and OUT_DIR/snippets.txt with one line per block: file|language|has_main|source:line.
+file, and OUT_DIR/snippets.txt with one line per block: file|language|has_main|source:line|mpi,
+mpi 1 for a block that includes the MPI part (ulsph/comm/..., ulsph/ulsph_mpi.h): it is built only
+against a package with MPI, and run under the MPI launcher.
 
-Also writes OUT_DIR/unity.cpp: every C++ block in one translation unit (each in a namespace of its
+Also writes OUT_DIR/unity.cpp: every C++ block but the MPI ones in one translation unit (each in a namespace of its
 own, after the union of their #include lines; `unity NAME ARGS...` runs NAME's main), which
 compiles in a fraction of the time of one translation unit per block.
 
@@ -39,7 +41,8 @@ def main():
             with open(out / name, "a") as f:
                 f.write(body)
             has_main = lang != "python" and re.search(r"\bint main\s*\(", body) is not None
-            manifest.append(f"{name}|{lang}|{int(has_main)}|{doc.name}:{start + 1}")
+            mpi = re.search(r'^#include [<"]ulsph/(comm/|ulsph_mpi\.h)', body, re.M) is not None
+            manifest.append(f"{name}|{lang}|{int(has_main)}|{doc.name}:{start + 1}|{int(mpi)}")
             k = end + 1
     (out / "snippets.txt").write_text("\n".join(manifest) + "\n")
     write_unity(out, [m.split("|") for m in manifest])
@@ -48,8 +51,8 @@ def main():
 
 def write_unity(out, entries):
     includes, blocks, calls = [], [], []
-    for name, lang, has_main, where in entries:
-        if lang != "cpp":
+    for name, lang, has_main, where, mpi in entries:
+        if lang != "cpp" or mpi == "1":  # the MPI blocks are their own programs
             continue
         ns = "snippet_" + name.split(".")[0]
         lines = (out / name).read_text().splitlines()[1:]
