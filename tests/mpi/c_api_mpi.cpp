@@ -140,6 +140,26 @@ int main(int argc, char** argv) {
     ulsph_destroy(one);
     ulsph_mpi_destroy(many);
 
+    // An unstable run (a fixed time step far above the stable one): status 3 on every rank with
+    // the one-process run's message, the particle in the concatenated numbering.
+    {
+        const std::string opts = "[discretization]\nspacing = 0.01\ndt = 0.004\n[material]\nshear_modulus = 0.3571e6\n"
+                                 "bulk_modulus = 1.67e6\n";
+        ulsph_solver* a = ulsph_create(2, n, wx.data(), wv.data(), wvol.data(), opts.c_str(), 1);
+        ulsph_mpi_solver* b = ulsph_mpi_create(world, 2, mine, mx.data(), mv.data(), mvol.data(), mfixed.data(),
+                                               static_cast<long>(mfixed.size()), opts.c_str(), 1);
+        int sa = a ? ulsph_fix(a, wfixed.data(), static_cast<long>(wfixed.size())) : 1, sb = b ? 0 : 1;
+        for (int k = 0; k < 400 && sa == 0; ++k) sa = ulsph_step(a, 1);
+        for (int k = 0; k < 400 && sb == 0; ++k) sb = ulsph_mpi_step(b, 1);
+        const std::string ea = ulsph_last_error(), eb = ulsph_mpi_last_error();
+        const std::string prefix_a = "ulsph_step: ", prefix_b = "ulsph_mpi_step: ";
+        expect(sa == 3 && sb == 3 && ea.rfind(prefix_a, 0) == 0 && eb.rfind(prefix_b, 0) == 0 &&
+                   ea.substr(prefix_a.size()) == eb.substr(prefix_b.size()) && same_everywhere(eb),
+               "an unstable run is status 3 on every rank with the one-process run's message: " + eb);
+        ulsph_destroy(a);
+        ulsph_mpi_destroy(b);
+    }
+
     // Refused at creation, on every rank.
     const double x1[] = {0.0, 0.0, 0.01, 0.0}, vol1[] = {1e-4, 1e-4};
     const double xr[] = {0.02 * rank, 1.0, 0.02 * rank + 0.01, 1.0};
