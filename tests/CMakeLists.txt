@@ -403,25 +403,28 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> --parts ${cyl} 40 1 discretization.spacing=0.08)
   ulsph_mpi_test("an unstable TL run on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${cyl} 1 discretization.spacing=0.08 discretization.dt=0.004)
-  # The command line under the launcher: the same history, frames and .pvd bytes as one process,
-  # a completed and a failed run (exit 3 on every rank, the failure in summary.json).
+  # The command line under the launcher: the same history bytes as one process, and frames (a
+  # .pvtu per frame, a piece per rank) that VTK reads as the one-process frames, bitwise after
+  # ordering by body index (mpi/check_pvtu.py); a completed and a failed run (exit 3 on every
+  # rank, the failure in summary.json).
   function(ulsph_mpi_run_test name ranks code)
     string(REPLACE ";" "|" args "${ARGN}")
     string(MAKE_C_IDENTIFIER "${name}" dir)
     add_test(NAME "mpi: ${name}"
       COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:ulsph> -DMPIEXEC=${MPIEXEC_EXECUTABLE} -DRANKS=${ranks}
         -DEXPECT_CODE=${code} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/${dir} "-DARGS=${args}"
+        -DPYTHON=/usr/bin/python3 -DFRAME_CHECK=${CMAKE_CURRENT_SOURCE_DIR}/mpi/check_pvtu.py
         -P ${CMAKE_CURRENT_SOURCE_DIR}/mpi/compare_run.cmake)
     set_tests_properties("mpi: ${name}" PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
   endfunction()
   if(TARGET ulsph)
-    ulsph_mpi_run_test("ulsph run of the TL cylinder on 2 ranks writes one process's history, frames and .pvd" 2 0
+    ulsph_mpi_run_test("ulsph run of the TL cylinder on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.2 --threads 1)
-    ulsph_mpi_run_test("ulsph run of the TL plate on 3 ranks x 2 threads writes one process's history, frames and .pvd" 3 0
-      run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --threads 2)
-    ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force, frames and .pvd" 2 0
+    ulsph_mpi_run_test("ulsph run of the TL plate on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
+      run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --set output.frames=true --threads 2)
+    ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force and .pvtu frames VTK reads as one process's" 2 0
       run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
-    ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's outputs and failure" 2 3
+    ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
       COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/mpi/check_interrupt_mpi.py ${MPIEXEC_EXECUTABLE}

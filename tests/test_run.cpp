@@ -238,6 +238,54 @@ TEST_CASE("a rerun into the same folder removes the earlier frames and keeps oth
     fs::remove_all(out);
 }
 
+TEST_CASE("a distributed run's frames: a piece per process, a .pvtu naming them, and a rerun removes them all") {
+    const fs::path out = fresh("pvtu");
+    prepare_output_folder(out);
+    FrameData f;  // two pieces of two and one particles
+    f.points = 2;
+    f.position = {0, 0, 0, 1, 0, 0};
+    f.id = {1, 2};
+    f.arrays = {{"J", 1, {1.0, 1.0}}, {"velocity", 3, {0, 0, 0, 0, 0, 0}}};
+    FrameData g = f;
+    g.points = 1;
+    g.position = {2, 0, 0};
+    g.id = {0};
+    g.arrays = {{"J", 1, {1.0}}, {"velocity", 3, {0, 0, 0}}};
+    {
+        FrameWriter w(out, "cyl"), other(out, "cyl");  // process 0's writer and process 1's
+        for (int frame = 0; frame < 2; ++frame) {
+            const double b0 = w.write_piece(0.5 * frame, f, 0);
+            const double b1 = other.write_piece(0.5 * frame, g, 1);
+            w.write_parallel(0.5 * frame, f, 2, b0 + b1);
+        }
+        CHECK(w.frames() == 2);
+        CHECK(other.frames() == 0);  // the other process lists nothing
+        double bytes = 0.0;
+        for (const auto& e : fs::directory_iterator(out / "frames")) bytes += double(fs::file_size(e.path()));
+        CHECK(w.bytes() == bytes);
+        CHECK_THROWS_AS(w.write_parallel(1.0, f, 2, 0.0), std::logic_error);  // no piece of a third frame yet
+    }
+    const std::string pvtu = slurp(out / "frames" / "cyl_00001.pvtu");
+    CHECK(has(pvtu, "<VTKFile type=\"PUnstructuredGrid\""));
+    CHECK(has(pvtu, "<PDataArray type=\"Int64\" Name=\"id\"/>"));
+    CHECK(has(pvtu, "<PDataArray type=\"Float32\" Name=\"velocity\" NumberOfComponents=\"3\"/>"));
+    CHECK(has(pvtu, "<PPoints>\n<PDataArray type=\"Float32\" NumberOfComponents=\"3\"/>\n</PPoints>"));
+    CHECK(has(pvtu, "<Piece Source=\"cyl_00001_0.vtu\"/>\n<Piece Source=\"cyl_00001_1.vtu\"/>"));
+    CHECK(has(slurp(out / "frames" / "cyl_00001_1.vtu"), "NumberOfPoints=\"1\""));
+    const std::string pvd = slurp(out / "cyl.pvd");
+    CHECK(has(pvd, "timestep=\"0.5\" part=\"0\" file=\"frames/cyl_00001.pvtu\""));
+    // A run killed while writing leaves temporaries; the next run's clean-up takes them too.
+    std::ofstream(out / "frames" / "cyl_00002.pvtu.tmp") << "half";
+    std::ofstream(out / "frames" / "cyl_00002_0.vtu.tmp") << "half";
+    std::ofstream(out / "frames" / "picture.png") << "mine";
+    prepare_output_folder(out);
+    std::vector<std::string> left;
+    for (const auto& e : fs::directory_iterator(out / "frames")) left.push_back(e.path().filename().string());
+    CHECK(left == std::vector<std::string>{"picture.png"});
+    CHECK_FALSE(fs::exists(out / "cyl.pvd"));
+    fs::remove_all(out);
+}
+
 namespace {
 
 /// A full disk, as far as this process's writes go: files cannot grow past `bytes` (RLIMIT_FSIZE,

@@ -1,9 +1,11 @@
 """Reads the VTU frames and .pvd index that ulsph writes: zlib-compressed appended raw binary
-(current), or inline base64 binary (frames of earlier versions); UInt64 headers.
+(current), or inline base64 binary (frames of earlier versions); UInt64 headers. A distributed
+run's .pvtu frame reads as its pieces concatenated in rank order (the one-process order).
 
     import vtu; frame = vtu.read("out/bending_cylinder/frames/bending_cylinder_00010.vtu")
     frame["points"], frame["displacement"], frame["time"]
 """
+import os
 import base64
 import struct
 import xml.etree.ElementTree as ET
@@ -44,8 +46,25 @@ def _decode_appended(blob, offset, dtype, compressed):
     return np.frombuffer(b"".join(parts), dtype=dtype)
 
 
+def read_pvtu(path):
+    """A .pvtu frame: its pieces (Source relative to the .pvtu) read and concatenated in order;
+    "pieces" is their number."""
+    root = ET.parse(path).getroot()
+    if root.get("type") != "PUnstructuredGrid":
+        raise ValueError(f"{path}: VTKFile type {root.get('type')}, expected PUnstructuredGrid")
+    sources = [p.get("Source") for p in root.find("PUnstructuredGrid").findall("Piece")]
+    parts = [read(os.path.join(os.path.dirname(path), s)) for s in sources]
+    names = [a.get("Name") for a in root.find("PUnstructuredGrid/PPointData")]
+    out = {"n": sum(p["n"] for p in parts), "time": parts[0]["time"] if parts else None, "pieces": len(parts)}
+    for key in ["points"] + names:
+        out[key] = np.concatenate([p[key] for p in parts])
+    return out
+
+
 def read(path):
     """Returns a dict: n, points (n x 3), time, and every point-data array (n or n x k)."""
+    if str(path).endswith(".pvtu"):
+        return read_pvtu(path)
     raw = open(path, "rb").read()
     marker = raw.find(b"<AppendedData")
     blob = b""

@@ -370,6 +370,11 @@ public:
         return whole_.get();
     }
     int max_of(int v) override { return static_cast<int>(comm_.max(static_cast<double>(v))); }
+    double sum_of(double v) override {
+        double s = 0.0;  // in rank order: the same bits on every rank
+        for (double x : gather_all(comm_, std::vector<double>{v})) s += x;
+        return s;
+    }
     int rank() const override { return comm_.rank(); }
     int processes() const override { return comm_.size(); }
 

@@ -94,7 +94,10 @@ void prepare_output_folder(const std::filesystem::path& dir) {
         if (fs::is_directory(frames))
             for (const auto& e : fs::directory_iterator(frames)) {
                 const std::string n = e.path().filename().string();
-                if (e.is_regular_file() && (n.ends_with(".vtu") || n.ends_with(".vtu.tmp"))) stale.push_back(e.path());
+                // One-process frames, a distributed run's .pvtu frames and their pieces.
+                if (e.is_regular_file() && (n.ends_with(".vtu") || n.ends_with(".vtu.tmp") || n.ends_with(".pvtu") ||
+                                            n.ends_with(".pvtu.tmp")))
+                    stale.push_back(e.path());
             }
         for (const auto& p : stale) fs::remove(p);
         if (fs::is_directory(frames) && fs::is_empty(frames)) fs::remove(frames);
@@ -150,19 +153,24 @@ FrameWriter::FrameWriter(std::filesystem::path dir, std::string stem) : dir_(std
     on_disk(dir_ / "frames", "create", [&] { std::filesystem::create_directories(dir_ / "frames"); });
 }
 
-void FrameWriter::write(double time, const FrameData& f) {
-    char name[64];
-    std::snprintf(name, sizeof(name), "%05d.vtu", frames());
-    const std::string rel = "frames/" + stem_ + "_" + name;
+namespace {
+
+/// <DataArray .../> or <PDataArray .../> (no format or offset) of the given type and components.
+std::string array_tag(const char* tag, const char* type, const std::string& name, int components) {
+    std::ostringstream a;
+    a << "<" << tag << " type=\"" << type << "\"";
+    if (!name.empty()) a << " Name=\"" << name << "\"";
+    if (components > 1) a << " NumberOfComponents=\"" << components << "\"";
+    return a.str();
+}
+
+/// A whole VTU file: the frame's points as vertices, its point data and time.
+std::string vtu_text(double time, const FrameData& f) {
     const Index n = f.points;
     AppendedData data;
     auto array = [](const char* type, const std::string& array_name, int components, std::size_t offset) {
-        std::ostringstream a;
-        a << "<DataArray type=\"" << type << "\"";
-        if (!array_name.empty()) a << " Name=\"" << array_name << "\"";
-        if (components > 1) a << " NumberOfComponents=\"" << components << "\"";
-        a << " format=\"appended\" offset=\"" << offset << "\"/>\n";
-        return a.str();
+        return array_tag("DataArray", type, array_name, components) + " format=\"appended\" offset=\"" +
+               std::to_string(offset) + "\"/>\n";
     };
     std::ostringstream s;
     s << "<?xml version=\"1.0\"?>\n"
@@ -190,8 +198,51 @@ void FrameWriter::write(double time, const FrameData& f) {
     std::string text = s.str();
     text += data.data();
     text += "\n</AppendedData>\n</VTKFile>\n";
+    return text;
+}
+
+}  // namespace
+
+std::string FrameWriter::frame_name(int frame, const std::string& suffix) const {
+    char number[16];
+    std::snprintf(number, sizeof(number), "%05d", frame);
+    return "frames/" + stem_ + "_" + number + suffix;
+}
+
+void FrameWriter::write(double time, const FrameData& f) {
+    const std::string rel = frame_name(frames(), ".vtu");
+    const std::string text = vtu_text(time, f);
     write_file_atomically(dir_ / rel, text);
     bytes_ += static_cast<double>(text.size());
+    entries_.emplace_back(time, rel);
+    write_index();
+}
+
+double FrameWriter::write_piece(double time, const FrameData& piece, int rank) {
+    const std::string text = vtu_text(time, piece);
+    write_file_atomically(dir_ / frame_name(pieces_, "_" + std::to_string(rank) + ".vtu"), text);
+    ++pieces_;
+    return static_cast<double>(text.size());
+}
+
+void FrameWriter::write_parallel(double time, const FrameData& layout, int pieces, double piece_bytes) {
+    if (pieces_ != frames() + 1)
+        throw std::logic_error("FrameWriter::write_parallel: this process has not written its piece of the frame");
+    const std::string rel = frame_name(frames(), ".pvtu");
+    // VTK's PUnstructuredGrid: the arrays' types and components, then each piece's file,
+    // relative to the .pvtu (they are beside it). The time is in each piece's field data.
+    std::ostringstream s;
+    s << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
+      << "<PUnstructuredGrid GhostLevel=\"0\">\n<PPointData>\n"
+      << array_tag("PDataArray", "Int64", "id", 1) << "/>\n";
+    for (const auto& a : layout.arrays) s << array_tag("PDataArray", "Float32", a.name, a.components) << "/>\n";
+    s << "</PPointData>\n<PPoints>\n" << array_tag("PDataArray", "Float32", "", 3) << "/>\n</PPoints>\n";
+    const std::string base = std::filesystem::path(frame_name(frames(), "")).filename().string();
+    for (int r = 0; r < pieces; ++r) s << "<Piece Source=\"" << base << "_" << r << ".vtu\"/>\n";
+    s << "</PUnstructuredGrid>\n</VTKFile>\n";
+    write_file_atomically(dir_ / rel, s.str());
+    bytes_ += piece_bytes + static_cast<double>(s.str().size());
     entries_.emplace_back(time, rel);
     write_index();
 }

@@ -138,6 +138,27 @@ std::string failure_message(const SceneConfig& c, const RunEstimate& est, const 
     return s.str();
 }
 
+/// Collective: a distributed run's frame, each process's piece from its own particles, then
+/// (once every piece is on disk) process 0's .pvtu and .pvd. A piece that cannot be written
+/// fails the run on every process (OutputError) before anything lists the frame.
+template <int D>
+void write_pieces(SolverGroup<D>& group, FrameWriter& frames, double time) {
+    const Solver<D>& sv = group.stepper();
+    const State<D>& st = sv.state();
+    const FrameData piece = frame_of<D>(sv, sv.mode_indicator(), st.owned_begin, st.owned_end());
+    std::string error;
+    double bytes = 0.0;
+    try {
+        bytes = frames.write_piece(time, piece, group.rank());
+    } catch (const OutputError& e) {
+        error = e.what();
+    }
+    if (group.max_of(error.empty() ? 0 : 1) != 0)
+        throw OutputError(error.empty() ? "another process could not write its piece of the frame" : error);
+    bytes = group.sum_of(bytes);
+    if (group.rank() == 0) frames.write_parallel(time, piece, group.processes(), bytes);
+}
+
 template <int D>
 RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     const auto t_start = Clock::now();
@@ -205,7 +226,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         }
         if (writer) history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
         table.columns = cols;
-        if (c.write_frames && writer) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
+        // Several processes: each writes its piece of every frame, in the folder process 0 has
+        // cleaned by the time it joins this collective call.
+        if (group) group->max_of(0);
+        if (c.write_frames && (writer || group)) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
         // The planned count at the solver's initial step (the operator bound may already have
         // shrunk it); the loop itself runs to end_time, since dt may change at reference updates.
@@ -247,8 +271,9 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 }
                 history->row(row);
                 table.rows.push_back(row);
-                if (frames) frames->write(sv.time(), frame_of<D>(osv, mode));
+                if (frames && !group) frames->write(sv.time(), frame_of<D>(osv, mode));
             }
+            if (due && group && frames) write_pieces(*group, *frames, sv.time());
             if (due) {
                 // The next output time after this one, computed rather than stepped so that a
                 // tiny output.every cannot loop.
@@ -426,8 +451,13 @@ std::vector<std::string> run_warnings(const HistoryTable& h, bool has_shapes, co
 
 template <int D>
 FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
+    return frame_of<D>(sv, mode_indicator, 0, sv.size());
+}
+
+template <int D>
+FrameData frame_of(const Solver<D>& sv, const std::vector<double>& mode_indicator, Index begin, Index end) {
     FrameData f;
-    const Index n = sv.size();
+    const Index n = end - begin;
     f.points = n;
     f.position.resize(static_cast<std::size_t>(3 * n), 0.0);
     f.id.resize(static_cast<std::size_t>(n));
@@ -436,17 +466,19 @@ FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
     FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array mode{"mode_indicator", 1, std::move(mode_indicator)};
+    FrameData::Array mode{"mode_indicator", 1,
+                          std::vector<double>(mode_indicator.begin() + static_cast<std::ptrdiff_t>(begin),
+                                              mode_indicator.begin() + static_cast<std::ptrdiff_t>(end))};
     const auto v = sv.synchronized_velocity();
-    for (Index i = 0; i < n; ++i) {
-        const std::size_t k = static_cast<std::size_t>(i);
+    for (Index i = begin; i < end; ++i) {
+        const auto k = static_cast<std::size_t>(i - begin);
         const Vec<D> x = sv.position(i), X = sv.initial_position(i);
         for (int a = 0; a < D; ++a) {
             f.position[3 * k + a] = x[a];
             disp.values[3 * k + a] = x[a] - X[a];
-            vel.values[3 * k + a] = v[k][a];
+            vel.values[3 * k + a] = v[static_cast<std::size_t>(i)][a];
         }
-        f.id[k] = sv.state().original_id[k];
+        f.id[k] = sv.state().original_id[static_cast<std::size_t>(i)];
         J.values[k] = sv.deformation_gradient(i).determinant();
         const Eigen::Matrix3d s = sv.cauchy_stress(i);
         vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
@@ -458,6 +490,8 @@ FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
 
 template FrameData frame_of<2>(const Solver<2>&, std::vector<double>);
 template FrameData frame_of<3>(const Solver<3>&, std::vector<double>);
+template FrameData frame_of<2>(const Solver<2>&, const std::vector<double>&, Index, Index);
+template FrameData frame_of<3>(const Solver<3>&, const std::vector<double>&, Index, Index);
 
 template <int D>
 SceneSetup<D> prepare_scene(const SceneConfig& c, const RunLimits& limits, RunEstimate& estimate,

@@ -1,7 +1,9 @@
-# `ulsph run` on one process and under the MPI launcher on RANKS ranks: the history, every frame
-# and the .pvd must be the same bytes, and both summaries say the same status.
+# `ulsph run` on one process and under the MPI launcher on RANKS ranks: history.csv must be the
+# same bytes, the frames (one .vtu per frame against one .pvtu per frame of RANKS pieces) the same
+# points and arrays as VTK reads them (FRAME_CHECK, a Python script: check_pvtu.py), and both
+# summaries say the same status.
 #   -DPROGRAM=ulsph -DMPIEXEC=... -DRANKS=N -DOUT=dir -DARGS=run|scene|--set|...   (| separates)
-#   -DEXPECT_CODE=code (both runs, default 0)
+#   -DPYTHON=python3 -DFRAME_CHECK=check_pvtu.py -DEXPECT_CODE=code (both runs, default 0)
 string(REPLACE "|" ";" ARGS "${ARGS}")
 if(NOT DEFINED EXPECT_CODE)
   set(EXPECT_CODE 0)
@@ -13,10 +15,10 @@ execute_process(COMMAND ${MPIEXEC} -n ${RANKS} ${PROGRAM} ${ARGS} --out ${OUT}/m
 if(NOT code1 EQUAL EXPECT_CODE OR NOT code2 EQUAL EXPECT_CODE)
   message(FATAL_ERROR "exit codes ${code1} (one process) and ${code2} (${RANKS} ranks), expected ${EXPECT_CODE}\n${o1}${e1}\n---\n${o2}${e2}")
 endif()
-file(GLOB_RECURSE files RELATIVE ${OUT}/one ${OUT}/one/*.csv ${OUT}/one/*.vtu ${OUT}/one/*.pvd)
+file(GLOB_RECURSE files RELATIVE ${OUT}/one ${OUT}/one/*.csv)
 list(LENGTH files n)
 if(n EQUAL 0)
-  message(FATAL_ERROR "the one-process run wrote no history or frames")
+  message(FATAL_ERROR "the one-process run wrote no history")
 endif()
 foreach(f IN LISTS files)
   execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/one/${f} ${OUT}/many/${f} RESULT_VARIABLE diff)
@@ -24,6 +26,20 @@ foreach(f IN LISTS files)
     message(FATAL_ERROR "${f} differs between one process and ${RANKS} ranks")
   endif()
 endforeach()
+# A scene with output.frames = false writes none on any number of ranks.
+file(GLOB_RECURSE frames1 ${OUT}/one/*.vtu ${OUT}/one/*.pvd)
+file(GLOB_RECURSE framesN ${OUT}/many/*.vtu ${OUT}/many/*.pvtu ${OUT}/many/*.pvd)
+if(frames1)
+  execute_process(COMMAND ${PYTHON} ${FRAME_CHECK} ${OUT}/one ${OUT}/many ${RANKS}
+    RESULT_VARIABLE frame_code OUTPUT_VARIABLE frame_out ERROR_VARIABLE frame_err)
+  if(NOT frame_code EQUAL 0)
+    message(FATAL_ERROR "the frames of ${RANKS} ranks are not the one-process frames:\n${frame_out}${frame_err}")
+  endif()
+elseif(framesN)
+  message(FATAL_ERROR "one process wrote no frames, ${RANKS} ranks wrote ${framesN}")
+else()
+  set(frame_out "no frames on either (output.frames = false)")
+endif()
 file(READ ${OUT}/one/summary.json s1)
 file(READ ${OUT}/many/summary.json s2)
 string(REGEX MATCH "\"status\": \"[a-z]+\"" st1 "${s1}")
@@ -31,4 +47,4 @@ string(REGEX MATCH "\"status\": \"[a-z]+\"" st2 "${s2}")
 if(NOT st1 STREQUAL st2)
   message(FATAL_ERROR "summaries differ: ${st1} against ${st2}")
 endif()
-message(STATUS "same bytes in ${n} files (${st1}), ${RANKS} ranks against one process\n${o2}${e2}")
+message(STATUS "the same history bytes (${st1}), ${RANKS} ranks against one process; ${frame_out}\n${o2}${e2}")

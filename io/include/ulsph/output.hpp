@@ -1,5 +1,5 @@
 /// Output writers: history.csv, VTU frames (zlib-compressed appended binary) with a ParaView .pvd
-/// index, summary.json. Every file is written so that what is on disk stays readable if the run
+/// index (a distributed run: a .pvtu per frame naming one VTU piece per process), summary.json. Every file is written so that what is on disk stays readable if the run
 /// stops: rows are flushed as they come, frames and the index are written to a temporary name and
 /// renamed into place.
 #pragma once
@@ -22,7 +22,7 @@ public:
 };
 
 /// Creates the run's folder and removes what an earlier run left there: summary.json,
-/// history.csv, the frames/ VTU files, ulsph's .pvd indexes and temporaries. Other files are kept.
+/// history.csv, the frames/ VTU and PVTU files, ulsph's .pvd indexes and temporaries. Other files are kept.
 void prepare_output_folder(const std::filesystem::path& dir);
 
 class HistoryWriter {
@@ -55,6 +55,16 @@ public:
     /// Frames go to dir/frames/<stem>_NNNNN.vtu, the index to dir/<stem>.pvd.
     FrameWriter(std::filesystem::path dir, std::string stem);
     void write(double time, const FrameData& frame);
+
+    /// A run over several processes writes each frame in two parts. First every process writes
+    /// its own particles, frames/<stem>_NNNNN_<rank>.vtu (a VTU frame of its own), and gets the
+    /// piece's bytes; nothing lists it yet.
+    double write_piece(double time, const FrameData& piece, int rank);
+    /// Then, once every piece of the frame is on disk, process 0 writes frames/<stem>_NNNNN.pvtu
+    /// naming the `pieces` pieces in rank order (its arrays those of `layout`, any piece's data)
+    /// and lists it in the .pvd. `piece_bytes` is all the pieces' bytes (for bytes()).
+    void write_parallel(double time, const FrameData& layout, int pieces, double piece_bytes);
+
     int frames() const { return static_cast<int>(entries_.size()); }
     /// Bytes of all frame files written so far.
     double bytes() const { return bytes_; }
@@ -62,9 +72,12 @@ public:
 
 private:
     void write_index() const;
+    /// frames/<stem>_NNNNN followed by `suffix`.
+    std::string frame_name(int frame, const std::string& suffix) const;
     std::filesystem::path dir_;
     std::string stem_;
     std::vector<std::pair<double, std::string>> entries_;
+    int pieces_ = 0;  ///< frames this process has written a piece of
     double bytes_ = 0.0;
 };
 

@@ -25,8 +25,10 @@ enum class ProgressMode {
 };
 
 /// One scene run by several processes (comm::distributed_runs makes these for the command line,
-/// so that this library needs no MPI). The runner steps `stepper()` on every process alike and
-/// writes its outputs from process 0, reading the whole body from `gather()`.
+/// so that this library needs no MPI). The runner steps `stepper()` on every process alike;
+/// process 0 writes history.csv and summary.json, reading the whole body from `gather()`, and
+/// each frame is a .pvtu of process 0 naming one VTU piece per process, each written by its
+/// process from its stepper's own particles (State::owned_begin, owned_end()).
 template <int D>
 class SolverGroup {
 public:
@@ -39,6 +41,8 @@ public:
     virtual const Solver<D>* gather() = 0;
     /// Collective: the largest v over the processes (a signal seen by one stops them all).
     virtual int max_of(int v) = 0;
+    /// Collective: the sum of v over the processes.
+    virtual double sum_of(double v) = 0;
     virtual int rank() const = 0;
     virtual int processes() const = 0;
 };
@@ -110,5 +114,9 @@ std::vector<std::string> run_warnings(const HistoryTable& history, bool has_shap
 /// zero-energy-mode indicator (internal order) and the body index `id`.
 template <int D>
 FrameData frame_of(const Solver<D>& solver, std::vector<double> mode_indicator);
+/// The same for the solver's particles [begin, end) only (a process's own ones), mode_indicator
+/// still the solver's whole vector.
+template <int D>
+FrameData frame_of(const Solver<D>& solver, const std::vector<double>& mode_indicator, Index begin, Index end);
 
 }  // namespace ulsph
