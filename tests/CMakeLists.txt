@@ -431,6 +431,13 @@ if(ULSPH_HAVE_MPI)
         $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
     set_tests_properties("mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
       PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+    # The estimate per rank: printed first, bounding the largest part, its ghosts and each
+    # rank's peak memory; the guard refuses a run over the limit per rank (exit 2, nothing written).
+    add_test(NAME "mpi: ulsph run on 3 ranks prints its estimate per rank, which bounds each rank's peak, and the guard refuses a run over the limit per rank"
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/mpi/check_estimate_mpi.py ${MPIEXEC_EXECUTABLE}
+        $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
+    set_tests_properties("mpi: ulsph run on 3 ranks prints its estimate per rank, which bounds each rank's peak, and the guard refuses a run over the limit per rank"
+      PROPERTIES TIMEOUT 180 LABELS "mpi;no_sanitize" ENVIRONMENT "${ulsph_mpi_env}")
     add_test(NAME "mpi: ulsph run of an updated-Lagrangian scene on 2 ranks is refused before it writes anything"
       COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
         "-DEXPECT_TEXT=cannot run on 2 ranks: only formulation.kind = .total. is distributed"

@@ -73,6 +73,15 @@ double Communicator::min(double v) const {
     return out;
 }
 
+int Communicator::ranks_per_host() const {
+    MPI_Comm host = MPI_COMM_NULL;
+    check(MPI_Comm_split_type(comm_, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &host), "MPI_Comm_split_type");
+    int mine = 1;
+    check(MPI_Comm_size(host, &mine), "MPI_Comm_size");
+    check(MPI_Comm_free(&host), "MPI_Comm_free");
+    return static_cast<int>(max(static_cast<double>(mine)));
+}
+
 bool Communicator::any(bool v) const {
     int in = v ? 1 : 0, out = 0;
     check(MPI_Allreduce(&in, &out, 1, MPI_INT, MPI_LOR, comm_), "MPI_Allreduce (or)");

@@ -395,6 +395,10 @@ void distributed_runs(RunOptions& options, Communicator comm) {
     };
     options.write_outputs = comm.rank() == 0;
     if (comm.rank() != 0) options.progress = ProgressMode::Off;
+    // The run's estimate per rank, and the memory guard's limit per rank alike on every rank.
+    options.limits.processes = comm.size();
+    options.limits.processes_per_host = comm.ranks_per_host();
+    options.limits.available_memory = comm.min(available_memory_bytes());
 }
 
 std::string why_not_distributed(const SceneConfig& config) {

@@ -125,6 +125,39 @@ struct ModelFit {
 };
 constexpr ModelFit fit{{3.9, 2.9}, {17.0, 12.0}, {10.5, 8.1}, {27.0, 23.0}, 2.0, 7.0, 0.8};
 
+/// A distributed run (comm/). The engine's particle order runs across the body's longest axis
+/// (spatial_order), so the partition's contiguous runs are slabs across it, and a process's
+/// ghosts are the particles within the support of its one or two cuts: per cut the cross-section
+/// (the particles over those along the axis) times ceil(2 h / dx) layers (the lattice layers
+/// inside the support, and one more for the cut's steps through a layer of cells). The largest
+/// process is an inner one, its own particles up to 10% more than an equal share (the partition
+/// balances pairs, and a process near the surface has fewer per particle: measured up to 8% on
+/// the punch), its work the pairs' equal share. Every process builds the whole body's neighbour
+/// list at set-up (8-byte indices, and about 40 + 16 D bytes per particle of ordering and
+/// positions), holds its part in a solver of its own (the one-process model on its particles)
+/// and MPI's own memory; rank 0 also holds the whole body's solver for the history (the
+/// one-process model without the base), so it is the largest.
+void distributed_share(RunEstimate& e, const Count& k, const SceneConfig& c, const MemoryModel& m) {
+    const int P = e.processes, D = c.dimension;
+    const double own = std::min(e.particles, std::ceil(1.1 * e.particles / P));
+    const double cuts = P == 2 ? 1.0 : 2.0;
+    const double layers = std::ceil(2.0 * c.settings.h_over_dx);
+    const double cross = k.axis > 0.0 ? e.particles / k.axis : e.particles;
+    e.rank_ghosts = std::max(0.0, std::min(e.particles - own, cuts * layers * cross));
+    e.rank_particles = own + e.rank_ghosts;
+    e.rank_pairs = e.pairs / P;
+    const double setup = e.particles * (40.0 + 16.0 * D) + e.pairs * 8.0;
+    const double part = e.rank_particles * (m.per_particle + e.neighbours * m.per_pair);
+    constexpr double mpi_base = 10e6;  // Open MPI's libraries and buffers: measured 9 MB per rank
+    e.other_rank_bytes = m.base + mpi_base + setup + part;
+    e.bytes = e.other_rank_bytes + e.particles * m.per_particle + e.pairs * m.per_pair;
+}
+
+std::string on_ranks(const RunEstimate& e) {
+    const std::string t = std::to_string(e.threads) + " thread" + (e.threads == 1 ? "" : "s");
+    return e.processes > 1 ? std::to_string(e.processes) + " ranks of " + t + " each" : t;
+}
+
 }  // namespace
 
 /// The run-time model: one core's CPU time per neighbour pair (the interior lattice count,
@@ -221,14 +254,22 @@ std::string format_bytes(double b) {
 
 std::string RunEstimate::describe() const {
     std::ostringstream s;
-    s << "estimate: " << num(particles) << " particles, " << num(pairs) << " neighbour pairs, memory "
-      << format_bytes(bytes) << " (limit " << format_bytes(memory_limit) << ", " << memory_limit_source << "), "
-      << num(steps) << " steps of dt = " << num(dt, 4) << " s, about ";
+    if (processes > 1)
+        s << "estimate per rank: " << num(particles) << " particles on " << processes << " ranks, the largest rank "
+          << num(rank_particles) << " with " << num(rank_ghosts) << " ghosts, " << num(rank_pairs) << " of the "
+          << num(pairs) << " neighbour pairs, memory " << format_bytes(bytes)
+          << " per rank on rank 0 (which also holds the whole body for the history), "
+          << format_bytes(other_rank_bytes) << " on the others (limit " << format_bytes(memory_limit) << " per rank, "
+          << memory_limit_source << "), ";
+    else
+        s << "estimate: " << num(particles) << " particles, " << num(pairs) << " neighbour pairs, memory "
+          << format_bytes(bytes) << " (limit " << format_bytes(memory_limit) << ", " << memory_limit_source << "), ";
+    s << num(steps) << " steps of dt = " << num(dt, 4) << " s, about ";
     const double w = wall_seconds;
     if (w < 120.0) s << num(std::ceil(w), 3) << " s";
     else if (w < 7200.0) s << num(std::round(w / 60.0), 3) << " min";
     else s << num(w / 3600.0, 3) << " h";
-    s << " on " << threads << " thread" << (threads == 1 ? "" : "s") << " (assumes " << num(pair_step_ns, 2)
+    s << " on " << on_ranks(*this) << " (assumes " << num(pair_step_ns, 2)
       << " ns per neighbour pair per step on one core for " << cost_basis << ", measured on " << calibration_cpu;
     if (threads > 1) s << "; " << threads << " threads at " << num(speedup, 2) << "x";
     s << ")";
@@ -263,15 +304,29 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
     e.pairs = e.particles * e.neighbours;
     const MemoryModel m = memory_model(D, s.formulation);
     e.bytes = m.base + e.particles * m.per_particle + e.pairs * m.per_pair;
+    e.processes = std::max(1, limits.processes);
+    const bool distributed = e.processes > 1;
+    if (distributed) distributed_share(e, k, c, m);
+    const int share = distributed ? std::max(1, limits.processes_per_host) : 1;  // ranks sharing a host
     if (limits.max_memory_bytes > 0.0) {
         e.memory_limit = limits.max_memory_bytes;
         e.memory_limit_source = "set by --max-memory";
     } else {
-        const double avail = available_memory_bytes();
-        e.memory_limit = avail > 0.0 ? 0.8 * avail : std::numeric_limits<double>::infinity();
-        e.memory_limit_source = avail > 0.0 ? "80% of the available " + format_bytes(avail)
-                                            : "available memory unknown, so no limit without --max-memory";
+        const double avail = limits.available_memory >= 0.0 ? limits.available_memory : available_memory_bytes();
+        e.memory_limit = avail > 0.0 ? 0.8 * avail / share : std::numeric_limits<double>::infinity();
+        e.memory_limit_source = avail <= 0.0 ? "available memory unknown, so no limit without --max-memory"
+                                : share > 1  ? "80% of the available " + format_bytes(avail) + " shared by " +
+                                                  std::to_string(share) + " ranks on a host"
+                                             : "80% of the available " + format_bytes(avail);
     }
+    if (e.bytes > e.memory_limit && distributed)
+        throw SceneError(where(c, "discretization.spacing") + ": the run needs about " + format_bytes(e.bytes) +
+                         " per rank on rank 0 of " + std::to_string(e.processes) + " (the largest rank holds " +
+                         num(e.rank_particles) + " particles with its ghosts, and rank 0 also the whole body's " +
+                         num(e.particles) + " particles for the history), above the limit of " +
+                         format_bytes(e.memory_limit) + " per rank (" + e.memory_limit_source +
+                         "); raise discretization.spacing (now " + num(s.spacing) +
+                         " m) or pass --max-memory with a larger size (a limit per rank)");
     if (e.bytes > e.memory_limit)
         throw SceneError(where(c, "discretization.spacing") + ": the run needs about " + format_bytes(e.bytes) +
                          " (" + num(e.particles) + " particles, " + num(e.pairs) + " neighbour pairs), above the limit of " +
@@ -292,23 +347,28 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
                     : s.update_every > 0                ? ", updates every " + std::to_string(s.update_every) + " steps"
                                                         : ", no updates");
     e.speedup = thread_speedup(e.threads);
-    e.wall_seconds = e.pairs * e.steps * e.pair_step_ns * 1e-9 / e.speedup;
+    e.outputs = std::min(e.steps, std::floor(c.end_time / c.output_every)) + 2.0;
+    // Several processes: the largest one's share of the pairs each step, and rank 0 evaluates the
+    // whole body's copy at each output.
+    const double pair_steps = distributed ? e.rank_pairs * e.steps + e.pairs * e.outputs : e.pairs * e.steps;
+    e.wall_seconds = pair_steps * e.pair_step_ns * 1e-9 / e.speedup;
     const double hours = e.wall_seconds / 3600.0;
     if (!(e.steps < 1e12) || hours > limits.max_wall_hours)
         throw SceneError(where(c, step_key) + ": the run needs " + num(e.steps) + " steps of dt = " + num(e.dt) +
                          " s to scene.end_time = " + num(c.end_time) + " s for " + num(e.particles) +
-                         " particles: about " + num(hours) + " hours on " + std::to_string(e.threads) +
-                         " threads, above the limit of " + num(limits.max_wall_hours) + " h; raise " + step_key +
+                         " particles: about " + num(hours) + " hours on " +
+                         (distributed ? on_ranks(e) : std::to_string(e.threads) + " threads") +
+                         ", above the limit of " + num(limits.max_wall_hours) + " h; raise " + step_key +
                          " or discretization.spacing, shorten scene.end_time, or pass --max-hours");
     if (hours > thresholds.long_run_hours)
         e.warnings.push_back("estimated wall time about " + num(hours) + " h (" + num(e.steps) + " steps x " +
-                             num(e.particles) + " particles on " + std::to_string(e.threads) + " threads)");
+                             num(e.particles) + " particles on " +
+                             (distributed ? on_ranks(e) : std::to_string(e.threads) + " threads") + ")");
     if (s.dt && e.courant > thresholds.courant)
         e.warnings.push_back("discretization.dt = " + num(*s.dt) + " s is " + num(e.courant) +
                              " times dx / c = " + num(s.spacing / s.material.wave_speed()) +
                              " s, above the stability limit (Courant number " + num(thresholds.courant) +
                              "): the run will likely go unstable");
-    e.outputs = std::min(e.steps, std::floor(c.end_time / c.output_every)) + 2.0;
     e.frame_bytes = c.write_frames ? e.outputs * e.particles * frame_bytes_per_particle : 0.0;
     return e;
 }

@@ -106,6 +106,12 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("pair_step_ns", est.pair_step_ns)
         .add("speedup", est.speedup)
         .add("frame_bytes", est.frame_bytes);
+    if (est.processes > 1)  // memory_bytes and wall_seconds are then the largest rank's
+        e.add("processes", est.processes)
+            .add("rank_particles", est.rank_particles)
+            .add("rank_ghosts", est.rank_ghosts)
+            .add("rank_pairs", est.rank_pairs)
+            .add("other_rank_memory_bytes", est.other_rank_bytes);
     info.add_raw("estimate", e.str(2));
     return info;
 }
@@ -197,6 +203,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     std::ostream& pout = opt.progress_stream ? *opt.progress_stream : std::cerr;
     Progress progress(opt.progress, pout, c.end_time, sum.particles);
     std::int64_t total_steps = 0;
+    int rank_particles = 0, rank_ghosts = 0;  // several processes: the largest part's, and ghosts
     HistoryTable table;
     std::exception_ptr fatal;  // out of memory or an output error: summary first, then rethrown
     try {
@@ -227,8 +234,12 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         if (writer) history = std::make_unique<HistoryWriter>(sum.out_dir / "history.csv", cols);
         table.columns = cols;
         // Several processes: each writes its piece of every frame, in the folder process 0 has
-        // cleaned by the time it joins this collective call.
-        if (group) group->max_of(0);
+        // cleaned by the time it joins these collective calls; the largest part, for the summary.
+        if (group) {
+            const State<D>& st = sv.state();
+            rank_particles = group->max_of(static_cast<int>(sv.size()));
+            rank_ghosts = group->max_of(static_cast<int>(sv.size() - (st.owned_end() - st.owned_begin)));
+        }
         if (c.write_frames && (writer || group)) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
         // The planned count at the solver's initial step (the operator bound may already have
@@ -359,6 +370,11 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         .add("frames", sum.frames)
         .add("frame_bytes", sum.frame_bytes)
         .add("bytes_per_particle_frame", sum.bytes_per_particle_frame);
+    if (group) {  // what the estimate's rank_particles and rank_ghosts model
+        JsonObject r;
+        r.add("processes", group->processes()).add("particles_max", rank_particles).add("ghosts_max", rank_ghosts);
+        j.add_raw("ranks", r.str(2));
+    }
     std::string stages = "[";
     std::string fields = "[";
     if (solver) {

@@ -11,9 +11,16 @@
 namespace ulsph {
 
 struct RunLimits {
-    double max_memory_bytes = 0.0;  ///< refuse a larger estimate; 0: 80% of available_memory_bytes()
+    /// Refuse a larger estimate (several processes: of the largest process); 0: 80% of the
+    /// available memory (several processes: its share per process on the host).
+    double max_memory_bytes = 0.0;
     double max_wall_hours = 24.0;   ///< refuse a longer estimated run
-    int threads = 0;                ///< threads the run will use (0: every hardware thread)
+    int threads = 0;                ///< threads the run will use (0: every hardware thread), per process
+    /// A body distributed over several processes (comm::distributed_runs sets these): the
+    /// estimate is then the largest process's, and the memory limit one process's.
+    int processes = 1;
+    int processes_per_host = 1;     ///< the most of them sharing one host's memory
+    double available_memory = -1.0;  ///< bytes; negative: available_memory_bytes() of this host
 };
 
 /// Thresholds of the warnings a finished run gives (README, "Warnings").
@@ -46,6 +53,13 @@ struct RunEstimate {
     double speedup = 1.0;         ///< the model's speed-up at `threads`
     std::string cost_basis;       ///< what pair_step_ns is the cost of ("TL in 3-D", ...)
     int threads = 0;
+    /// Several processes: bytes, pairs and wall time above are the largest process's (rank 0,
+    /// which also holds a copy of the whole body for the history); its particles are these.
+    int processes = 1;
+    double rank_particles = 0.0;  ///< the largest process's own particles and ghosts
+    double rank_ghosts = 0.0;     ///< of them, ghosts (a slab model of the partition, plan.cpp)
+    double rank_pairs = 0.0;      ///< its share of the neighbour pairs (the partition balances them)
+    double other_rank_bytes = 0.0;  ///< memory of a process other than rank 0
     std::vector<std::string> warnings;  ///< said before the run starts
     /// One line: particles, pairs, memory and limit, steps, wall time and what it assumes.
     std::string describe() const;
@@ -78,7 +92,8 @@ int resolved_threads(int threads);
 /// "1.5 GB", "230 MB", "12 kB".
 std::string format_bytes(double bytes);
 
-/// Estimates the run and checks it against the limits and the neighbour range. Throws
+/// Estimates the run (several processes: each process's, limits.processes) and checks it
+/// against the limits and the neighbour range. Throws
 /// SceneError, naming the key or flag to change, when it refuses.
 RunEstimate plan_run(const SceneConfig& config, const RunLimits& limits = {},
                      const WarningThresholds& thresholds = {});

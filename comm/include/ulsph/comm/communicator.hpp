@@ -44,6 +44,9 @@ public:
     /// True on every rank if any rank passed true (a failure seen on one rank stops them all).
     bool any(bool v) const;
     void barrier() const;
+    /// Collective: the largest number of this communicator's ranks that share one host's memory
+    /// (MPI_Comm_split_type, MPI_COMM_TYPE_SHARED), the same on every rank.
+    int ranks_per_host() const;
 
 private:
     MPI_Comm comm_;
