@@ -431,6 +431,11 @@ if(ULSPH_HAVE_MPI)
         $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
     set_tests_properties("mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
       PROPERTIES TIMEOUT 180 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+    add_test(NAME "mpi: a rank that cannot write its piece of a frame fails every rank with exit 4 before the frame is listed"
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/mpi/check_full_disk_mpi.py ${MPIEXEC_EXECUTABLE}
+        $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
+    set_tests_properties("mpi: a rank that cannot write its piece of a frame fails every rank with exit 4 before the frame is listed"
+      PROPERTIES TIMEOUT 120 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
     # The estimate per rank: printed first, bounding the largest part, its ghosts and each
     # rank's peak memory; the guard refuses a run over the limit per rank (exit 2, nothing written).
     add_test(NAME "mpi: ulsph run on 3 ranks prints its estimate per rank, which bounds each rank's peak, and the guard refuses a run over the limit per rank"

@@ -159,8 +159,10 @@ void write_pieces(SolverGroup<D>& group, FrameWriter& frames, double time) {
     } catch (const OutputError& e) {
         error = e.what();
     }
-    if (group.max_of(error.empty() ? 0 : 1) != 0)
-        throw OutputError(error.empty() ? "another process could not write its piece of the frame" : error);
+    if (const int failed = group.max_of(error.empty() ? 0 : group.rank() + 1); failed != 0)
+        throw OutputError(!error.empty() ? error
+                                         : "rank " + std::to_string(failed - 1) + " could not write its piece of frame " +
+                                               std::to_string(frames.frames()) + " (its error says why)");
     bytes = group.sum_of(bytes);
     if (group.rank() == 0) frames.write_parallel(time, piece, group.processes(), bytes);
 }
