@@ -590,6 +590,11 @@ public:
         return whole_.get();
     }
     int max_of(int v) override { return static_cast<int>(comm_.max(static_cast<double>(v))); }
+    double sum_of(double v) override {
+        double s = 0.0;  // in rank order: the same bits on every rank
+        for (double x : gather_all(comm_, std::vector<double>{v})) s += x;
+        return s;
+    }
     int rank() const override { return comm_.rank(); }
     int processes() const override { return comm_.size(); }
 
@@ -610,6 +615,10 @@ void distributed_runs(RunOptions& options, Communicator comm) {
     };
     options.write_outputs = comm.rank() == 0;
     if (comm.rank() != 0) options.progress = ProgressMode::Off;
+    // The run's estimate per rank, and the memory guard's limit per rank alike on every rank.
+    options.limits.processes = comm.size();
+    options.limits.processes_per_host = comm.ranks_per_host();
+    options.limits.available_memory = comm.min(available_memory_bytes());
 }
 
 std::string why_not_distributed(const Settings& settings) { return why_not(settings); }
