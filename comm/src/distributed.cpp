@@ -186,6 +186,7 @@ template <int D>
 struct DistributedSolver<D>::Dynamic {
     std::vector<Vec<D>> x, v;   ///< positions and velocities (v^{n-1/2}), global order
     std::vector<Mat<D>> F;      ///< F with the old reference (updates only)
+    std::vector<Vec<D>> force;  ///< the host's external force (updates only; empty without one)
     std::array<std::vector<double>, D> power;  ///< the bound's power-iteration vector (updates only; may be empty)
 };
 
@@ -321,7 +322,8 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
     const State<D>& st = s.state();
     const auto& pw = s.power_vector();
     const bool power = !pw[0].empty();  // every process bounds the step together: all or none have one
-    const std::size_t rec = 1 + 2 * D + D * D + (power ? D : 0);
+    const bool forced = st.particles.has(Field::ExternalForce);  // set collectively too
+    const std::size_t rec = 1 + 2 * D + D * D + (forced ? D : 0) + (power ? D : 0);
     std::vector<double> mine;
     mine.reserve(static_cast<std::size_t>(st.owned_count) * rec);
     const auto x = st.particles.vec(Field::Position);
@@ -334,6 +336,8 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
         const Mat<D> Fk = F.get(k);
         for (int a = 0; a < D; ++a)
             for (int b = 0; b < D; ++b) mine.push_back(Fk(a, b));
+        if (forced)
+            for (int a = 0; a < D; ++a) mine.push_back(st.particles.vec(Field::ExternalForce).c[a][k]);
         if (power)
             for (int a = 0; a < D; ++a) mine.push_back(pw[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
     }
@@ -345,8 +349,10 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
     now.x.resize(N);
     now.v.resize(N);
     now.F.resize(N);
+    if (forced) now.force.resize(N);
     if (power)
         for (auto& p : now.power) p.resize(N);
+    const std::size_t at_power = 2 * D + D * D + (forced ? D : 0);
     for (std::size_t r = 0; r + rec <= all.size(); r += rec) {
         const auto g = static_cast<std::size_t>(all[r]);
         const double* q = all.data() + r + 1;
@@ -354,8 +360,10 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
         for (int a = 0; a < D; ++a) now.v[g][a] = q[D + a];
         for (int a = 0; a < D; ++a)
             for (int b = 0; b < D; ++b) now.F[g](a, b) = q[2 * D + a * D + b];
+        if (forced)
+            for (int a = 0; a < D; ++a) now.force[g][a] = q[2 * D + D * D + a];
         if (power)
-            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][g] = q[2 * D + D * D + a];
+            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][g] = q[at_power + a];
     }
 
     // The new reference's neighbours (x^r = x), as one process builds them.
@@ -390,6 +398,7 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
             const auto g = static_cast<std::size_t>(global_[static_cast<std::size_t>(k)]);
             X.set(k, body_.position[static_cast<std::size_t>(order_[g])]);
             Fn.set(k, now.F[g]);
+            if (forced) fresh.particles.vec(Field::ExternalForce).set(k, now.force[g]);
         }
         if (power)
             for (int a = 0; a < D; ++a) {

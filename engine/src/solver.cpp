@@ -309,7 +309,6 @@ void Solver<D>::set_external_force(std::span<const double> forces) {
         // Before the kick: the Evaluate phase, and the time-step bound, see the internal force alone.
         pipeline_.provide(Field::ExternalForce);
         pipeline_.insert_before(Phase::Advance, "kick", std::make_unique<ApplyExternalForce<D>>());
-        host_stages_ = true;
         ps.allocate(Field::ExternalForce, n);
         pipeline_.assemble(state_);
     }
@@ -518,8 +517,9 @@ template <int D>
 void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
                        const std::function<void(State<D>&, std::array<std::vector<double>, D>&)>& fill) {
     if (host_stages_)
-        throw std::logic_error("repart: this solver has host stages or external forces, which a re-partition "
-                               "does not carry over");
+        throw std::logic_error("repart: this solver has host stages (add_stage), which a re-partition does not "
+                               "carry over");
+    const bool forced = state_.particles.has(Field::ExternalForce);
     part_body.validate();
     const Index n = part_body.size();
     if (static_cast<Index>(part.body_index.size()) != n || static_cast<Index>(part.global_index.size()) != n ||
@@ -561,6 +561,11 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
     contact_ = nullptr;
     build_pipeline(part_body);
     if (part.add_stages) part.add_stages(pipeline_);
+    if (forced) {  // as set_external_force made it; fill() gives the forces
+        pipeline_.provide(Field::ExternalForce);
+        pipeline_.insert_before(Phase::Advance, "kick", std::make_unique<ApplyExternalForce<D>>());
+        ps.allocate(Field::ExternalForce, n);
+    }
     pipeline_.assemble(state_);
     for (std::size_t k = 0; k < impulses.size() && contact_; ++k) contact_->set_impulse(k, impulses[k]);
     fill(state_, power_);

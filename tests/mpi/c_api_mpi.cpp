@@ -140,6 +140,34 @@ int main(int argc, char** argv) {
     ulsph_destroy(one);
     ulsph_mpi_destroy(many);
 
+    // The stabilized updated Lagrangian, updated every 3 steps (each update re-partitions the
+    // ranks), with the fixed base row and the external forces: the same bits.
+    {
+        const std::string opts = std::string(options_tl) + "[formulation]\nkind = \"stabilized\"\nupdate_every = 3\n";
+        ulsph_solver* a = ulsph_create(2, n, wx.data(), wv.data(), wvol.data(), opts.c_str(), 1);
+        ulsph_mpi_solver* b = ulsph_mpi_create(world, 2, mine, mx.data(), mv.data(), mvol.data(), mfixed.data(),
+                                               static_cast<long>(mfixed.size()), opts.c_str(), 1);
+        int sa = a ? ulsph_fix(a, wfixed.data(), static_cast<long>(wfixed.size())) : 1;
+        int sb = b ? 0 : 1;
+        if (sa == 0) sa = ulsph_set_external_force(a, wf.data());
+        if (sb == 0) sb = ulsph_mpi_set_external_force(b, mf.data());
+        if (sa == 0) sa = ulsph_step(a, 31);
+        if (sb == 0) sb = ulsph_mpi_step(b, 31);
+        expect(sa == 0 && sb == 0, std::string("the stabilized UL steps on one process and on the ranks: ") +
+                                       ulsph_mpi_last_error());
+        for (const char* name : {"position", "velocity", "J"}) {
+            const int nc = std::strcmp(name, "J") == 0 ? 1 : 2;
+            std::vector<double> all(static_cast<std::size_t>(n * nc)), ours(static_cast<std::size_t>(mine * nc));
+            const int ra = sa == 0 ? ulsph_read(a, name, all.data(), n * nc) : 1;
+            const int rb = sb == 0 ? ulsph_mpi_read(b, name, ours.data(), mine * nc) : 1;
+            const std::vector<double> slice(all.begin() + my_begin * nc, all.begin() + my_end * nc);
+            expect(ra == 0 && rb == 0 && same_bits(slice, ours),
+                   std::string("stabilized UL: ") + name + " of each rank's own particles is bitwise one process's");
+        }
+        ulsph_destroy(a);
+        ulsph_mpi_destroy(b);
+    }
+
     // An unstable run (a fixed time step far above the stable one): status 3 on every rank with
     // the one-process run's message, the particle in the concatenated numbering.
     {
@@ -165,12 +193,13 @@ int main(int argc, char** argv) {
     const double xr[] = {0.02 * rank, 1.0, 0.02 * rank + 0.01, 1.0};
     ulsph_mpi_solver* s = ulsph_mpi_create(world, 2, 2, xr, nullptr, vol1, nullptr, 0,
                                            "[discretization]\nspacing = 0.01\n[material]\nshear_modulus = 1e6\n"
-                                           "bulk_modulus = 3e6\n[formulation]\nkind = \"stabilized\"\n",
+                                           "bulk_modulus = 3e6\n[formulation]\nkind = \"stabilized\"\n"
+                                           "hessian = \"quadratic\"\n",
                                            1);
     expect(!s && ulsph_mpi_last_status() == 2 &&
-               contains(ulsph_mpi_last_error(), "only formulation.kind = \"total\" is distributed") &&
+               contains(ulsph_mpi_last_error(), "the quadratic Hessian form") &&
                same_everywhere(ulsph_mpi_last_error()),
-           std::string("the stabilized UL is refused with the message, on every rank: ") + ulsph_mpi_last_error());
+           std::string("the quadratic Hessian form is refused with the message, on every rank: ") + ulsph_mpi_last_error());
     s = ulsph_mpi_create(world, 4, 2, x1, nullptr, vol1, nullptr, 0, options_tl, 1);
     expect(!s && ulsph_mpi_last_status() == 2 && contains(ulsph_mpi_last_error(), "rank 0 of") &&
                contains(ulsph_mpi_last_error(), "dim is 4 (expected 2 or 3)"),

@@ -217,10 +217,10 @@ public:
     /// BodyPart::reference_update; comm/ does it): this process's particles become `part_body`
     /// with `part` (its own and its ghosts, in the engine order), the clock, counters, time-step
     /// state and contact impulses carry on. `fill` then sets what the body does not give for
-    /// every particle of the part: InitialPosition (X), DefGrad (F with the old reference) and
-    /// the power-iteration vector (left empty if there was none); the Update phase then runs on
-    /// the new part. Host stages and
-    /// external forces do not carry over: a solver that has them refuses (std::logic_error).
+    /// every particle of the part: InitialPosition (X), DefGrad (F with the old reference), the
+    /// external force if the solver had one (set_external_force) and the power-iteration vector
+    /// (left empty if there was none); the Update phase then runs on the new part. Host stages
+    /// (add_stage) do not carry over: a solver that has them refuses (std::logic_error).
     void repart(const Body<D>& part_body, BodyPart<D> part,
                 const std::function<void(State<D>&, std::array<std::vector<double>, D>& power)>& fill);
     /// A one-process copy of a distributed updated Lagrangian run (comm/ keeps one on rank 0 for
