@@ -465,6 +465,10 @@ if(ULSPH_HAVE_MPI)
       run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --set output.frames=true --threads 2)
     ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force and .pvtu frames VTK reads as one process's" 2 0
       run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
+      run ${punch} --set scene.end_time=0.0005 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
+      run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --set formulation.kind=updated --set formulation.update_every=5 --threads 2)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"

@@ -4,6 +4,7 @@
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <algorithm>
+#include <limits>
 #include <type_traits>
 #include <cstring>
 #include <stdexcept>
@@ -184,7 +185,15 @@ std::string why_not(const Settings& s) {
 
 template <int D>
 struct DistributedSolver<D>::Dynamic {
-    std::vector<Vec<D>> x, v;   ///< positions and velocities (v^{n-1/2}), global order
+    /// The particles held, by slot: slot k is particle globals[k] of the global order (ascending),
+    /// or k itself when globals is empty (the whole body).
+    std::vector<Index> globals;
+    Index slot(Index g) const {
+        if (globals.empty()) return g;
+        return static_cast<Index>(std::lower_bound(globals.begin(), globals.end(), g) - globals.begin());
+    }
+    Index global(Index k) const { return globals.empty() ? k : globals[static_cast<std::size_t>(k)]; }
+    std::vector<Vec<D>> x, v;   ///< positions and velocities (v^{n-1/2}), by slot
     std::vector<Mat<D>> F;      ///< F with the old reference (updates only)
     std::vector<Vec<D>> force;  ///< the host's external force (updates only; empty without one)
     std::array<std::vector<double>, D> power;  ///< the bound's power-iteration vector (updates only; may be empty)
@@ -241,7 +250,9 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
     // (the zero-energy-mode indicator's), in the global order.
     const bool two = &reference != &initial_;
     auto for_neighbours = [&](Index i, auto&& f) {
-        for (Index p = reference.begin(i); p < reference.end(i); ++p) f(static_cast<Index>(reference.indices[static_cast<std::size_t>(p)]));
+        const Index k = now.slot(i);  // the reference list is by slot
+        for (Index p = reference.begin(k); p < reference.end(k); ++p)
+            f(now.global(static_cast<Index>(reference.indices[static_cast<std::size_t>(p)])));
         if (two)
             for (Index p = initial_.begin(i); p < initial_.end(i); ++p) f(static_cast<Index>(initial_.indices[static_cast<std::size_t>(p)]));
     };
@@ -289,8 +300,9 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
     info = BodyPart<D>{};
     for (Index g : local) {
         const auto o = static_cast<std::size_t>(order_[static_cast<std::size_t>(g)]);
-        part.position.push_back(now.x[static_cast<std::size_t>(g)]);
-        part.velocity.push_back(now.v[static_cast<std::size_t>(g)]);
+        const auto k = static_cast<std::size_t>(now.slot(g));
+        part.position.push_back(now.x[k]);
+        part.velocity.push_back(now.v[k]);
         part.volume.push_back(body_.volume[o]);
         if (!body_.mass.empty()) part.mass.push_back(body_.mass[o]);
         info.body_index.push_back(static_cast<Index>(o));
@@ -315,110 +327,17 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
         info.reference_update = [this](Solver<D>& s) { reference_update(s); };
 }
 
-template <int D>
-void DistributedSolver<D>::reference_update(Solver<D>& s) {
-    // F with the old reference has just been evaluated for this process's own particles. Each
-    // process's own x, v, F and power-iteration vector go to every process, in the global order.
-    const State<D>& st = s.state();
-    const auto& pw = s.power_vector();
-    const bool power = !pw[0].empty();  // every process bounds the step together: all or none have one
-    const bool forced = st.particles.has(Field::ExternalForce);  // set collectively too
-    const std::size_t rec = 1 + 2 * D + D * D + (forced ? D : 0) + (power ? D : 0);
-    std::vector<double> mine;
-    mine.reserve(static_cast<std::size_t>(st.owned_count) * rec);
-    const auto x = st.particles.vec(Field::Position);
-    const auto v = st.particles.vec(Field::Velocity);
-    const auto F = st.particles.mat(Field::DefGrad);
-    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
-        mine.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
-        for (int a = 0; a < D; ++a) mine.push_back(x.c[a][k]);
-        for (int a = 0; a < D; ++a) mine.push_back(v.c[a][k]);
-        const Mat<D> Fk = F.get(k);
-        for (int a = 0; a < D; ++a)
-            for (int b = 0; b < D; ++b) mine.push_back(Fk(a, b));
-        if (forced)
-            for (int a = 0; a < D; ++a) mine.push_back(st.particles.vec(Field::ExternalForce).c[a][k]);
-        if (power)
-            for (int a = 0; a < D; ++a) mine.push_back(pw[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
-    }
-    const std::vector<char> bytes = dist_->gather(mine.data(), mine.size() * sizeof(double));
-    std::vector<double> all(bytes.size() / sizeof(double));
-    std::memcpy(all.data(), bytes.data(), bytes.size());
-    Dynamic now;
-    const auto N = static_cast<std::size_t>(n_);
-    now.x.resize(N);
-    now.v.resize(N);
-    now.F.resize(N);
-    if (forced) now.force.resize(N);
-    if (power)
-        for (auto& p : now.power) p.resize(N);
-    const std::size_t at_power = 2 * D + D * D + (forced ? D : 0);
-    for (std::size_t r = 0; r + rec <= all.size(); r += rec) {
-        const auto g = static_cast<std::size_t>(all[r]);
-        const double* q = all.data() + r + 1;
-        for (int a = 0; a < D; ++a) now.x[g][a] = q[a];
-        for (int a = 0; a < D; ++a) now.v[g][a] = q[D + a];
-        for (int a = 0; a < D; ++a)
-            for (int b = 0; b < D; ++b) now.F[g](a, b) = q[2 * D + a * D + b];
-        if (forced)
-            for (int a = 0; a < D; ++a) now.force[g][a] = q[2 * D + D * D + a];
-        if (power)
-            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][g] = q[at_power + a];
-    }
-
-    // The new reference's neighbours (x^r = x), as one process builds them.
-    FieldStore<D> Xr;
-    Xr.allocate(Field::Position, n_);
-    for (Index g = 0; g < n_; ++g) Xr.vec(Field::Position).set(g, now.x[static_cast<std::size_t>(g)]);
-    NeighbourList reference;
-    build_neighbours<D>(std::as_const(Xr).vec(Field::Position), n_, settings_.support_radius(), s.pool(), reference);
-
-    // The load has moved with the neighbour counts: cut again past the threshold.
-    const std::vector<double> loads = pair_loads(reference.offsets, rebalance_particle_cost_);
-    balance_ = comm::balance(partition_, loads);
-    worst_imbalance_ = std::max(worst_imbalance_, balance_.imbalance());
-    if (balance_.imbalance() > rebalance_threshold_) {
-        // Only a cut that is better by rebalance_gain: the chunk boundaries may allow no better one.
-        Partition cut = partition_by_load(loads, dist_->communicator().size(), ThreadPool::default_grain);
-        const Balance b = comm::balance(cut, loads);
-        if (cut.cuts != partition_.cuts && b.imbalance() < balance_.imbalance() - rebalance_gain_) {
-            partition_ = std::move(cut);
-            balance_ = b;
-            ++rebalances_;
-        }
-    }
-    ++repartitions_;
-    Body<D> part;
-    BodyPart<D> info;
-    make_part(reference, now, part, info);
-    s.repart(part, std::move(info), [&](State<D>& fresh, std::array<std::vector<double>, D>& pv) {
-        const auto X = fresh.particles.vec(Field::InitialPosition);
-        const auto Fn = fresh.particles.mat(Field::DefGrad);
-        for (Index k = 0; k < fresh.n; ++k) {
-            const auto g = static_cast<std::size_t>(global_[static_cast<std::size_t>(k)]);
-            X.set(k, body_.position[static_cast<std::size_t>(order_[g])]);
-            Fn.set(k, now.F[g]);
-            if (forced) fresh.particles.vec(Field::ExternalForce).set(k, now.force[g]);
-        }
-        if (power)
-            for (int a = 0; a < D; ++a) {
-                auto& out = pv[static_cast<std::size_t>(a)];
-                out.resize(static_cast<std::size_t>(fresh.n));
-                for (Index k = 0; k < fresh.n; ++k)
-                    out[static_cast<std::size_t>(k)] = now.power[static_cast<std::size_t>(a)][static_cast<std::size_t>(global_[static_cast<std::size_t>(k)])];
-            }
-    });
-    if (dist_->communicator().rank() == 0) {  // for the output copy
-        ref_x_ = std::move(now.x);
-        ref_F_ = std::move(now.F);
-        ref_step_ = st.step;
-    }
-}
-
-template <int D>
-DistributedSolver<D>::~DistributedSolver() = default;
-
 namespace {
+
+/// What a re-partition moves of a particle: [global index, x, v, F, the external force, the power
+/// vector], the last two only when the solver has them.
+template <int D>
+struct RecordLayout {
+    bool forced = false, power = false;
+    std::size_t size() const { return 1 + 2 * D + D * D + (forced ? D : 0) + (power ? D : 0); }
+    std::size_t at_force() const { return 1 + 2 * D + D * D; }
+    std::size_t at_power() const { return at_force() + (forced ? D : 0); }
+};
 
 /// Every rank's values of one array, concatenated in rank order, on every rank.
 template <class T>
@@ -443,6 +362,213 @@ std::vector<Vec<D>> gather_all(const Communicator& comm, const std::vector<Vec<D
         for (int a = 0; a < D; ++a) out[k][a] = all[k * D + static_cast<std::size_t>(a)];
     return out;
 }
+
+/// Each process's buffer for each other process (out[q], doubles), delivered: in[q] is what q
+/// sent this one. Counts first (MPI_Alltoall), then nonblocking sends and receives.
+std::vector<std::vector<double>> exchange_all(const Communicator& comm, const std::vector<std::vector<double>>& out,
+                                              int tag) {
+    const int ranks = comm.size();
+    std::vector<long long> send_counts(static_cast<std::size_t>(ranks)), recv_counts(static_cast<std::size_t>(ranks));
+    for (int q = 0; q < ranks; ++q) send_counts[static_cast<std::size_t>(q)] = static_cast<long long>(out[static_cast<std::size_t>(q)].size());
+    check(MPI_Alltoall(send_counts.data(), 1, MPI_LONG_LONG, recv_counts.data(), 1, MPI_LONG_LONG, comm.get()),
+          "MPI_Alltoall");
+    std::vector<std::vector<double>> in(static_cast<std::size_t>(ranks));
+    std::vector<MPI_Request> requests;
+    for (int q = 0; q < ranks; ++q) {
+        auto& buf = in[static_cast<std::size_t>(q)];
+        buf.resize(static_cast<std::size_t>(recv_counts[static_cast<std::size_t>(q)]));
+        if (q == comm.rank() || buf.empty()) continue;
+        requests.emplace_back();
+        check(MPI_Irecv(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, q, tag, comm.get(), &requests.back()),
+              "MPI_Irecv");
+    }
+    for (int q = 0; q < ranks; ++q) {
+        const auto& buf = out[static_cast<std::size_t>(q)];
+        if (q == comm.rank() || buf.empty()) continue;
+        requests.emplace_back();
+        check(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, q, tag, comm.get(), &requests.back()),
+              "MPI_Isend");
+    }
+    check(MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE), "MPI_Waitall");
+    return in;
+}
+
+}  // namespace
+
+template <int D>
+void DistributedSolver<D>::reference_update(Solver<D>& s) {
+    // F with the old reference has just been evaluated for this process's own particles; the new
+    // reference is x. Each process sends its peers the own particles they may need: those within
+    // the support radius of the box of the peer's own particles (x^r = x) and those with an
+    // initial neighbour the peer owns (the mode indicator's); then it builds the new reference's
+    // neighbours over its own and the received ones, exact for its own particles.
+    const State<D>& st = s.state();
+    const Communicator& comm = dist_->communicator();
+    const int me = comm.rank(), ranks = comm.size();
+    const auto& pw = s.power_vector();
+    RecordLayout<D> L;
+    L.power = !pw[0].empty();  // every process bounds the step together: all or none have one
+    L.forced = st.particles.has(Field::ExternalForce);  // set collectively too
+    const std::size_t rec = L.size();
+    const auto x = st.particles.vec(Field::Position);
+    const auto v = st.particles.vec(Field::Velocity);
+    const auto F = st.particles.mat(Field::DefGrad);
+    auto pack = [&](Index k, std::vector<double>& out) {
+        out.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
+        for (int a = 0; a < D; ++a) out.push_back(x.c[a][k]);
+        for (int a = 0; a < D; ++a) out.push_back(v.c[a][k]);
+        const Mat<D> Fk = F.get(k);
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) out.push_back(Fk(a, b));
+        if (L.forced)
+            for (int a = 0; a < D; ++a) out.push_back(st.particles.vec(Field::ExternalForce).c[a][k]);
+        if (L.power)
+            for (int a = 0; a < D; ++a) out.push_back(pw[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
+    };
+    auto unpack = [&](const double* r, Dynamic& now, std::size_t slot) {
+        const double* q = r + 1;
+        for (int a = 0; a < D; ++a) now.x[slot][a] = q[a];
+        for (int a = 0; a < D; ++a) now.v[slot][a] = q[D + a];
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) now.F[slot](a, b) = q[2 * D + a * D + b];
+        if (L.forced)
+            for (int a = 0; a < D; ++a) now.force[slot][a] = r[L.at_force() + static_cast<std::size_t>(a)];
+        if (L.power)
+            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][slot] = r[L.at_power() + static_cast<std::size_t>(a)];
+    };
+    auto sized = [&](std::size_t n) {
+        Dynamic now;
+        now.x.resize(n);
+        now.v.resize(n);
+        now.F.resize(n);
+        if (L.forced) now.force.resize(n);
+        if (L.power)
+            for (auto& p : now.power) p.resize(n);
+        return now;
+    };
+
+    // The boxes of every process's own particles at the new reference.
+    std::vector<double> box(2 * D);
+    for (int a = 0; a < D; ++a) {
+        box[static_cast<std::size_t>(a)] = std::numeric_limits<double>::infinity();
+        box[static_cast<std::size_t>(D + a)] = -std::numeric_limits<double>::infinity();
+    }
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k)
+        for (int a = 0; a < D; ++a) {
+            box[static_cast<std::size_t>(a)] = std::min(box[static_cast<std::size_t>(a)], x.c[a][k]);
+            box[static_cast<std::size_t>(D + a)] = std::max(box[static_cast<std::size_t>(D + a)], x.c[a][k]);
+        }
+    const std::vector<double> boxes = gather_all(comm, box);
+    const double h = settings_.support_radius();
+    std::vector<std::vector<double>> out(static_cast<std::size_t>(ranks));
+    std::vector<char> to(static_cast<std::size_t>(ranks));
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        std::fill(to.begin(), to.end(), 0);
+        for (int q = 0; q < ranks; ++q) {
+            if (q == me) continue;
+            const double* bq = boxes.data() + static_cast<std::size_t>(q) * 2 * D;
+            bool inside = true;
+            for (int a = 0; a < D; ++a) inside = inside && x.c[a][k] >= bq[a] - h && x.c[a][k] <= bq[D + a] + h;
+            to[static_cast<std::size_t>(q)] = inside;
+        }
+        const Index g = global_[static_cast<std::size_t>(k)];
+        for (Index p = initial_.begin(g); p < initial_.end(g); ++p)
+            if (const int q = partition_.owner(static_cast<Index>(initial_.indices[static_cast<std::size_t>(p)])); q != me)
+                to[static_cast<std::size_t>(q)] = 1;
+        for (int q = 0; q < ranks; ++q)
+            if (to[static_cast<std::size_t>(q)]) pack(k, out[static_cast<std::size_t>(q)]);
+    }
+    const std::vector<std::vector<double>> in = exchange_all(comm, out, 106);
+
+    // Own and received particles, by global index: the candidates.
+    std::vector<std::pair<Index, const double*>> held;
+    std::vector<double> own;
+    own.reserve(static_cast<std::size_t>(st.owned_count) * rec);
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) pack(k, own);
+    for (std::size_t r = 0; r + rec <= own.size(); r += rec) held.emplace_back(static_cast<Index>(own[r]), own.data() + r);
+    for (const auto& m : in)
+        for (std::size_t r = 0; r + rec <= m.size(); r += rec) held.emplace_back(static_cast<Index>(m[r]), m.data() + r);
+    std::sort(held.begin(), held.end(), [](const auto& p, const auto& q) { return p.first < q.first; });
+    Dynamic now = sized(held.size());
+    for (std::size_t k = 0; k < held.size(); ++k) {
+        now.globals.push_back(held[k].first);
+        unpack(held[k].second, now, k);
+    }
+    FieldStore<D> Xr;
+    const auto nh = static_cast<Index>(held.size());
+    Xr.allocate(Field::Position, nh);
+    for (Index k = 0; k < nh; ++k) Xr.vec(Field::Position).set(k, now.x[static_cast<std::size_t>(k)]);
+    NeighbourList reference;
+    build_neighbours<D>(std::as_const(Xr).vec(Field::Position), nh, h, s.pool(), reference);
+
+    // The load has moved with the neighbour counts: the own chunks' loads to every process, a new
+    // cut past the threshold (then every process's particles go to every process, once).
+    const Index g0 = partition_.begin(me), g1 = partition_.end(me);
+    std::vector<double> loads(static_cast<std::size_t>(g1 - g0));
+    for (Index g = g0; g < g1; ++g) {
+        const Index k = now.slot(g);
+        loads[static_cast<std::size_t>(g - g0)] =
+            static_cast<double>(reference.end(k) - reference.begin(k)) + rebalance_particle_cost_;
+    }
+    const std::vector<double> chunks = gather_all(comm, chunk_loads(loads, ThreadPool::default_grain, g0));
+    balance_ = balance_by_chunks(partition_, chunks, ThreadPool::default_grain);
+    worst_imbalance_ = std::max(worst_imbalance_, balance_.imbalance());
+    bool moved = false;
+    if (balance_.imbalance() > rebalance_threshold_) {
+        // Only a cut that is better by rebalance_gain: the chunk boundaries may allow no better one.
+        Partition cut = partition_by_chunks(chunks, n_, ranks, ThreadPool::default_grain);
+        const Balance b = balance_by_chunks(cut, chunks, ThreadPool::default_grain);
+        if (cut.cuts != partition_.cuts && b.imbalance() < balance_.imbalance() - rebalance_gain_) {
+            partition_ = std::move(cut);
+            balance_ = b;
+            ++rebalances_;
+            moved = true;
+        }
+    }
+    ++repartitions_;
+    if (moved) {
+        // Particles change owner: every process's own particles to every process, the new
+        // reference's neighbours of the whole body, as at the set-up.
+        const std::vector<char> bytes = dist_->gather(own.data(), own.size() * sizeof(double));
+        std::vector<double> all(bytes.size() / sizeof(double));
+        std::memcpy(all.data(), bytes.data(), bytes.size());
+        now = sized(static_cast<std::size_t>(n_));
+        for (std::size_t r = 0; r + rec <= all.size(); r += rec) unpack(all.data() + r, now, static_cast<std::size_t>(all[r]));
+        FieldStore<D> Xa;
+        Xa.allocate(Field::Position, n_);
+        for (Index g = 0; g < n_; ++g) Xa.vec(Field::Position).set(g, now.x[static_cast<std::size_t>(g)]);
+        reference = NeighbourList{};
+        build_neighbours<D>(std::as_const(Xa).vec(Field::Position), n_, h, s.pool(), reference);
+    }
+    Body<D> part;
+    BodyPart<D> info;
+    make_part(reference, now, part, info);
+    s.repart(part, std::move(info), [&](State<D>& fresh, std::array<std::vector<double>, D>& pv) {
+        const auto X = fresh.particles.vec(Field::InitialPosition);
+        const auto Fn = fresh.particles.mat(Field::DefGrad);
+        std::vector<std::size_t> slot(static_cast<std::size_t>(fresh.n));
+        for (Index k = 0; k < fresh.n; ++k) {
+            const Index g = global_[static_cast<std::size_t>(k)];
+            slot[static_cast<std::size_t>(k)] = static_cast<std::size_t>(now.slot(g));
+            X.set(k, body_.position[static_cast<std::size_t>(order_[static_cast<std::size_t>(g)])]);
+            Fn.set(k, now.F[slot[static_cast<std::size_t>(k)]]);
+            if (L.forced) fresh.particles.vec(Field::ExternalForce).set(k, now.force[slot[static_cast<std::size_t>(k)]]);
+        }
+        if (L.power)
+            for (int a = 0; a < D; ++a) {
+                auto& p = pv[static_cast<std::size_t>(a)];
+                p.resize(static_cast<std::size_t>(fresh.n));
+                for (Index k = 0; k < fresh.n; ++k)
+                    p[static_cast<std::size_t>(k)] = now.power[static_cast<std::size_t>(a)][slot[static_cast<std::size_t>(k)]];
+            }
+    });
+    ref_step_ = st.step;
+}
+
+template <int D>
+DistributedSolver<D>::~DistributedSolver() = default;
+
+namespace {
 
 }  // namespace
 
@@ -552,9 +678,9 @@ void DistributedSolver<D>::gather_into(Solver<D>* whole) {
         for (int a = 0; a < D; ++a) mine.push_back(x.c[a][k]);
         for (int a = 0; a < D; ++a) mine.push_back(v.c[a][k]);
     }
+    reference_into(whole);  // the updated family: the copy's reference first (it moves x); collective
     const std::vector<char> all = dist_->gather(mine.data(), mine.size() * sizeof(double));
     if (!whole) return;
-    reference_into(whole);  // the updated family: the copy's reference first (it moves x)
     std::vector<double> recs(all.size() / sizeof(double));
     std::memcpy(recs.data(), all.data(), all.size());
     State<D>& w = whole->mutable_state();
@@ -573,10 +699,36 @@ void DistributedSolver<D>::gather_into(Solver<D>* whole) {
 
 template <int D>
 void DistributedSolver<D>::reference_into(Solver<D>* whole) {
-    // Rank 0 kept the last update's x^r and F (reference_update): no communication.
-    if (!whole || ref_step_ < 0 || whole_ref_step_ == ref_step_) return;
-    whole->adopt_reference(ref_x_, ref_F_, ref_step_);
+    // Every process knows whether the reference changed since the copy took one (ref_step_ is
+    // the same everywhere): then the own particles' x^r and F^r go to rank 0 (to every rank).
+    if (ref_step_ < 0 || whole_ref_step_ == ref_step_) return;
     whole_ref_step_ = ref_step_;
+    const State<D>& st = solver_->state();
+    const auto xr = st.particles.vec(Field::RefPosition);
+    const auto Fr = st.particles.mat(Field::RefDefGrad);
+    constexpr std::size_t rec = 1 + D + D * D;
+    std::vector<double> mine;
+    mine.reserve(static_cast<std::size_t>(st.owned_count) * rec);
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        mine.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
+        for (int a = 0; a < D; ++a) mine.push_back(xr.c[a][k]);
+        const Mat<D> F = Fr.get(k);
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) mine.push_back(F(a, b));
+    }
+    const std::vector<char> bytes = dist_->gather(mine.data(), mine.size() * sizeof(double));
+    if (!whole) return;
+    std::vector<double> all(bytes.size() / sizeof(double));
+    std::memcpy(all.data(), bytes.data(), bytes.size());
+    std::vector<Vec<D>> x(static_cast<std::size_t>(n_));
+    std::vector<Mat<D>> F(static_cast<std::size_t>(n_));
+    for (std::size_t r = 0; r + rec <= all.size(); r += rec) {
+        const auto g = static_cast<std::size_t>(all[r]);
+        for (int a = 0; a < D; ++a) x[g][a] = all[r + 1 + static_cast<std::size_t>(a)];
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) F[g](a, b) = all[r + 1 + D + static_cast<std::size_t>(a * D + b)];
+    }
+    whole->adopt_reference(x, F, ref_step_);
 }
 
 namespace {

@@ -20,11 +20,35 @@ std::vector<double> pair_loads(std::span<const Index> offsets, double particle_c
     return load;
 }
 
-Partition partition_by_load(std::span<const double> load, int ranks, Index grain) {
+std::vector<double> chunk_loads(std::span<const double> load, Index grain, Index first) {
+    if (grain < 1) throw std::invalid_argument("partition: the chunk size is " + std::to_string(grain) + ", expected at least 1");
     const Index n = static_cast<Index>(load.size());
+    std::vector<double> out(static_cast<std::size_t>((n + grain - 1) / grain), 0.0);
+    for (Index c = 0; c < static_cast<Index>(out.size()); ++c) {
+        double s = 0;
+        for (Index i = c * grain; i < std::min(n, (c + 1) * grain); ++i) {
+            const double l = load[static_cast<std::size_t>(i)];
+            if (!(l >= 0) || !std::isfinite(l))
+                throw std::invalid_argument("partition: the load of particle " + std::to_string(first + i) + " is " +
+                                            std::to_string(l) + ", expected a finite value >= 0");
+            s += l;
+        }
+        out[static_cast<std::size_t>(c)] = s;
+    }
+    return out;
+}
+
+Partition partition_by_load(std::span<const double> load, int ranks, Index grain) {
+    return partition_by_chunks(chunk_loads(load, grain), static_cast<Index>(load.size()), ranks, grain);
+}
+
+Partition partition_by_chunks(std::span<const double> chunk_load, Index n, int ranks, Index grain) {
     if (ranks < 1) throw std::invalid_argument("partition: the rank count is " + std::to_string(ranks) + ", expected at least 1");
     if (grain < 1) throw std::invalid_argument("partition: the chunk size is " + std::to_string(grain) + ", expected at least 1");
     const Index chunks = (n + grain - 1) / grain;
+    if (static_cast<Index>(chunk_load.size()) != chunks)
+        throw std::invalid_argument("partition: " + std::to_string(chunk_load.size()) + " chunk loads for " +
+                                    std::to_string(chunks) + " chunks");
     if (chunks < ranks)
         throw std::invalid_argument("partition: " + std::to_string(n) + " particles make " + std::to_string(chunks) +
                                     " chunks of " + std::to_string(grain) + ", fewer than the " + std::to_string(ranks) +
@@ -32,17 +56,8 @@ Partition partition_by_load(std::span<const double> load, int ranks, Index grain
                                     std::to_string(std::max<Index>(chunks, 1)) + " ranks");
     // Load up to each chunk boundary, summed in order (the same bits on every rank).
     std::vector<double> prefix(static_cast<std::size_t>(chunks) + 1, 0.0);
-    for (Index c = 0; c < chunks; ++c) {
-        double s = 0;
-        for (Index i = c * grain; i < std::min(n, (c + 1) * grain); ++i) {
-            const double l = load[static_cast<std::size_t>(i)];
-            if (!(l >= 0) || !std::isfinite(l))
-                throw std::invalid_argument("partition: the load of particle " + std::to_string(i) + " is " +
-                                            std::to_string(l) + ", expected a finite value >= 0");
-            s += l;
-        }
-        prefix[static_cast<std::size_t>(c) + 1] = prefix[static_cast<std::size_t>(c)] + s;
-    }
+    for (Index c = 0; c < chunks; ++c)
+        prefix[static_cast<std::size_t>(c) + 1] = prefix[static_cast<std::size_t>(c)] + chunk_load[static_cast<std::size_t>(c)];
     const double total = prefix.back();
     Partition p;
     p.cuts.assign(static_cast<std::size_t>(ranks) + 1, 0);
@@ -67,6 +82,19 @@ Balance balance(const Partition& p, std::span<const double> load) {
     for (int r = 0; r < p.ranks(); ++r) {
         double s = 0;
         for (Index i = p.begin(r); i < p.end(r); ++i) s += load[static_cast<std::size_t>(i)];
+        total += s;
+        if (s > b.max_load) b = {s, 0, r};
+    }
+    b.mean_load = p.ranks() > 0 ? total / p.ranks() : 0;
+    return b;
+}
+
+Balance balance_by_chunks(const Partition& p, std::span<const double> chunk_load, Index grain) {
+    Balance b;
+    double total = 0;
+    for (int r = 0; r < p.ranks(); ++r) {
+        double s = 0;
+        for (Index c = p.begin(r) / grain; c < (p.end(r) + grain - 1) / grain; ++c) s += chunk_load[static_cast<std::size_t>(c)];
         total += s;
         if (s > b.max_load) b = {s, 0, r};
     }

@@ -96,8 +96,8 @@ public:
     void set_rebalancing(double threshold, double gain, double particle_cost = particle_cost_in_pairs) {
         rebalance_threshold_ = threshold, rebalance_gain_ = gain, rebalance_particle_cost_ = particle_cost;
     }
-    /// Collective (rank 0 passes the copy): brings a one-process copy of the body (gather_into's)
-    /// to the last reference update's configuration, if it is not there yet.
+    /// Collective (rank 0 passes the copy, the others nullptr): brings a one-process copy of the
+    /// body (gather_into's) to the last reference update's configuration, if it is not there yet.
     void reference_into(Solver<D>* whole);
 
 private:
@@ -113,9 +113,7 @@ private:
     std::int64_t repartitions_ = 0, rebalances_ = 0;
     double worst_imbalance_ = 0.0;
     double rebalance_threshold_ = 0.05, rebalance_gain_ = 0.01, rebalance_particle_cost_ = particle_cost_in_pairs;
-    // The last update's reference (rank 0 only, for the output copy) and the copy's place.
-    std::vector<Vec<D>> ref_x_;
-    std::vector<Mat<D>> ref_F_;
+    /// The last reference update's step, and the one the output copy took (reference_into).
     std::int64_t ref_step_ = -1, whole_ref_step_ = -1;
     Index n_ = 0;
     Index mine_begin_ = 0, mine_count_ = -1;  ///< from_parts: this process's particles in the whole body

@@ -43,6 +43,13 @@ std::vector<double> pair_loads(std::span<const Index> offsets, double particle_c
 /// not finite.
 Partition partition_by_load(std::span<const double> load, int ranks, Index grain);
 
+/// The loads of consecutive chunks of `grain` particles, each summed in order (particle `first`
+/// of the order is load[0], for messages); the last chunk may be short.
+std::vector<double> chunk_loads(std::span<const double> load, Index grain, Index first = 0);
+/// partition_by_load from the chunk loads of n particles: the same cuts, from data every rank can
+/// hold (a rank's own chunks' loads, gathered) without the whole body's per-particle loads.
+Partition partition_by_chunks(std::span<const double> chunk_load, Index n, int ranks, Index grain);
+
 /// How evenly a partition shares the load.
 struct Balance {
     double max_load = 0;   ///< the largest part's load
@@ -52,6 +59,8 @@ struct Balance {
     double imbalance() const { return mean_load > 0 ? max_load / mean_load - 1.0 : 0.0; }
 };
 Balance balance(const Partition& p, std::span<const double> load);
+/// The same from chunk loads (the cuts at chunk boundaries).
+Balance balance_by_chunks(const Partition& p, std::span<const double> chunk_load, Index grain);
 
 /// True when the partition's imbalance has passed `threshold` (for example 0.05 after a
 /// reference update of an updated-Lagrangian run changed the neighbour counts).
