@@ -413,8 +413,8 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
   ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3
     $<TARGET_FILE:mpi_distributed> ${punch} 300 1)
-  ulsph_mpi_test("stabilized rings (paper form) with wall contact on 2 ranks x 2 threads is bitwise one process" 2
-    $<TARGET_FILE:mpi_distributed> ${rings} 300 2 formulation.hessian=paper)
+  ulsph_mpi_test("stabilized rings (paper form) with wall contact on 2 ranks x 2 threads keep and remake their parts, bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> --remade ${rings} 300 2 formulation.hessian=paper)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
     $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2

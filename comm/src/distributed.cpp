@@ -4,6 +4,7 @@
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <limits>
 #include <type_traits>
 #include <cstring>
@@ -135,6 +136,10 @@ template <int D>
 void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& halo, MPI_Comm c) {
     p.insert_before(Phase::Evaluate, p.stage_names(Phase::Evaluate).front(),
                     std::make_unique<HaloExchange<D>>("halo_positions", std::vector<Field>{Field::Position}, halo, c, 101));
+    // A reference update sets the ghosts' x^r, F^r and V^r from their F (the owners').
+    if (settings.formulation != Formulation::Total)
+        p.insert_before(Phase::Update, "reference_update",
+                        std::make_unique<HaloExchange<D>>("halo_gradient", std::vector<Field>{Field::DefGrad}, halo, c, 107));
     if (settings.formulation != Formulation::Stabilized) {
         p.insert_before(Phase::Evaluate, "internal_force",
                         std::make_unique<HaloExchange<D>>(
@@ -237,7 +242,15 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     balance_ = comm::balance(partition_, loads);
     Body<D> part;
     BodyPart<D> info;
-    make_part(initial_, now, part, info);
+    if (settings.formulation == Formulation::Total) {
+        make_part(initial_, now, part, info);
+    } else {
+        // The updated family's ghosts reach ghost_skin further, so that the part can stay over
+        // updates while no particle has moved more than half of that (reference_update).
+        NeighbourList wide;
+        build_neighbours<D>(std::as_const(Xo).vec(Field::Position), n_, wide_radius(), pool, wide);
+        make_part(wide, now, part, info);
+    }
     solver_ = std::make_unique<Solver<D>>(part, settings, threads, std::move(info));
 }
 
@@ -248,7 +261,7 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
     const Index g0 = partition_.begin(me), g1 = partition_.end(me);
     // Neighbours of particle i in the reference and, for the updated family, the initial configuration
     // (the zero-energy-mode indicator's), in the global order.
-    const bool two = &reference != &initial_;
+    const bool two = &reference != &initial_;  // the updated family: the wide reference list and the initial one
     auto for_neighbours = [&](Index i, auto&& f) {
         const Index k = now.slot(i);  // the reference list is by slot
         for (Index p = reference.begin(k); p < reference.end(k); ++p)
@@ -318,6 +331,10 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
     for (const auto& sym : body_.symmetry) part.symmetry.push_back({localize(sym.particles), sym.normal});
     part.shapes = body_.shapes;  // each rank's contact stage acts on its own particles
     global_ = local;
+    for (int a = 0; a < D; ++a) x_part_[static_cast<std::size_t>(a)].resize(static_cast<std::size_t>(g1 - g0));
+    for (Index g = g0; g < g1; ++g)
+        for (int a = 0; a < D; ++a)
+            x_part_[static_cast<std::size_t>(a)][static_cast<std::size_t>(g - g0)] = now.x[static_cast<std::size_t>(now.slot(g))][a];
     info.owned_begin = owned_begin;
     info.owned_count = g1 - g0;
     info.distribution = dist_.get();
@@ -328,16 +345,6 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
 }
 
 namespace {
-
-/// What a re-partition moves of a particle: [global index, x, v, F, the external force, the power
-/// vector], the last two only when the solver has them.
-template <int D>
-struct RecordLayout {
-    bool forced = false, power = false;
-    std::size_t size() const { return 1 + 2 * D + D * D + (forced ? D : 0) + (power ? D : 0); }
-    std::size_t at_force() const { return 1 + 2 * D + D * D; }
-    std::size_t at_power() const { return at_force() + (forced ? D : 0); }
-};
 
 /// Every rank's values of one array, concatenated in rank order, on every rank.
 template <class T>
@@ -398,56 +405,131 @@ std::vector<std::vector<double>> exchange_all(const Communicator& comm, const st
 template <int D>
 void DistributedSolver<D>::reference_update(Solver<D>& s) {
     // F with the old reference has just been evaluated for this process's own particles; the new
-    // reference is x. Each process sends its peers the own particles they may need: those within
-    // the support radius of the box of the peer's own particles (x^r = x) and those with an
-    // initial neighbour the peer owns (the mode indicator's); then it builds the new reference's
-    // neighbours over its own and the received ones, exact for its own particles.
+    // reference is x. The part's ghosts reach wide_radius() = (1 + ghost_skin) times the support
+    // radius from its own particles at the part's making: while no particle has moved more than
+    // half the skin since, every new neighbour of an own particle is in the part, and the Update
+    // phase runs on it as on one process (its F exchange first). Otherwise the ranks re-partition
+    // around the new positions.
+    const auto t0 = std::chrono::steady_clock::now();
+    const State<D>& st = s.state();
+    const auto x = st.particles.vec(Field::Position);
+    double moved = 0.0;
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        double d2 = 0.0;
+        for (int a = 0; a < D; ++a) {
+            const double d = x.c[a][k] - x_part_[static_cast<std::size_t>(a)][static_cast<std::size_t>(k - st.owned_begin)];
+            d2 += d * d;
+        }
+        moved = std::max(moved, d2);
+    }
+    moved = dist_->communicator().max(std::sqrt(moved));
+    if (moved <= 0.5 * ghost_skin * settings_.support_radius()) {
+        s.run_update_phase();
+        ++kept_parts_;
+    } else {
+        local_repart(s);
+    }
+    ++repartitions_;
+    if (rebalance(s)) global_repart(s);
+    ref_step_ = s.state().step;
+    repartition_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+template <int D>
+bool DistributedSolver<D>::rebalance(Solver<D>& s) {
+    // The own chunks' loads (exact neighbour counts of the new reference) to every process; a new
+    // cut past the threshold when it gains enough.
+    const State<D>& st = s.state();
+    const Communicator& comm = dist_->communicator();
+    std::vector<double> loads(static_cast<std::size_t>(st.owned_count));
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k)
+        loads[static_cast<std::size_t>(k - st.owned_begin)] =
+            static_cast<double>(st.neighbours.end(k) - st.neighbours.begin(k)) + rebalance_particle_cost_;
+    const Index g0 = partition_.begin(comm.rank());
+    const std::vector<double> chunks = gather_all(comm, chunk_loads(loads, ThreadPool::default_grain, g0));
+    balance_ = balance_by_chunks(partition_, chunks, ThreadPool::default_grain);
+    worst_imbalance_ = std::max(worst_imbalance_, balance_.imbalance());
+    if (!(balance_.imbalance() > rebalance_threshold_)) return false;
+    // Only a cut that is better by rebalance_gain: the chunk boundaries may allow no better one.
+    Partition cut = partition_by_chunks(chunks, n_, comm.size(), ThreadPool::default_grain);
+    const Balance b = balance_by_chunks(cut, chunks, ThreadPool::default_grain);
+    if (cut.cuts == partition_.cuts || !(b.imbalance() < balance_.imbalance() - rebalance_gain_)) return false;
+    partition_ = std::move(cut);
+    balance_ = b;
+    ++rebalances_;
+    return true;
+}
+
+namespace {
+
+/// What a re-partition moves of a particle: [global index, x, v, F, the external force, the power
+/// vector], the last two only when the solver has them.
+template <int D>
+struct Records {
+    bool forced = false, power = false;
+    std::size_t size() const { return 1 + 2 * D + D * D + (forced ? D : 0) + (power ? D : 0); }
+    std::size_t at_force() const { return 1 + 2 * D + D * D; }
+    std::size_t at_power() const { return at_force() + (forced ? D : 0); }
+
+    explicit Records(const Solver<D>& s)
+        : forced(s.state().particles.has(Field::ExternalForce)),  // set collectively
+          power(!s.power_vector()[0].empty()) {}                  // every process bounds the step together
+    /// Appends own particle k's record.
+    void pack(const Solver<D>& s, Index global, Index k, std::vector<double>& out) const {
+        const auto& ps = s.state().particles;
+        out.push_back(static_cast<double>(global));
+        for (int a = 0; a < D; ++a) out.push_back(ps.vec(Field::Position).c[a][k]);
+        for (int a = 0; a < D; ++a) out.push_back(ps.vec(Field::Velocity).c[a][k]);
+        const Mat<D> F = ps.mat(Field::DefGrad).get(k);
+        for (int a = 0; a < D; ++a)
+            for (int b = 0; b < D; ++b) out.push_back(F(a, b));
+        if (forced)
+            for (int a = 0; a < D; ++a) out.push_back(ps.vec(Field::ExternalForce).c[a][k]);
+        if (power)
+            for (int a = 0; a < D; ++a) out.push_back(s.power_vector()[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
+    }
+};
+
+}  // namespace
+
+template <int D>
+void DistributedSolver<D>::unpack(const double* r, bool forced, bool power, Dynamic& now, std::size_t slot) {
+    const double* q = r + 1;
+    for (int a = 0; a < D; ++a) now.x[slot][a] = q[a];
+    for (int a = 0; a < D; ++a) now.v[slot][a] = q[D + a];
+    for (int a = 0; a < D; ++a)
+        for (int b = 0; b < D; ++b) now.F[slot](a, b) = q[2 * D + a * D + b];
+    const std::size_t at_force = 1 + 2 * D + D * D, at_power = at_force + (forced ? D : 0);
+    if (forced)
+        for (int a = 0; a < D; ++a) now.force[slot][a] = r[at_force + static_cast<std::size_t>(a)];
+    if (power)
+        for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][slot] = r[at_power + static_cast<std::size_t>(a)];
+}
+
+template <int D>
+typename DistributedSolver<D>::Dynamic DistributedSolver<D>::sized(std::size_t n, bool forced, bool power) {
+    Dynamic now;
+    now.x.resize(n);
+    now.v.resize(n);
+    now.F.resize(n);
+    if (forced) now.force.resize(n);
+    if (power)
+        for (auto& p : now.power) p.resize(n);
+    return now;
+}
+
+template <int D>
+void DistributedSolver<D>::local_repart(Solver<D>& s) {
+    // Each process sends its peers the own particles they may need: those within wide_radius() of
+    // the box of the peer's own particles (x^r = x) and those with an initial neighbour the peer
+    // owns (the mode indicator's); then it builds the wide neighbours over its own and the
+    // received ones, complete for its own particles.
     const State<D>& st = s.state();
     const Communicator& comm = dist_->communicator();
     const int me = comm.rank(), ranks = comm.size();
-    const auto& pw = s.power_vector();
-    RecordLayout<D> L;
-    L.power = !pw[0].empty();  // every process bounds the step together: all or none have one
-    L.forced = st.particles.has(Field::ExternalForce);  // set collectively too
-    const std::size_t rec = L.size();
+    const Records<D> R(s);
+    const std::size_t rec = R.size();
     const auto x = st.particles.vec(Field::Position);
-    const auto v = st.particles.vec(Field::Velocity);
-    const auto F = st.particles.mat(Field::DefGrad);
-    auto pack = [&](Index k, std::vector<double>& out) {
-        out.push_back(static_cast<double>(global_[static_cast<std::size_t>(k)]));
-        for (int a = 0; a < D; ++a) out.push_back(x.c[a][k]);
-        for (int a = 0; a < D; ++a) out.push_back(v.c[a][k]);
-        const Mat<D> Fk = F.get(k);
-        for (int a = 0; a < D; ++a)
-            for (int b = 0; b < D; ++b) out.push_back(Fk(a, b));
-        if (L.forced)
-            for (int a = 0; a < D; ++a) out.push_back(st.particles.vec(Field::ExternalForce).c[a][k]);
-        if (L.power)
-            for (int a = 0; a < D; ++a) out.push_back(pw[static_cast<std::size_t>(a)][static_cast<std::size_t>(k)]);
-    };
-    auto unpack = [&](const double* r, Dynamic& now, std::size_t slot) {
-        const double* q = r + 1;
-        for (int a = 0; a < D; ++a) now.x[slot][a] = q[a];
-        for (int a = 0; a < D; ++a) now.v[slot][a] = q[D + a];
-        for (int a = 0; a < D; ++a)
-            for (int b = 0; b < D; ++b) now.F[slot](a, b) = q[2 * D + a * D + b];
-        if (L.forced)
-            for (int a = 0; a < D; ++a) now.force[slot][a] = r[L.at_force() + static_cast<std::size_t>(a)];
-        if (L.power)
-            for (int a = 0; a < D; ++a) now.power[static_cast<std::size_t>(a)][slot] = r[L.at_power() + static_cast<std::size_t>(a)];
-    };
-    auto sized = [&](std::size_t n) {
-        Dynamic now;
-        now.x.resize(n);
-        now.v.resize(n);
-        now.F.resize(n);
-        if (L.forced) now.force.resize(n);
-        if (L.power)
-            for (auto& p : now.power) p.resize(n);
-        return now;
-    };
-
-    // The boxes of every process's own particles at the new reference.
     std::vector<double> box(2 * D);
     for (int a = 0; a < D; ++a) {
         box[static_cast<std::size_t>(a)] = std::numeric_limits<double>::infinity();
@@ -459,102 +541,93 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
             box[static_cast<std::size_t>(D + a)] = std::max(box[static_cast<std::size_t>(D + a)], x.c[a][k]);
         }
     const std::vector<double> boxes = gather_all(comm, box);
-    const double h = settings_.support_radius();
+    const double reach = wide_radius();
     std::vector<std::vector<double>> out(static_cast<std::size_t>(ranks));
     std::vector<char> to(static_cast<std::size_t>(ranks));
+    std::vector<double> own;
+    own.reserve(static_cast<std::size_t>(st.owned_count) * rec);
     for (Index k = st.owned_begin; k < st.owned_end(); ++k) {
+        const Index g = global_[static_cast<std::size_t>(k)];
+        R.pack(s, g, k, own);
         std::fill(to.begin(), to.end(), 0);
         for (int q = 0; q < ranks; ++q) {
             if (q == me) continue;
             const double* bq = boxes.data() + static_cast<std::size_t>(q) * 2 * D;
             bool inside = true;
-            for (int a = 0; a < D; ++a) inside = inside && x.c[a][k] >= bq[a] - h && x.c[a][k] <= bq[D + a] + h;
+            for (int a = 0; a < D; ++a) inside = inside && x.c[a][k] >= bq[a] - reach && x.c[a][k] <= bq[D + a] + reach;
             to[static_cast<std::size_t>(q)] = inside;
         }
-        const Index g = global_[static_cast<std::size_t>(k)];
         for (Index p = initial_.begin(g); p < initial_.end(g); ++p)
             if (const int q = partition_.owner(static_cast<Index>(initial_.indices[static_cast<std::size_t>(p)])); q != me)
                 to[static_cast<std::size_t>(q)] = 1;
+        const double* mine = own.data() + own.size() - rec;
         for (int q = 0; q < ranks; ++q)
-            if (to[static_cast<std::size_t>(q)]) pack(k, out[static_cast<std::size_t>(q)]);
+            if (to[static_cast<std::size_t>(q)]) out[static_cast<std::size_t>(q)].insert(out[static_cast<std::size_t>(q)].end(), mine, mine + rec);
     }
     const std::vector<std::vector<double>> in = exchange_all(comm, out, 106);
 
-    // Own and received particles, by global index: the candidates.
+    // Own and received particles, by global index.
     std::vector<std::pair<Index, const double*>> held;
-    std::vector<double> own;
-    own.reserve(static_cast<std::size_t>(st.owned_count) * rec);
-    for (Index k = st.owned_begin; k < st.owned_end(); ++k) pack(k, own);
     for (std::size_t r = 0; r + rec <= own.size(); r += rec) held.emplace_back(static_cast<Index>(own[r]), own.data() + r);
     for (const auto& m : in)
         for (std::size_t r = 0; r + rec <= m.size(); r += rec) held.emplace_back(static_cast<Index>(m[r]), m.data() + r);
     std::sort(held.begin(), held.end(), [](const auto& p, const auto& q) { return p.first < q.first; });
-    Dynamic now = sized(held.size());
+    Dynamic now = sized(held.size(), R.forced, R.power);
     for (std::size_t k = 0; k < held.size(); ++k) {
         now.globals.push_back(held[k].first);
-        unpack(held[k].second, now, k);
+        unpack(held[k].second, R.forced, R.power, now, k);
     }
     FieldStore<D> Xr;
     const auto nh = static_cast<Index>(held.size());
     Xr.allocate(Field::Position, nh);
     for (Index k = 0; k < nh; ++k) Xr.vec(Field::Position).set(k, now.x[static_cast<std::size_t>(k)]);
-    NeighbourList reference;
-    build_neighbours<D>(std::as_const(Xr).vec(Field::Position), nh, h, s.pool(), reference);
+    NeighbourList wide;
+    build_neighbours<D>(std::as_const(Xr).vec(Field::Position), nh, reach, s.pool(), wide);
+    install(s, wide, now, R.forced, R.power);
+}
 
-    // The load has moved with the neighbour counts: the own chunks' loads to every process, a new
-    // cut past the threshold (then every process's particles go to every process, once).
-    const Index g0 = partition_.begin(me), g1 = partition_.end(me);
-    std::vector<double> loads(static_cast<std::size_t>(g1 - g0));
-    for (Index g = g0; g < g1; ++g) {
-        const Index k = now.slot(g);
-        loads[static_cast<std::size_t>(g - g0)] =
-            static_cast<double>(reference.end(k) - reference.begin(k)) + rebalance_particle_cost_;
-    }
-    const std::vector<double> chunks = gather_all(comm, chunk_loads(loads, ThreadPool::default_grain, g0));
-    balance_ = balance_by_chunks(partition_, chunks, ThreadPool::default_grain);
-    worst_imbalance_ = std::max(worst_imbalance_, balance_.imbalance());
-    bool moved = false;
-    if (balance_.imbalance() > rebalance_threshold_) {
-        // Only a cut that is better by rebalance_gain: the chunk boundaries may allow no better one.
-        Partition cut = partition_by_chunks(chunks, n_, ranks, ThreadPool::default_grain);
-        const Balance b = balance_by_chunks(cut, chunks, ThreadPool::default_grain);
-        if (cut.cuts != partition_.cuts && b.imbalance() < balance_.imbalance() - rebalance_gain_) {
-            partition_ = std::move(cut);
-            balance_ = b;
-            ++rebalances_;
-            moved = true;
-        }
-    }
-    ++repartitions_;
-    if (moved) {
-        // Particles change owner: every process's own particles to every process, the new
-        // reference's neighbours of the whole body, as at the set-up.
-        const std::vector<char> bytes = dist_->gather(own.data(), own.size() * sizeof(double));
-        std::vector<double> all(bytes.size() / sizeof(double));
-        std::memcpy(all.data(), bytes.data(), bytes.size());
-        now = sized(static_cast<std::size_t>(n_));
-        for (std::size_t r = 0; r + rec <= all.size(); r += rec) unpack(all.data() + r, now, static_cast<std::size_t>(all[r]));
-        FieldStore<D> Xa;
-        Xa.allocate(Field::Position, n_);
-        for (Index g = 0; g < n_; ++g) Xa.vec(Field::Position).set(g, now.x[static_cast<std::size_t>(g)]);
-        reference = NeighbourList{};
-        build_neighbours<D>(std::as_const(Xa).vec(Field::Position), n_, h, s.pool(), reference);
-    }
+template <int D>
+void DistributedSolver<D>::global_repart(Solver<D>& s) {
+    // Particles change owner: every process's own particles to every process, the wide
+    // neighbours of the whole body, as at the set-up.
+    const State<D>& st = s.state();
+    const Records<D> R(s);
+    const std::size_t rec = R.size();
+    std::vector<double> own;
+    own.reserve(static_cast<std::size_t>(st.owned_count) * rec);
+    for (Index k = st.owned_begin; k < st.owned_end(); ++k) R.pack(s, global_[static_cast<std::size_t>(k)], k, own);
+    const std::vector<char> bytes = dist_->gather(own.data(), own.size() * sizeof(double));
+    std::vector<double> all(bytes.size() / sizeof(double));
+    std::memcpy(all.data(), bytes.data(), bytes.size());
+    Dynamic now = sized(static_cast<std::size_t>(n_), R.forced, R.power);
+    for (std::size_t r = 0; r + rec <= all.size(); r += rec)
+        unpack(all.data() + r, R.forced, R.power, now, static_cast<std::size_t>(all[r]));
+    FieldStore<D> Xa;
+    Xa.allocate(Field::Position, n_);
+    for (Index g = 0; g < n_; ++g) Xa.vec(Field::Position).set(g, now.x[static_cast<std::size_t>(g)]);
+    NeighbourList wide;
+    build_neighbours<D>(std::as_const(Xa).vec(Field::Position), n_, wide_radius(), s.pool(), wide);
+    install(s, wide, now, R.forced, R.power);
+}
+
+template <int D>
+void DistributedSolver<D>::install(Solver<D>& s, const NeighbourList& wide, const Dynamic& now, bool forced, bool power) {
     Body<D> part;
     BodyPart<D> info;
-    make_part(reference, now, part, info);
+    make_part(wide, now, part, info);
     s.repart(part, std::move(info), [&](State<D>& fresh, std::array<std::vector<double>, D>& pv) {
         const auto X = fresh.particles.vec(Field::InitialPosition);
         const auto Fn = fresh.particles.mat(Field::DefGrad);
         std::vector<std::size_t> slot(static_cast<std::size_t>(fresh.n));
         for (Index k = 0; k < fresh.n; ++k) {
             const Index g = global_[static_cast<std::size_t>(k)];
-            slot[static_cast<std::size_t>(k)] = static_cast<std::size_t>(now.slot(g));
+            const auto q = static_cast<std::size_t>(now.slot(g));
+            slot[static_cast<std::size_t>(k)] = q;
             X.set(k, body_.position[static_cast<std::size_t>(order_[static_cast<std::size_t>(g)])]);
-            Fn.set(k, now.F[slot[static_cast<std::size_t>(k)]]);
-            if (L.forced) fresh.particles.vec(Field::ExternalForce).set(k, now.force[slot[static_cast<std::size_t>(k)]]);
+            Fn.set(k, now.F[q]);
+            if (forced) fresh.particles.vec(Field::ExternalForce).set(k, now.force[q]);
         }
-        if (L.power)
+        if (power)
             for (int a = 0; a < D; ++a) {
                 auto& p = pv[static_cast<std::size_t>(a)];
                 p.resize(static_cast<std::size_t>(fresh.n));
@@ -562,7 +635,6 @@ void DistributedSolver<D>::reference_update(Solver<D>& s) {
                     p[static_cast<std::size_t>(k)] = now.power[static_cast<std::size_t>(a)][slot[static_cast<std::size_t>(k)]];
             }
     });
-    ref_step_ = st.step;
 }
 
 template <int D>

@@ -211,6 +211,30 @@ std::vector<StageTiming> Pipeline<D>::timings() const {
 }
 
 template <int D>
+void Pipeline<D>::absorb_timings(const Pipeline& old) {
+    for (int k = 0; k < phase_count; ++k) {
+        std::vector<bool> used(old.stages_[k].size(), false);
+        for (auto& e : stages_[k])
+            for (std::size_t q = 0; q < old.stages_[k].size(); ++q)
+                if (!used[q] && old.stages_[k][q].timing.name == e.timing.name) {
+                    e.timing.seconds += old.stages_[k][q].timing.seconds;
+                    e.timing.calls += old.stages_[k][q].timing.calls;
+                    used[q] = true;
+                    break;
+                }
+    }
+    for (const StageTiming& g : old.groups_) {
+        auto it = std::find_if(groups_.begin(), groups_.end(), [&](const StageTiming& t) { return t.name == g.name; });
+        if (it == groups_.end()) {
+            groups_.push_back(g);
+        } else {
+            it->seconds += g.seconds;
+            it->calls += g.calls;
+        }
+    }
+}
+
+template <int D>
 std::vector<std::string> Pipeline<D>::stage_names(Phase phase) const {
     std::vector<std::string> out;
     for (const auto& e : stages_[static_cast<int>(phase)]) out.push_back(e.stage->name());

@@ -507,10 +507,19 @@ void Solver<D>::run_gradient_alone(StepContext<D>& ctx) {
 
 template <int D>
 void Solver<D>::run_update(StepContext<D>& ctx) {
-    if (part_update_)
-        part_update_(*this);  // may replace the part: ctx refers to the same state object
-    else
+    if (part_update_) {
+        // May replace the part (and this hook with it): a copy runs. ctx refers to the same state object.
+        const auto hook = part_update_;
+        hook(*this);
+    } else {
         pipeline_.run(Phase::Update, ctx);
+    }
+}
+
+template <int D>
+void Solver<D>::run_update_phase() {
+    StepContext<D> ctx{state_, *pool_, settings_, distribution_};
+    pipeline_.run(Phase::Update, ctx);
 }
 
 template <int D>
@@ -556,6 +565,7 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
         ps.scalar(Field::Volume)[k] = part_body.volume[o];
         ps.scalar(Field::Mass)[k] = part_body.mass.empty() ? settings_.material.density * part_body.volume[o] : part_body.mass[o];
     }
+    Pipeline<D> old = std::move(pipeline_);  // its timings go on in the new one
     pipeline_ = Pipeline<D>({Field::Position, Field::InitialPosition, Field::Velocity, Field::Mass, Field::Volume});
     constraints_.clear();
     contact_ = nullptr;
@@ -567,6 +577,7 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
         ps.allocate(Field::ExternalForce, n);
     }
     pipeline_.assemble(state_);
+    pipeline_.absorb_timings(old);
     for (std::size_t k = 0; k < impulses.size() && contact_; ++k) contact_->set_impulse(k, impulses[k]);
     fill(state_, power_);
     StepContext<D> ctx{state_, *pool_, settings_, distribution_};

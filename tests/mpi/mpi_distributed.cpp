@@ -6,8 +6,11 @@
 //        mpi_distributed --fail SCENE THREADS [section.key=value ...]
 //        mpi_distributed --parts SCENE STEPS THREADS [section.key=value ...]
 //        mpi_distributed --rebalance SCENE STEPS THREADS [section.key=value ...]
+//        mpi_distributed --remade SCENE STEPS THREADS [section.key=value ...]
 // --fail: the run must go unstable; every rank must stop with the one-process run's message.
 // --parts: each rank passes its own slice of the body (DistributedSolver::from_parts).
+// --remade: some reference updates must have kept the part and some made it anew (particles moved
+// more than half the ghost skin).
 // --rebalance (before SCENE): every reference update adopts the fresh cut of particle counts
 // (a huge particle cost, not the set-up's cut by load) when it differs, so particles
 // change owner (and the test asks that some did).
@@ -27,6 +30,7 @@ namespace {
 
 int failures = 0;
 bool rebalance_always = false;
+bool remade = false;
 
 void expect(const comm::Communicator& w, bool ok, const std::string& what) {
     const bool all_ok = !w.any(!ok);
@@ -66,12 +70,17 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
                     static_cast<long long>(many.halo().ghosts()), threads, static_cast<long long>(steps));
     if (config.settings.formulation != Formulation::Total) {
         if (world.rank() == 0)
-            std::printf("%lld reference updates, %lld re-partitions (%lld rebalanced; worst imbalance %.3f)\n",
-                        static_cast<long long>(one.reference_updates()), static_cast<long long>(many.repartitions()),
+            std::printf("%lld reference updates: %lld kept the part, %lld made it anew, %lld of them with a new cut "
+                        "(worst imbalance %.3f)\n",
+                        static_cast<long long>(one.reference_updates()), static_cast<long long>(many.kept_parts()),
+                        static_cast<long long>(many.repartitions() - many.kept_parts()),
                         static_cast<long long>(many.rebalances()), many.worst_imbalance());
         expect(world, one.reference_updates() > 0 && many.repartitions() == one.reference_updates() &&
                           many.local().reference_updates() == one.reference_updates(),
-               "every reference update of the one-process run re-partitioned the ranks");
+               "the ranks made every reference update of the one-process run");
+        if (remade)
+            expect(world, many.repartitions() - many.kept_parts() > 0 && many.kept_parts() > 0,
+                   "some updates kept the part and some made it anew around the moved particles");
         if (rebalance_always) expect(world, many.rebalances() > 0, "some re-partitions moved the cuts (particles migrated)");
     }
     for (Quantity q : {Quantity::Position, Quantity::Velocity, Quantity::J, Quantity::DeformationGradient,
@@ -172,6 +181,7 @@ int main(int argc, char** argv) {
         const bool parts = !args.empty() && args[0] == "--parts";
         if (fail || parts) args.erase(args.begin());
         if (!args.empty() && args[0] == "--rebalance") rebalance_always = true, args.erase(args.begin());
+        if (!args.empty() && args[0] == "--remade") remade = true, args.erase(args.begin());
         const std::size_t fixed_args = fail ? 2 : 3;
         if (args.size() < fixed_args) {
             std::fprintf(stderr, "usage: mpi_distributed SCENE STEPS THREADS [key=value ...] | --fail SCENE THREADS [key=value ...]\n");

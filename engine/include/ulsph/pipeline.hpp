@@ -72,6 +72,9 @@ public:
     /// consecutive by-ranges stages run as one loop (named "kick+fixed_constraint+drift"), which
     /// holds the group's seconds (its stages count their calls with no seconds of their own).
     std::vector<StageTiming> timings() const;
+    /// Adds another pipeline's seconds and calls to this one's stages of the same phase and name
+    /// (and groups of the same name): a re-partitioned solver's (Solver::repart) timings go on.
+    void absorb_timings(const Pipeline& old);
     std::vector<std::string> stage_names(Phase phase) const;
     /// Every stage's name, phase by phase (Setup, Update, Evaluate, Advance), as summary.json lists them.
     std::vector<std::string> stage_names() const;

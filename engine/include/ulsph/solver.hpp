@@ -86,8 +86,8 @@ struct BodyPart {
     /// Places the exchange stages before the pipeline is assembled and the set-up runs.
     std::function<void(Pipeline<D>&)> add_stages;
     /// Updated Lagrangian: run at every reference update in place of the Update phase, F just
-    /// evaluated with the old reference. A distributed body re-partitions there (comm/): it gives
-    /// the solver its new part through Solver::repart().
+    /// evaluated with the old reference. A distributed body runs the Update phase there
+    /// (Solver::run_update_phase) or re-partitions (Solver::repart, which runs it on the new part).
     std::function<void(Solver<D>&)> reference_update;
 };
 
@@ -223,6 +223,9 @@ public:
     /// (add_stage) do not carry over: a solver that has them refuses (std::logic_error).
     void repart(const Body<D>& part_body, BodyPart<D> part,
                 const std::function<void(State<D>&, std::array<std::vector<double>, D>& power)>& fill);
+    /// The Update phase (a reference update after F with the old reference), for
+    /// BodyPart::reference_update.
+    void run_update_phase();
     /// A one-process copy of a distributed updated Lagrangian run (comm/ keeps one on rank 0 for
     /// the outputs): takes the reference configuration of the run's last update, made at step
     /// `step` from positions `xr` and deformation gradients `F` (internal order), and rebuilds the

@@ -88,6 +88,13 @@ public:
     /// a new cut lowered it by more than the gain (default 0.01; with 256-particle chunks, small
     /// parts cannot always do better).
     std::int64_t repartitions() const { return repartitions_; }
+    /// Of those, the updates that kept the part (no particle had moved half the ghost skin).
+    std::int64_t kept_parts() const { return kept_parts_; }
+    /// The updated family's ghosts reach (1 + ghost_skin) support radii from the own particles.
+    static constexpr double ghost_skin = 0.25;
+    /// Seconds this process spent in re-partitions (the exchange of the particles, the new
+    /// reference's neighbours, the new part and its Update phase).
+    double repartition_seconds() const { return repartition_seconds_; }
     std::int64_t rebalances() const { return rebalances_; }
     /// The largest imbalance a re-partition met before rebalancing (0 before any).
     double worst_imbalance() const { return worst_imbalance_; }
@@ -101,17 +108,25 @@ public:
     void reference_into(Solver<D>* whole);
 
 private:
-    struct Dynamic;  ///< x, v (and F, the power vector at an update) in the one-process order
+    struct Dynamic;  ///< x, v (and F, the force, the power vector at an update), by global index
     void make_part(const NeighbourList& reference, const Dynamic& now, Body<D>& part, BodyPart<D>& info);
     void reference_update(Solver<D>& s);
+    bool rebalance(Solver<D>& s);
+    void local_repart(Solver<D>& s);
+    void global_repart(Solver<D>& s);
+    void install(Solver<D>& s, const NeighbourList& wide, const Dynamic& now, bool forced, bool power);
+    static void unpack(const double* record, bool forced, bool power, Dynamic& now, std::size_t slot);
+    static Dynamic sized(std::size_t n, bool forced, bool power);
+    double wide_radius() const { return (1.0 + ghost_skin) * settings_.support_radius(); }
 
     Settings settings_;
     Body<D> body_;               ///< the whole body as given
     std::vector<Index> order_;   ///< order_[global] = index in the body
     std::vector<Index> inverse_; ///< inverse_[body index] = global
     NeighbourList initial_;      ///< the initial configuration's neighbours, in the global order
-    std::int64_t repartitions_ = 0, rebalances_ = 0;
-    double worst_imbalance_ = 0.0;
+    std::int64_t repartitions_ = 0, rebalances_ = 0, kept_parts_ = 0;
+    std::array<std::vector<double>, D> x_part_;  ///< own particles' x when the part was made
+    double worst_imbalance_ = 0.0, repartition_seconds_ = 0.0;
     double rebalance_threshold_ = 0.05, rebalance_gain_ = 0.01, rebalance_particle_cost_ = particle_cost_in_pairs;
     /// The last reference update's step, and the one the output copy took (reference_into).
     std::int64_t ref_step_ = -1, whole_ref_step_ = -1;
