@@ -33,8 +33,8 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     // The halo stages, each on its own (the same names, in the same order, on every rank).
     static const char* const names[] = {"halo_positions", "halo_increment", "halo_stress", "halo_force_records",
-                                        "halo_correction"};
-    constexpr int kinds = 5;
+                                        "halo_gradient", "halo_correction"};
+    constexpr int kinds = 6;
     double halo = 0.0, per_stage[kinds] = {};
     for (const auto& t : s.local().pipeline().timings())
         for (int k = 0; k < kinds; ++k)
@@ -49,11 +49,13 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
     if (world.rank() == 0) {
         std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"particles\": %lld, "
                     "\"ranks\": %d, \"threads\": %d, \"steps\": %lld, \"wall_seconds\": %.6g, "
-                    "\"particle_steps_per_second\": %.6g, \"imbalance\": %.4f, \"repartitions\": %lld, \"per_rank\": [",
+                    "\"particle_steps_per_second\": %.6g, \"imbalance\": %.4f, \"updates\": %lld, \"kept_parts\": %lld, "
+                    "\"rebalances\": %lld, \"per_rank\": [",
                     config.name.c_str(), formulation_name(config.settings.formulation), config.settings.update_every,
                     static_cast<long long>(s.size()), world.size(), threads, static_cast<long long>(steps), wall,
                     double(s.size()) * double(steps) / wall, s.balance().imbalance(),
-                    static_cast<long long>(s.repartitions()));
+                    static_cast<long long>(s.repartitions()), static_cast<long long>(s.kept_parts()),
+                    static_cast<long long>(s.rebalances()));
         for (int r = 0; r < world.size(); ++r) {
             Row row;
             std::memcpy(&row, all.data() + r * sizeof(Row), sizeof(Row));

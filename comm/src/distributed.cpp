@@ -830,6 +830,15 @@ public:
     }
     int rank() const override { return comm_.rank(); }
     int processes() const override { return comm_.size(); }
+    std::vector<std::pair<std::string, double>> figures() const override {
+        const auto& s = solver_;
+        return {{"imbalance", s.balance().imbalance()},
+                {"worst_imbalance", s.worst_imbalance()},
+                {"updates_kept_part", static_cast<double>(s.kept_parts())},
+                {"updates_made_part", static_cast<double>(s.repartitions() - s.kept_parts())},
+                {"rebalances", static_cast<double>(s.rebalances())},
+                {"repartition_seconds", s.repartition_seconds()}};
+    }
 
 private:
     Communicator comm_;

@@ -375,6 +375,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     if (group) {  // what the estimate's rank_particles and rank_ghosts model
         JsonObject r;
         r.add("processes", group->processes()).add("particles_max", rank_particles).add("ghosts_max", rank_ghosts);
+        for (const auto& [name, value] : group->figures()) r.add(name, value);
         j.add_raw("ranks", r.str(2));
     }
     std::string stages = "[";

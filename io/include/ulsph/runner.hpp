@@ -14,6 +14,7 @@
 #include <iosfwd>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ulsph {
@@ -45,6 +46,9 @@ public:
     virtual double sum_of(double v) = 0;
     virtual int rank() const = 0;
     virtual int processes() const = 0;
+    /// Figures of the distribution for summary.json's "ranks" (process 0's): the partition's
+    /// imbalance, what reference updates did to the parts.
+    virtual std::vector<std::pair<std::string, double>> figures() const { return {}; }
 };
 template <int D>
 using SolverGroupFactory = std::function<std::unique_ptr<SolverGroup<D>>(const Body<D>&, const Settings&, int threads)>;

@@ -4,13 +4,13 @@
 /// order, so that a run's bits do not depend on the process count (or the thread count).
 ///
 /// The total Lagrangian formulation, the standard updated Lagrangian and the stabilized one (the
-/// paper's Hessian difference), with fixed and symmetry constraints and rigid contact; every
-/// process is handed the whole body (as the scene builder makes it) and keeps its part. At every
-/// reference update of the updated family, the processes re-partition: each one's particles go
-/// to every process, which builds the neighbours of the new reference as one process would, cuts
-/// the order again when the load imbalance passed the threshold, and keeps its new part and
-/// ghosts (Solver::repart). The quadratic Hessian form and the filtered reference are refused
-/// with a message.
+/// paper's Hessian difference), with fixed and symmetry constraints, rigid contact and external
+/// forces; every process is handed the whole body (as the scene builder makes it) and keeps its
+/// part. The updated family's ghosts reach (1 + ghost_skin) support radii: a reference update
+/// keeps the parts while no particle has moved half the skin since they were made, and otherwise
+/// makes each anew from the peers' particles near it (Solver::repart); a load imbalance past the
+/// threshold cuts the order again and moves particles to their new ranks. The quadratic Hessian
+/// form and the filtered reference are refused with a message.
 #pragma once
 
 #include "ulsph/comm/communicator.hpp"
@@ -83,7 +83,7 @@ public:
     int halo_messages_per_step() const { return 2 * exchanges_per_step() * static_cast<int>(halo_.peers.size()); }
     /// Exchange stages per Evaluate: 2 (TL, UL), 4 (stabilized).
     int exchanges_per_step() const;
-    /// Re-partitions at reference updates (updated Lagrangian), and how many of them moved the
+    /// Reference updates (updated Lagrangian) the ranks made, and how many of them moved the
     /// cuts (particles changed owner): the imbalance had passed the threshold (default 0.05) and
     /// a new cut lowered it by more than the gain (default 0.01; with 256-particle chunks, small
     /// parts cannot always do better).
@@ -92,8 +92,8 @@ public:
     std::int64_t kept_parts() const { return kept_parts_; }
     /// The updated family's ghosts reach (1 + ghost_skin) support radii from the own particles.
     static constexpr double ghost_skin = 0.25;
-    /// Seconds this process spent in re-partitions (the exchange of the particles, the new
-    /// reference's neighbours, the new part and its Update phase).
+    /// Seconds this process spent in reference updates: the F exchange and the Update phase, and
+    /// when a part was made anew the exchange of particles, their neighbours and the new part.
     double repartition_seconds() const { return repartition_seconds_; }
     std::int64_t rebalances() const { return rebalances_; }
     /// The largest imbalance a re-partition met before rebalancing (0 before any).
