@@ -413,8 +413,12 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
   ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3
     $<TARGET_FILE:mpi_distributed> ${punch} 300 1)
-  ulsph_mpi_test("stabilized rings (paper form) with wall contact on 2 ranks x 2 threads keep and remake their parts, bitwise one process" 2
-    $<TARGET_FILE:mpi_distributed> --remade ${rings} 300 2 formulation.hessian=paper)
+  ulsph_mpi_test("the rings scene (quadratic Hessian form) with wall contact on 2 ranks x 2 threads keeps and remakes its parts, bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> --remade ${rings} 300 2)
+  ulsph_mpi_test("stabilized rings (paper form) on 3 ranks are bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${rings} 100 1 formulation.hessian=paper)
+  ulsph_mpi_test("the quadratic form in 3-D (cylinder) on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${cyl} 12 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
     $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
@@ -467,6 +471,8 @@ if(ULSPH_HAVE_MPI)
       run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
       run ${punch} --set scene.end_time=0.0005 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the rings scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
+      run ${rings} --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --set formulation.kind=updated --set formulation.update_every=5 --threads 2)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
@@ -488,12 +494,12 @@ if(ULSPH_HAVE_MPI)
         $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
     set_tests_properties("mpi: ulsph run on 3 ranks prints its estimate per rank, which bounds each rank's peak, and the guard refuses a run over the limit per rank"
       PROPERTIES TIMEOUT 180 LABELS "mpi;no_sanitize" ENVIRONMENT "${ulsph_mpi_env}")
-    add_test(NAME "mpi: ulsph run of the quadratic Hessian form on 2 ranks is refused before it writes anything"
+    add_test(NAME "mpi: ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
       COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
-        "-DEXPECT_TEXT=cannot run on 2 ranks: the quadratic Hessian form"
-        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.hessian=quadratic|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
+        "-DEXPECT_TEXT=cannot run on 2 ranks: the filtered reference"
+        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.reference=filtered|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
         -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-    set_tests_properties("mpi: ulsph run of the quadratic Hessian form on 2 ranks is refused before it writes anything"
+    set_tests_properties("mpi: ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
       PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
   endif()
 else()

@@ -131,6 +131,81 @@ private:
     Exchanger exchange_;
 };
 
+/// The quadratic form's per-pair weights G2 and H2 h of the pairs (ghost j, own i), which the force
+/// gathers through reverse pairs: the owner of j has them in j's row. Per peer, in the order of
+/// the halo lists (ascending) and of the rows (ascending): the same sequence on both sides, since a
+/// ghost's row holds every own particle of this process within reach, as the owner's row does.
+/// After every quadratic correction.
+template <int D>
+class HaloPairWeights final : public Stage<D> {
+public:
+    HaloPairWeights(const HaloPlan& plan, MPI_Comm comm, int tag) : plan_(plan), comm_(comm), tag_(tag) {}
+    std::string name() const override { return "halo_pair_weights"; }
+    Access access() const override {
+        return {{Field::QuadGrad, Field::QuadHessH, Field::Neighbours}, {Field::QuadGrad, Field::QuadHessH}};
+    }
+    void run(StepContext<D>& ctx) override {
+        auto& s = ctx.state;
+        const auto& nl = s.neighbours;
+        const auto G2 = s.pairs.vec(Field::QuadGrad);
+        const auto H2h = s.pairs.vec(Field::QuadHessH);
+        std::vector<int> owner(static_cast<std::size_t>(s.n), -1);  // ghosts' ranks (-1: own)
+        for (const auto& peer : plan_.peers)
+            for (Index i : peer.recv) owner[static_cast<std::size_t>(i)] = peer.rank;
+        const auto own = [&](Index i) { return i >= s.owned_begin && i < s.owned_end(); };
+        const std::size_t np = plan_.peers.size();
+        send_.resize(np);
+        recv_.resize(np);
+        std::vector<MPI_Request> requests;
+        for (std::size_t p = 0; p < np; ++p) {
+            const auto& peer = plan_.peers[p];
+            std::size_t count = 0;
+            for (Index j : peer.recv)
+                for (Index q = nl.begin(j); q < nl.end(j); ++q) count += own(nl.indices[static_cast<std::size_t>(q)]);
+            recv_[p].resize(count * 2 * D);
+            requests.emplace_back();
+            check(MPI_Irecv(recv_[p].data(), static_cast<int>(recv_[p].size()), MPI_DOUBLE, peer.rank, tag_, comm_,
+                            &requests.back()),
+                  "MPI_Irecv");
+        }
+        for (std::size_t p = 0; p < np; ++p) {
+            const auto& peer = plan_.peers[p];
+            auto& buf = send_[p];
+            buf.clear();
+            for (Index j : peer.send)
+                for (Index q = nl.begin(j); q < nl.end(j); ++q)
+                    if (owner[static_cast<std::size_t>(nl.indices[static_cast<std::size_t>(q)])] == peer.rank) {
+                        const Vec<D> g = G2.get(q), hh = H2h.get(q);
+                        for (int a = 0; a < D; ++a) buf.push_back(g[a]);
+                        for (int a = 0; a < D; ++a) buf.push_back(hh[a]);
+                    }
+            requests.emplace_back();
+            check(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_DOUBLE, peer.rank, tag_, comm_,
+                            &requests.back()),
+                  "MPI_Isend");
+        }
+        check(MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE), "MPI_Waitall");
+        for (std::size_t p = 0; p < np; ++p) {
+            const double* in = recv_[p].data();
+            for (Index j : plan_.peers[p].recv)
+                for (Index q = nl.begin(j); q < nl.end(j); ++q)
+                    if (own(nl.indices[static_cast<std::size_t>(q)])) {
+                        Vec<D> g, hh;
+                        for (int a = 0; a < D; ++a) g[a] = in[a], hh[a] = in[D + a];
+                        G2.set(q, g);
+                        H2h.set(q, hh);
+                        in += 2 * D;
+                    }
+        }
+    }
+
+private:
+    const HaloPlan& plan_;
+    MPI_Comm comm_;
+    int tag_;
+    std::vector<std::vector<double>> send_, recv_;
+};
+
 /// The exchange stages of a formulation, with their tags (the same on every process).
 template <int D>
 void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& halo, MPI_Comm c) {
@@ -154,6 +229,23 @@ void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& hal
     namespace sr = kernels::stabilized_gradient_record;
     namespace qr = kernels::stabilized_stress_record;
     namespace fr = kernels::stabilized_force_record;
+    if (settings.hessian == HessianForm::Quadratic) {
+        // f2 between the F passes, P before the Q pass, Q after it; L, l and the reverse pairs'
+        // weights after every correction.
+        p.insert_before(Phase::Evaluate, "quadratic_stabilized_deformation_gradient",
+                        std::make_unique<HaloExchange<D>>("halo_increment", std::vector<Field>{Field::IncDefGrad2}, halo, c, 103));
+        p.insert_before(Phase::Evaluate, "quadratic_stabilized_stress_factor",
+                        std::make_unique<HaloExchange<D>>("halo_stress", std::vector<Field>{Field::Piola}, halo, c, 102));
+        p.insert_before(Phase::Evaluate, "quadratic_stabilized_internal_force",
+                        std::make_unique<HaloRecords<D>>("halo_force_records", &State<D>::force_record,
+                                                         static_cast<std::size_t>(D * D), halo, c, 104));
+        for (Phase ph : {Phase::Setup, Phase::Update}) {
+            p.add(ph, std::make_unique<HaloExchange<D>>("halo_correction",
+                                                        std::vector<Field>{Field::Correction, Field::CorrectedH}, halo, c, 105));
+            p.add(ph, std::make_unique<HaloPairWeights<D>>(halo, c, 108));
+        }
+        return;
+    }
     p.insert_before(Phase::Evaluate, "stabilized_deformation_gradient",
                     std::make_unique<HaloExchange<D>>(
                         "halo_increment", std::vector<Field>{Field::IncDefGrad0}, halo, c, 103, [](State<D>& s, Index i) {
@@ -177,9 +269,6 @@ void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& hal
 }
 
 std::string why_not(const Settings& s) {
-    if (s.formulation == Formulation::Stabilized && s.hessian == HessianForm::Quadratic)
-        return "the quadratic Hessian form (formulation.hessian = \"quadratic\") is not distributed yet: its "
-               "stages gather per-pair weights through reverse pairs, which no exchange carries (use \"paper\")";
     if (s.formulation != Formulation::Total && s.reference == ReferenceKind::Filtered)
         return "the filtered reference (formulation.reference = \"filtered\") is not distributed yet: its update "
                "filters positions over the old neighbours, which no exchange carries";

@@ -57,7 +57,8 @@ void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
         return p;
     };
     std::vector<double> condition(static_cast<std::size_t>(s.n), 1.0);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    // Own particles only: a distributed body's ghosts have part of their neighbours (exchanges fill them).
+    ctx.for_owned([&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
             ell.set(i, L.get(i) * hv);
             const Vec<D> xi = X.get(i);
@@ -93,7 +94,7 @@ void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
             }
         }
     });
-    const Index bad = detail::first_failure(ctx.pool, s.n, [&](Index i) {
+    const Index bad = detail::first_failure(ctx.pool, s.owned_begin, s.owned_end(), [&](Index i) {
         return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
     });
     if (bad >= 0) {
@@ -107,25 +108,17 @@ void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
 }
 
 template <int D>
-void QuadraticStabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
+void QuadraticStabilizedIncrement<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto& nl = s.neighbours;
     const auto& cps = s.particles;
     const auto x = cps.vec(Field::Position);
-    const auto X = cps.vec(Field::RefPosition);
-    const auto ell = cps.vec(Field::CorrectedH);
-    const auto Fr = cps.mat(Field::RefDefGrad);
-    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
     const auto G2 = std::as_const(s.pairs).vec(Field::QuadGrad);
-    const auto H2h = std::as_const(s.pairs).vec(Field::QuadHessH);
     const auto f0 = s.particles.mat(Field::IncDefGrad0);
     const auto f2 = s.particles.mat(Field::IncDefGrad2);
-    const auto F = s.particles.mat(Field::DefGrad);
-    const double eta = ctx.settings.eta;
-
-    // Pass 1: the plain f0 (shared loop) and f2_i = sum_j (x_j - x_i) (x) G2_j(x_i).
+    // Pass 1: the plain f0 (shared loop) and f2_i = sum_j (x_j - x_i) (x) G2_j(x_i), own particles.
     incremental_gradient<D>(ctx, Field::RefPosition, false, f0, pack_);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    ctx.for_owned([&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
             const Vec<D> xi = x.get(i);
             Mat<D> acc = Mat<D>::Zero();
@@ -136,10 +129,25 @@ void QuadraticStabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
             f2.set(i, acc);
         }
     });
+}
+
+template <int D>
+void QuadraticStabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& nl = s.neighbours;
+    const auto& cps = s.particles;
+    const auto x = cps.vec(Field::Position);
+    const auto X = cps.vec(Field::RefPosition);
+    const auto ell = cps.vec(Field::CorrectedH);
+    const auto Fr = cps.mat(Field::RefDefGrad);
+    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
+    const auto H2h = std::as_const(s.pairs).vec(Field::QuadHessH);
+    const auto F = s.particles.mat(Field::DefGrad);
+    const double eta = ctx.settings.eta;
     // Pass 2: f_i = f0_i + eta [sum_j (x_j - x_i) (x) H2h_j(x_i) - sum_j (f2_j - f2_i) (g_j(x_i) . h)].
     const auto f0c = std::as_const(s.particles).mat(Field::IncDefGrad0);
     const auto f2c = std::as_const(s.particles).mat(Field::IncDefGrad2);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    ctx.for_owned([&](Index b, Index e) {
         for (Index i = b; i < e; ++i) {
             const Vec<D> xi = x.get(i), Xi = X.get(i), li = ell.get(i);
             const Mat<D> f2i = f2c.get(i);
@@ -156,30 +164,22 @@ void QuadraticStabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
 }
 
 template <int D>
-void QuadraticStabilizedForce<D>::run(StepContext<D>& ctx) {
+void QuadraticStabilizedStressFactor<D>::run(StepContext<D>& ctx) {
     auto& s = ctx.state;
     const auto& nl = s.neighbours;
     const auto& cps = s.particles;
     const auto X = cps.vec(Field::RefPosition);
     const double* V = cps.scalar(Field::RefVolume);
     const auto P = cps.mat(Field::Piola);
-    const auto L = cps.mat(Field::Correction);
     const auto ell = cps.vec(Field::CorrectedH);
     const auto beta = cps.vec(Field::GradSum);
     const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
-    const auto G2 = std::as_const(s.pairs).vec(Field::QuadGrad);
-    const auto H2h = std::as_const(s.pairs).vec(Field::QuadHessH);
-    const auto f = s.particles.vec(Field::Force);
-    const double eta = ctx.settings.eta;
-    const std::vector<Index>& rev = nl.reverse;
-    q_.resize(static_cast<std::size_t>(D * D * s.n));
-    double* qd = q_.data();
-    auto Q = [&](Index i) { return Eigen::Map<const Eigen::Matrix<double, D, D, Eigen::RowMajor>>(qd + D * D * i); };
-
+    if (s.force_record.size() != static_cast<Index>(D * D) * s.n) s.force_record.resize(D * D * s.n);
+    double* qd = s.force_record.data();
     // Q pass: Q_k = sum_{i != k} V_i w_ik (dX_ik . l_i) P_i + V_k (g_k(x_k) . h) P_k, with
     // V_i w_ik = V_k w_ki, dX_ik = -dX_ki and g_k(x_k) = -L_k beta_k:
     // Q_k = -V_k [sum_i w_ki (dX_ki . l_i) P_i + (beta_k . l_k) P_k].
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    ctx.for_owned([&](Index b, Index e) {
         for (Index k = b; k < e; ++k) {
             const Vec<D> Xk = X.get(k);
             Mat<D> acc = beta.get(k).dot(ell.get(k)) * P.get(k);
@@ -190,8 +190,28 @@ void QuadraticStabilizedForce<D>::run(StepContext<D>& ctx) {
             Eigen::Map<Eigen::Matrix<double, D, D, Eigen::RowMajor>>(qd + D * D * k) = -V[k] * acc;
         }
     });
+}
+
+template <int D>
+void QuadraticStabilizedForce<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    const auto& nl = s.neighbours;
+    const auto& cps = s.particles;
+    const auto X = cps.vec(Field::RefPosition);
+    const double* V = cps.scalar(Field::RefVolume);
+    const auto P = cps.mat(Field::Piola);
+    const auto L = cps.mat(Field::Correction);
+    const auto beta = cps.vec(Field::GradSum);
+    const double* w = std::as_const(s.pairs).scalar(Field::PairWeight);
+    const auto G2 = std::as_const(s.pairs).vec(Field::QuadGrad);
+    const auto H2h = std::as_const(s.pairs).vec(Field::QuadHessH);
+    const auto f = s.particles.vec(Field::Force);
+    const double eta = ctx.settings.eta;
+    const std::vector<Index>& rev = nl.reverse;
+    const double* qd = s.force_record.data();
+    auto Q = [&](Index i) { return Eigen::Map<const Eigen::Matrix<double, D, D, Eigen::RowMajor>>(qd + D * D * i); };
     // Pass 2, gathered at j.
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+    ctx.for_owned([&](Index b, Index e) {
         for (Index j = b; j < e; ++j) {
             const Vec<D> Xj = X.get(j);
             const Mat<D> Pj = P.get(j), Qj = Q(j);
@@ -212,8 +232,12 @@ void QuadraticStabilizedForce<D>::run(StepContext<D>& ctx) {
 
 template class QuadraticCorrection<2>;
 template class QuadraticCorrection<3>;
+template class QuadraticStabilizedIncrement<2>;
+template class QuadraticStabilizedIncrement<3>;
 template class QuadraticStabilizedDeformationGradient<2>;
 template class QuadraticStabilizedDeformationGradient<3>;
+template class QuadraticStabilizedStressFactor<2>;
+template class QuadraticStabilizedStressFactor<3>;
 template class QuadraticStabilizedForce<2>;
 template class QuadraticStabilizedForce<3>;
 

@@ -431,9 +431,13 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         // The formulation's F stage, the Evaluate phase's first. The Update phase needs F with
         // the old reference: the solver runs this stage alone just before every due update.
         auto gradient = [&]() -> std::unique_ptr<Stage<D>> {
-            if (quad) return std::make_unique<QuadraticStabilizedDeformationGradient<D>>();
+            std::vector<std::unique_ptr<Stage<D>>> passes;
+            if (quad) {
+                passes.push_back(std::make_unique<QuadraticStabilizedIncrement<D>>());
+                passes.push_back(std::make_unique<QuadraticStabilizedDeformationGradient<D>>());
+                return std::make_unique<StageSequence<D>>(std::move(passes));
+            }
             if (stab) {
-                std::vector<std::unique_ptr<Stage<D>>> passes;
                 passes.push_back(std::make_unique<StabilizedIncrement<D>>());
                 passes.push_back(std::make_unique<StabilizedDeformationGradient<D>>());
                 return std::make_unique<StageSequence<D>>(std::move(passes));
@@ -449,7 +453,10 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.template emplace<KernelCorrection<D>>(Phase::Update, corr);
         if (quad) p.template emplace<QuadraticCorrection<D>>(Phase::Update);
         if (filtered) p.template emplace<ReferenceRebase<D>>(Phase::Update, gradient());
-        if (stab && !quad) {  // two stages: a distributed body exchanges f0 between them
+        if (quad) {  // two stages: a distributed body exchanges f2 between them
+            p.template emplace<QuadraticStabilizedIncrement<D>>(Phase::Evaluate);
+            p.template emplace<QuadraticStabilizedDeformationGradient<D>>(Phase::Evaluate);
+        } else if (stab) {  // two stages: a distributed body exchanges f0 between them
             p.template emplace<StabilizedIncrement<D>>(Phase::Evaluate);
             p.template emplace<StabilizedDeformationGradient<D>>(Phase::Evaluate);
         } else {
@@ -458,6 +465,7 @@ void Solver<D>::build_pipeline(const Body<D>& body) {
         p.set_update_inputs(p.stage_names(Phase::Evaluate).back());
         if (quad) {
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);
+            p.template emplace<QuadraticStabilizedStressFactor<D>>(Phase::Evaluate);
             p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
         } else if (stab) {
             p.template emplace<StressUpdate<D>>(Phase::Evaluate, material_, true, true);

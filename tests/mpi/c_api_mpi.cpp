@@ -194,12 +194,12 @@ int main(int argc, char** argv) {
     ulsph_mpi_solver* s = ulsph_mpi_create(world, 2, 2, xr, nullptr, vol1, nullptr, 0,
                                            "[discretization]\nspacing = 0.01\n[material]\nshear_modulus = 1e6\n"
                                            "bulk_modulus = 3e6\n[formulation]\nkind = \"stabilized\"\n"
-                                           "hessian = \"quadratic\"\n",
+                                           "reference = \"filtered\"\n",
                                            1);
     expect(!s && ulsph_mpi_last_status() == 2 &&
-               contains(ulsph_mpi_last_error(), "the quadratic Hessian form") &&
+               contains(ulsph_mpi_last_error(), "the filtered reference") &&
                same_everywhere(ulsph_mpi_last_error()),
-           std::string("the quadratic Hessian form is refused with the message, on every rank: ") + ulsph_mpi_last_error());
+           std::string("the filtered reference is refused with the message, on every rank: ") + ulsph_mpi_last_error());
     s = ulsph_mpi_create(world, 4, 2, x1, nullptr, vol1, nullptr, 0, options_tl, 1);
     expect(!s && ulsph_mpi_last_status() == 2 && contains(ulsph_mpi_last_error(), "rank 0 of") &&
                contains(ulsph_mpi_last_error(), "dim is 4 (expected 2 or 3)"),

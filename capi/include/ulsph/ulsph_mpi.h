@@ -4,9 +4,9 @@
  *
  * One body over the ranks of the host's communicator, each rank passing its own particles in its
  * own order: the results are bitwise those of one process (ulsph_create) on the ranks' particles
- * concatenated in rank order, and each rank reads its own particles back in its own order. The
- * total Lagrangian formulation only, so far (formulation.kind = "total"; the others are refused
- * with a message).
+ * concatenated in rank order, and each rank reads its own particles back in its own order. Every
+ * formulation (total, updated, stabilized with either Hessian form); the filtered reference
+ * (formulation.reference = "filtered") is refused with a message.
  *
  * The communicator is a Fortran handle (MPI_Fint: MPI_Comm_c2f(comm) in C, the integer handle in
  * Fortran, comm.py2f() in mpi4py). The host initializes MPI before ulsph_mpi_create and finalizes

@@ -313,20 +313,33 @@ public:
 /// Stabilized deformation gradient with the quadratic-exact Hessian difference (METHOD.md 6.2):
 ///   pass 1: f0_k = sum_j x_j (x) g_j(x_k), f2_k = sum_j x_j (x) G2_j(x_k);
 ///   pass 2: f_i = f0_i + eta [ sum_j x_j (x) (H2_j(x_i) h) - sum_k f2_k (g_k(x_i) . h) ];
-/// F = f F^r.
+/// F = f F^r. Two stages (a distributed body exchanges f2 between them): this one, pass 1.
 template <int D>
-class QuadraticStabilizedDeformationGradient final : public Stage<D> {
+class QuadraticStabilizedIncrement final : public Stage<D> {
 public:
-    std::string name() const override { return "quadratic_stabilized_deformation_gradient"; }
+    std::string name() const override { return "quadratic_stabilized_increment"; }
     Access access() const override {
-        return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::Correction, Field::CorrectedH,
-                 Field::QuadGrad, Field::QuadHessH, Field::RefDefGrad, Field::Neighbours},
-                {Field::IncDefGrad0, Field::IncDefGrad2, Field::DefGrad}};
+        return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::Correction, Field::QuadGrad,
+                 Field::Neighbours},
+                {Field::IncDefGrad0, Field::IncDefGrad2}};
     }
     void run(StepContext<D>& ctx) override;
 
 private:
     AlignedBuffer pack_;  ///< pass-1 gather cache
+};
+
+/// Pass 2 of the quadratic form's F.
+template <int D>
+class QuadraticStabilizedDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "quadratic_stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::CorrectedH, Field::QuadHessH,
+                 Field::RefDefGrad, Field::IncDefGrad0, Field::IncDefGrad2, Field::Neighbours},
+                {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
 };
 
 /// Stabilized internal force of the quadratic form by virtual work, T_j = sum_i V_i P_i s_j(x_i)
@@ -336,19 +349,31 @@ private:
 ///                  - eta sum_l ([V_l P_l H2h_j(x_l) - Q_l G2_j(x_l)] - [V_j P_j H2h_l(x_j) - Q_j G2_l(x_j)]),
 /// the bracket antisymmetric in (j, l) (momentum exact); the weights at x_l come through the
 /// reverse pair index. Writes only particle j.
+/// Two stages (a distributed body exchanges Q between them): this one, the Q pass, writes Q_k
+/// (D x D, row-major) into State::force_record.
+template <int D>
+class QuadraticStabilizedStressFactor final : public Stage<D> {
+public:
+    std::string name() const override { return "quadratic_stabilized_stress_factor"; }
+    Access access() const override {
+        return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::CorrectedH,
+                 Field::GradSum, Field::Neighbours},
+                {}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// Pass 2 of the quadratic form's force, from Q in State::force_record.
 template <int D>
 class QuadraticStabilizedForce final : public Stage<D> {
 public:
     std::string name() const override { return "quadratic_stabilized_internal_force"; }
     Access access() const override {
         return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
-                 Field::CorrectedH, Field::GradSum, Field::QuadGrad, Field::QuadHessH, Field::Neighbours},
+                 Field::GradSum, Field::QuadGrad, Field::QuadHessH, Field::Neighbours},
                 {Field::Force}};
     }
     void run(StepContext<D>& ctx) override;
-
-private:
-    std::vector<double> q_;  ///< Q_k per particle, D x D row-major
 };
 
 /// External forces (METHOD.md section 8, the E of M a = E - T): Force += E, the host's per-particle

@@ -9,8 +9,8 @@
 /// part. The updated family's ghosts reach (1 + ghost_skin) support radii: a reference update
 /// keeps the parts while no particle has moved half the skin since they were made, and otherwise
 /// makes each anew from the peers' particles near it (Solver::repart); a load imbalance past the
-/// threshold cuts the order again and moves particles to their new ranks. The quadratic Hessian
-/// form and the filtered reference are refused with a message.
+/// threshold cuts the order again and moves particles to their new ranks. The filtered reference
+/// is refused with a message.
 #pragma once
 
 #include "ulsph/comm/communicator.hpp"
@@ -148,8 +148,7 @@ extern template class DistributedSolver<3>;
 /// gathers the whole body at output times and alone writes the outputs.
 void distributed_runs(RunOptions& options, Communicator comm);
 
-/// Why the settings cannot run on several ranks yet (the quadratic Hessian form, the filtered
-/// reference), or "" if they can.
+/// Why the settings cannot run on several ranks yet (the filtered reference), or "" if they can.
 std::string why_not_distributed(const Settings& settings);
 /// Why the scene cannot run on several ranks yet (its formulation), or "" if it can.
 std::string why_not_distributed(const SceneConfig& config);
