@@ -475,6 +475,8 @@ if(ULSPH_HAVE_MPI)
       run ${rings} --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --set formulation.kind=updated --set formulation.update_every=5 --threads 2)
+    ulsph_mpi_run_test("an unstable stabilized ulsph run on 3 ranks exits 3 with one process's history, frames and failure" 3 3
+      run ${punch} --set discretization.dt=2e-5 --threads 1)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"

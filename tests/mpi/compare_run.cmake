@@ -1,7 +1,7 @@
 # `ulsph run` on one process and under the MPI launcher on RANKS ranks: history.csv must be the
 # same bytes, the frames (one .vtu per frame against one .pvtu per frame of RANKS pieces) the same
 # points and arrays as VTK reads them (FRAME_CHECK, a Python script: check_pvtu.py), and both
-# summaries say the same status.
+# summaries the same figures of the run (status, message, steps, time steps, updates, ...).
 #   -DPROGRAM=ulsph -DMPIEXEC=... -DRANKS=N -DOUT=dir -DARGS=run|scene|--set|...   (| separates)
 #   -DPYTHON=python3 -DFRAME_CHECK=check_pvtu.py -DEXPECT_CODE=code (both runs, default 0)
 string(REPLACE "|" ";" ARGS "${ARGS}")
@@ -42,9 +42,15 @@ else()
 endif()
 file(READ ${OUT}/one/summary.json s1)
 file(READ ${OUT}/many/summary.json s2)
-string(REGEX MATCH "\"status\": \"[a-z]+\"" st1 "${s1}")
-string(REGEX MATCH "\"status\": \"[a-z]+\"" st2 "${s2}")
-if(NOT st1 STREQUAL st2)
-  message(FATAL_ERROR "summaries differ: ${st1} against ${st2}")
-endif()
-message(STATUS "the same history bytes (${st1}), ${RANKS} ranks against one process; ${frame_out}\n${o2}${e2}")
+# The summaries' figures of the run itself (not its cost: times, memory, bytes, the estimate).
+set(figures status message warnings particles steps final_time dt_final dt_factor_min dt_stable_min
+    reference_updates evaluate_calls gradient_calls neighbors_mean frames)
+foreach(key IN LISTS figures)
+  string(JSON v1 ERROR_VARIABLE err1 GET "${s1}" ${key})
+  string(JSON v2 ERROR_VARIABLE err2 GET "${s2}" ${key})
+  if(err1 AND NOT err2 OR err2 AND NOT err1 OR NOT v1 STREQUAL v2)
+    message(FATAL_ERROR "summary.json's ${key} differs: ${v1}${err1} (one process) against ${v2}${err2} (${RANKS} ranks)")
+  endif()
+endforeach()
+string(JSON st1 GET "${s1}" status)
+message(STATUS "the same history bytes and summary figures (status ${st1}), ${RANKS} ranks against one process; ${frame_out}\n${o2}${e2}")
