@@ -7,7 +7,6 @@ memory per rank exceeds the limit per rank, though one process would fit in that
 Usage: check_estimate_mpi.py MPIEXEC ULSPH SCENE OUT_DIR"""
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -16,15 +15,20 @@ mpiexec, ulsph, scene, out = sys.argv[1:5]
 ranks = 3
 args = ["run", scene, "--set", "discretization.spacing=0.05", "--set", "scene.end_time=0.002", "--threads", "1",
         "--progress", "off"]
-# Each rank's peak resident memory, from a wrapper that starts that rank's ulsph (its child).
-wrapper = ("import os, resource, subprocess, sys; code = subprocess.call(sys.argv[1:]); "
+# Each rank's peak resident memory, from a wrapper that starts that rank's ulsph (its child) and
+# writes the figure to a file of its own (the ranks' standard outputs interleave).
+peak_dir = os.path.join(out, "estimate_peaks")
+shutil.rmtree(peak_dir, ignore_errors=True)
+os.makedirs(peak_dir)
+wrapper = ("import os, resource, subprocess, sys; code = subprocess.call(sys.argv[2:]); "
            "rank = os.environ.get('OMPI_COMM_WORLD_RANK', os.environ.get('PMI_RANK', '?')); "
-           "print(f'rank {rank} peak', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, flush=True); "
+           "open(os.path.join(sys.argv[1], rank), 'w').write("
+           "str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)); "
            "sys.exit(code)")
 
 d = os.path.join(out, "estimate")
 shutil.rmtree(d, ignore_errors=True)
-p = subprocess.run([mpiexec, "-n", str(ranks), sys.executable, "-c", wrapper, ulsph] + args + ["--out", d],
+p = subprocess.run([mpiexec, "-n", str(ranks), sys.executable, "-c", wrapper, peak_dir, ulsph] + args + ["--out", d],
                    capture_output=True, text=True, timeout=300)
 assert p.returncode == 0, (p.returncode, p.stdout, p.stderr)
 line = next((l for l in p.stdout.splitlines() if l.startswith("estimate")), "")
@@ -37,8 +41,8 @@ assert e["processes"] == measured["processes"] == ranks, (e, measured)
 # The model (slabs across the longest axis) bounds the partition's largest part and its ghosts.
 assert measured["particles_max"] <= e["rank_particles"] <= 1.5 * measured["particles_max"], (e, measured)
 assert 0 < measured["ghosts_max"] <= e["rank_ghosts"] <= 3 * measured["ghosts_max"], (e, measured)
-peaks = {int(r): float(v) for r, v in re.findall(r"^rank (\d+) peak (\d+)$", p.stdout, re.M)}
-assert sorted(peaks) == list(range(ranks)), p.stdout
+peaks = {int(r): float(open(os.path.join(peak_dir, r)).read()) for r in os.listdir(peak_dir)}
+assert sorted(peaks) == list(range(ranks)), (sorted(peaks), p.stdout)
 assert 0.25 * e["memory_bytes"] <= peaks[0] <= e["memory_bytes"], (peaks[0], e["memory_bytes"])
 for r in range(1, ranks):
     assert peaks[r] <= e["other_rank_memory_bytes"] <= e["memory_bytes"], (r, peaks[r], e)
