@@ -341,6 +341,13 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
         make_part(wide, now, part, info);
     }
     solver_ = std::make_unique<Solver<D>>(part, settings, threads, std::move(info));
+    if (settings.formulation == Formulation::Total) {
+        // TL never makes its part again: the whole body's lists and copy go (the set-up's peak stays).
+        initial_ = NeighbourList{};
+        body_ = Body<D>{};
+        order_ = {};
+        inverse_ = {};
+    }
 }
 
 template <int D>
