@@ -81,9 +81,11 @@ endfunction()
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
+  engine/src/exact_sum.cpp
   engine/src/neighbours.cpp
   engine/src/settings.cpp
   engine/src/pipeline.cpp
+  engine/src/exchanges.cpp
   engine/src/stages.cpp
   engine/src/correction.cpp
   engine/src/stabilized.cpp
@@ -170,7 +172,8 @@ if(NOT ULSPH_MPI STREQUAL "AUTO" AND NOT ULSPH_MPI)
   message(STATUS "ulsph: MPI off (ULSPH_MPI=${ULSPH_MPI}): comm/ and the MPI tests are not built")
 elseif(MPI_CXX_FOUND)
   set(ULSPH_HAVE_MPI ON)
-  add_library(ulsph_comm comm/src/partition.cpp comm/src/communicator.cpp comm/src/distributed.cpp)
+  add_library(ulsph_comm comm/src/communicator.cpp comm/src/transport.cpp comm/src/halo.cpp comm/src/partition.cpp
+    comm/src/particles.cpp comm/src/distributed.cpp comm/src/runs.cpp)
   add_library(ulsph::comm ALIAS ulsph_comm)
   ulsph_library_options(ulsph_comm)
   set_target_properties(ulsph_comm PROPERTIES EXPORT_NAME comm OUTPUT_NAME ulsph_comm)

@@ -7,7 +7,7 @@
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
 #ifdef ULSPH_WITH_MPI
-#include "ulsph/comm/distributed.hpp"
+#include "ulsph/comm/runs.hpp"
 #endif
 
 #include <CLI/CLI.hpp>

@@ -2,7 +2,7 @@
 // jittered lattice (ULSPH_BENCH_SIDE^3 particles, default 50^3 = 125k) with the cubic spline at
 // h = 1.31 spacing (about 74 neighbours, as the cylinder at eta 1.3), its cell-list neighbour
 // lists, pair weights w = V W'(r)/r, and a small random deformation (ULSPH_BENCH_ORDER = lattice
-// | cells | morton: the particles numbered as the lattice, by the engine's spatial_order, or along
+// | cells | morton: the particles numbered as the lattice, by the engine's particle_order, or along
 // a Morton curve). Ranges go to the engine's
 // thread pool as the stages hand them ("threads" = pool size). Items are particles (pairs for
 // the smoothing kernel). Counters: pairs per particle, and per pair the streamed bytes (weight and
@@ -99,7 +99,7 @@ const Lattice& lattice() {
             };
             std::sort(site.begin(), site.end(), [&](Index a, Index b) { return morton(a) < morton(b); });
         } else if (order && std::string(order) == "cells") {
-            // The engine's order (spatial_order with cells of the support radius 2h).
+            // The engine's order (particle_order with cells of the support radius 2h).
             std::vector<AlignedBuffer> at(D, AlignedBuffer(t.n));
             for (Index l = 0; l < t.n; ++l) {
                 const Index c[3] = {l % side, (l / side) % side, l / (Index(side) * side)};
@@ -107,7 +107,7 @@ const Lattice& lattice() {
             }
             VecView<D, const double> v;
             for (int a = 0; a < D; ++a) v.c[a] = at[a].data();
-            site = spatial_order<D>(v, t.n, R);
+            site = particle_order<D>(v, t.n, R);
         } else if (order && std::string(order) != "lattice") {
             std::fprintf(stderr, "bench_kernels: ULSPH_BENCH_ORDER is '%s': expected lattice, cells or morton\n", order);
             std::exit(2);

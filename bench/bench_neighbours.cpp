@@ -1,6 +1,6 @@
 // The neighbour build in ns per particle, driven from plain arrays (no scene file): square and
 // cubic lattices of about 130k points with the engine's usual radius (2 h, h = 1.3 dx: about 21
-// neighbours in 2-D, 74 in 3-D), in the engine's own order (spatial_order with cells of the
+// neighbours in 2-D, 74 in 3-D), in the engine's own order (particle_order with cells of the
 // radius, as the solver applies at set-up), at 1 and 2 threads. "Fresh" builds as the solver's
 // set-up does (new lists and scratch memory each time, page faults included); "Reused" keeps the
 // lists and the scratch (warmed by an untimed build), as the Verlet builder
@@ -39,7 +39,7 @@ struct Lattice {
         n = static_cast<Index>(raw[0].size());
         ulsph::VecView<D, const double> v;
         for (int a = 0; a < D; ++a) v.c[a] = raw[a].data();
-        const std::vector<Index> order = ulsph::spatial_order<D>(v, n, radius);
+        const std::vector<Index> order = ulsph::particle_order<D>(v, n, radius);
         for (int a = 0; a < D; ++a)
             for (Index i : order) c[a].push_back(raw[a][static_cast<std::size_t>(i)]);
     }

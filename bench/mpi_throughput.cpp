@@ -3,13 +3,18 @@
 //
 // Usage: tools/mpirun -np R build/release/bench/mpi_throughput SCENE STEPS THREADS [key=value ...]
 // Rank 0 prints one JSON line: particles, ranks, threads, steps, the stepping wall time, the rate
-// in particle-steps/s, the partition's imbalance, and per rank the ghosts, the halo's bytes and
-// messages per step, the seconds per step in the halo exchange stages (in all and stage by stage)
-// and in re-partitions (the updated family's reference updates). The set-up (partition,
-// neighbours, the first time-step bound) is not timed.
+// in particle-steps/s, the partition's imbalance, and per rank the own particles and ghosts, the
+// halo's bytes and messages per step (measured), the seconds per step in the halo exchange stages
+// (in all and stage by stage) and in re-partitions (the updated family's reference updates), the
+// set-up's wall and CPU seconds (each rank builds its slice of the body, the particles move to
+// their parts) and the peak resident memory after the set-up and at the end. The stepping
+// figures leave the set-up out.
 #include "ulsph/comm/distributed.hpp"
 #include "ulsph/scenes.hpp"
 
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -21,30 +26,56 @@ using namespace ulsph;
 
 namespace {
 
+double peak_rss_bytes() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return 1024.0 * static_cast<double>(u.ru_maxrss);  // kB on Linux
+}
+
 template <int D>
 int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t steps, int threads) {
-    const SceneSetup<D> setup = build_scene<D>(config);
-    comm::DistributedSolver<D> s(setup.body, config.settings, world, threads);
+    // Each rank builds its slice of the body only (as `ulsph run` does), then the solver moves
+    // the particles to their parts.
+    const Index total = build_scene<D>(config, ParticleFilter<D>([](Index, const Vec<D>&) { return false; })).total;
+    const Index b = total * world.rank() / world.size(), e = total * (world.rank() + 1) / world.size();
+    SceneSetup<D> share = build_scene<D>(config, ParticleFilter<D>([b, e](Index k, const Vec<D>&) { return k >= b && k < e; }));
+    comm::DistributedSolver<D> s(share.body, std::move(share.index), config.settings, world, threads);
+    share = SceneSetup<D>{};
+    const double setup_peak = peak_rss_bytes();
     s.advance(2);  // warm: the force stage's records, first-touch pages
     world.barrier();
+    const double sent0 = s.halo_doubles_sent();
+    const std::int64_t exchanges0 = s.halo_exchanges();
     const auto t0 = std::chrono::steady_clock::now();
     s.advance(steps);
     world.barrier();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     // The halo stages, each on its own (the same names, in the same order, on every rank).
-    static const char* const names[] = {"halo_positions", "halo_increment", "halo_stress", "halo_force_records",
-                                        "halo_gradient", "halo_correction"};
-    constexpr int kinds = 6;
+    std::vector<std::string> names;
+    for (const auto& t : s.local().pipeline().timings())
+        if (t.name.rfind("halo:", 0) == 0 && std::find(names.begin(), names.end(), t.name) == names.end()) names.push_back(t.name);
+    constexpr int kinds = 12;
+    if (names.size() > kinds) names.resize(kinds);
     double halo = 0.0, per_stage[kinds] = {};
     for (const auto& t : s.local().pipeline().timings())
-        for (int k = 0; k < kinds; ++k)
+        for (std::size_t k = 0; k < names.size(); ++k)
             if (t.name == names[k]) halo += t.seconds, per_stage[k] += t.seconds;
     const double per_step = 1.0 / double(steps + 2);
     struct Row {
-        double ghosts, bytes, messages, halo_seconds, owned, repartition_seconds, stage_seconds[kinds];
-    } mine{double(s.halo().ghosts()), double(s.halo_bytes_per_step()), double(s.halo_messages_per_step()),
-           halo * per_step, double(s.local().state().owned_count), s.repartition_seconds() * per_step, {}};
-    for (int k = 0; k < kinds; ++k) mine.stage_seconds[k] = per_stage[k] * per_step;
+        double ghosts, bytes, messages, halo_seconds, owned, repartition_seconds, setup_seconds, setup_cpu_seconds,
+            setup_peak_bytes, peak_bytes, stage_seconds[kinds];
+    } mine{double(s.halo().ghosts()),
+           8.0 * (s.halo_doubles_sent() - sent0) / double(steps),
+           double(s.halo_exchanges() - exchanges0) * double(s.halo().peers.size()) / double(steps),
+           halo * per_step,
+           double(s.local().state().own_count()),
+           s.repartition_seconds() * per_step,
+           s.setup_seconds(),
+           s.setup_cpu_seconds(),
+           setup_peak,
+           peak_rss_bytes(),
+           {}};
+    for (std::size_t k = 0; k < names.size(); ++k) mine.stage_seconds[k] = per_stage[k] * per_step;
     const std::vector<char> all = world.allgather_bytes(&mine, sizeof(mine));
     if (world.rank() == 0) {
         std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"particles\": %lld, "
@@ -60,12 +91,15 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
             Row row;
             std::memcpy(&row, all.data() + r * sizeof(Row), sizeof(Row));
             std::printf("%s{\"owned\": %.0f, \"ghosts\": %.0f, \"halo_bytes_per_step\": %.0f, \"messages_per_step\": %.0f, "
-                        "\"halo_seconds_per_step\": %.3g, \"repartition_seconds_per_step\": %.3g, \"halo_stage_seconds_per_step\": {",
+                        "\"halo_seconds_per_step\": %.3g, \"repartition_seconds_per_step\": %.3g, \"setup_seconds\": %.4g, "
+                        "\"setup_cpu_seconds\": %.4g, \"setup_peak_bytes\": %.0f, \"peak_bytes\": %.0f, "
+                        "\"halo_stage_seconds_per_step\": {",
                         r ? ", " : "", row.owned, row.ghosts, row.bytes, row.messages, row.halo_seconds,
-                        row.repartition_seconds);
-            for (int k = 0, first = 1; k < kinds; ++k)
+                        row.repartition_seconds, row.setup_seconds, row.setup_cpu_seconds, row.setup_peak_bytes,
+                        row.peak_bytes);
+            for (std::size_t k = 0, first = 1; k < names.size(); ++k)
                 if (row.stage_seconds[k] > 0.0)
-                    std::printf("%s\"%s\": %.3g", first ? "" : ", ", names[k], row.stage_seconds[k]), first = 0;
+                    std::printf("%s\"%s\": %.3g", first ? "" : ", ", names[k].c_str(), row.stage_seconds[k]), first = 0;
             std::printf("}}");
         }
         std::printf("]}\n");

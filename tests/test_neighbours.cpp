@@ -103,10 +103,38 @@ TEST_CASE("neighbour lists equal brute force on lattices, with points on cell bo
     compare<3>(test::block<3>({10, 10, 10}, 0.1, 0.3).position, 0.26, 1);
 }
 
-TEST_CASE("spatial order is a permutation that groups particles by cell") {
+TEST_CASE("the particle order is the order of its keys, which a part of the body computes for its own particles") {
+    // A plate longer along y than x: the order's last (slowest) axis is y.
+    std::vector<Vec<2>> p;
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int k = 0; k < 2000; ++k) p.emplace_back(0.4 * u(rng), 1.3 * u(rng));
+    const FieldStore<2> s = points<2>(p);
+    const auto order = particle_order<2>(s.vec(Field::Position), 2000, 0.05);
+    std::array<double, 2> lo{1e9, 1e9}, hi{-1e9, -1e9};
+    for (const auto& x : p)
+        for (int a = 0; a < 2; ++a) lo[a] = std::min(lo[a], x[a]), hi[a] = std::max(hi[a], x[a]);
+    const ParticleOrder<2> keys(lo, hi, 2000, 0.05);
+    CHECK(keys.axis(1) == 1);
+    // Three parts, each holding every third particle, sorted by their keys and merged.
+    std::vector<std::pair<OrderKey, Index>> merged;
+    for (int part = 0; part < 3; ++part)
+        for (Index i = part; i < 2000; i += 3) merged.emplace_back(keys.key(p[static_cast<std::size_t>(i)], i), i);
+    std::sort(merged.begin(), merged.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    bool same = true;
+    for (std::size_t k = 0; k < merged.size(); ++k) same = same && merged[k].second == order[k];
+    CHECK(same);
+    // Cells with y slowest, then x; within a cell by index.
+    for (std::size_t k = 1; k < order.size(); ++k) {
+        const auto a = keys.cell(p[static_cast<std::size_t>(order[k - 1])]), b = keys.cell(p[static_cast<std::size_t>(order[k])]);
+        CHECK((a[1] < b[1] || (a[1] == b[1] && (a[0] < b[0] || (a[0] == b[0] && order[k - 1] < order[k])))));
+    }
+}
+
+TEST_CASE("the particle order is a permutation that groups particles by cell") {
     const auto p = random_points<3>(3000, 1.0, 4);
     const FieldStore<3> s = points<3>(p);
-    auto order = spatial_order<3>(s.vec(Field::Position), 3000, 0.1);
+    auto order = particle_order<3>(s.vec(Field::Position), 3000, 0.1);
     REQUIRE(order.size() == 3000);
     auto sorted = order;
     std::sort(sorted.begin(), sorted.end());
@@ -338,7 +366,7 @@ TEST_CASE("the spatial order cuts a long body across its length: contiguous halv
         s.allocate(Field::Position, nx * ny);
         for (Index i = 0; i < nx; ++i)
             for (Index j = 0; j < ny; ++j) s.vec(Field::Position).set(i * ny + j, Vec<2>(0.001 * double(i), 0.001 * double(j)));
-        const auto order = spatial_order<2>(std::as_const(s).vec(Field::Position), nx * ny, 0.0026);
+        const auto order = particle_order<2>(std::as_const(s).vec(Field::Position), nx * ny, 0.0026);
         double first_max = 0.0, second_min = 1e9;
         for (std::size_t k = 0; k < order.size(); ++k) {
             const double along = s.vec(Field::Position).get(order[k])[long_axis];

@@ -1,10 +1,13 @@
 // The pipeline holds only the stages and fields a scene needs, and names the stage that reads
-// a field nobody writes.
+// a field nobody writes; for a part of a distributed body it places the halo exchanges the
+// stages' declared gathers need.
 #include "support.hpp"
 
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
 
 using namespace ulsph;
 
@@ -156,5 +159,124 @@ TEST_CASE("a constraint on a range of particles is the constraint on the whole s
         for (int a = 0; a < 2; ++a)
             for (Index i = 0; i < 300; ++i) CHECK(whole.vec(Field::Velocity).c[a][i] == parts.vec(Field::Velocity).c[a][i]);
         CHECK(whole.vec(Field::Velocity).get(3)[0] != 0.3 + 0.03);  // the held particles did change
+    }
+}
+
+namespace {
+
+/// A distribution of one process: every particle is its own, nothing to exchange; it counts the
+/// exchanges the pipeline asks for.
+struct OneProcess final : Distribution {
+    std::vector<char> gather(const void* data, std::size_t bytes) override {
+        const char* p = static_cast<const char*>(data);
+        return {p, p + bytes};
+    }
+    double max(double v) override { return v; }
+    void sum(std::span<ExactSum>) override {}
+    void exchange(std::span<const Column>) override { ++exchanges; }
+    void exchange_pairs(const NeighbourList&, std::span<const Column>) override { ++pair_exchanges; }
+    int exchanges = 0, pair_exchanges = 0;
+};
+
+/// The body as one process's part of itself (every particle own, in several runs), in the
+/// engine's order.
+template <int D>
+std::pair<Body<D>, BodyPart<D>> as_part(const Body<D>& body, double radius, Distribution& d) {
+    FieldStore<D> x;
+    x.allocate(Field::Position, body.size());
+    for (Index i = 0; i < body.size(); ++i) x.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
+    const std::vector<Index> order = particle_order<D>(std::as_const(x).vec(Field::Position), body.size(), radius);
+    std::vector<Index> at(order.size());
+    for (std::size_t k = 0; k < order.size(); ++k) at[static_cast<std::size_t>(order[k])] = static_cast<Index>(k);
+    std::array<double, D> lo, hi;
+    lo.fill(1e300), hi.fill(-1e300);
+    for (const auto& p : body.position)
+        for (int a = 0; a < D; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+    const ParticleOrder<D> keys(lo, hi, body.size(), radius);
+    Body<D> b;
+    BodyPart<D> part;
+    for (Index o : order) {
+        b.position.push_back(body.position[static_cast<std::size_t>(o)]);
+        if (!body.velocity.empty()) b.velocity.push_back(body.velocity[static_cast<std::size_t>(o)]);
+        b.volume.push_back(body.volume[static_cast<std::size_t>(o)]);
+        part.body_index.push_back(o);
+        part.order_key.push_back(keys.key(body.position[static_cast<std::size_t>(o)], o));
+    }
+    for (Index f : body.fixed) b.fixed.push_back(at[static_cast<std::size_t>(f)]);
+    std::sort(b.fixed.begin(), b.fixed.end());
+    const Index n = body.size();
+    part.owned = {{0, n / 3}, {n / 3, n / 2}, {n / 2, n}};  // runs of own particles, as a box of cells gives
+    part.distribution = &d;
+    return {b, part};
+}
+
+}  // namespace
+
+TEST_CASE("a part of a distributed body gets the exchanges its stages' gathers need, where they need them, and one process's bits") {
+    const Body<3> body = test::block<3>({7, 6, 9}, 0.1, 0.1);
+    struct Case {
+        Formulation f;
+        HessianForm h;
+        std::vector<std::string> evaluate, update;
+    };
+    const std::vector<Case> cases{
+        {Formulation::Total, HessianForm::Paper,
+         {"halo:position", "deformation_gradient", "stress", "halo:stress_correction", "internal_force"}, {}},
+        {Formulation::Updated, HessianForm::Paper,
+         {"halo:position", "deformation_gradient", "stress", "halo:stress_correction", "internal_force"},
+         {"halo:deformation_gradient", "reference_update", "neighbour_search", "kernel_correction"}},
+        {Formulation::Stabilized, HessianForm::Paper,
+         {"halo:position", "stabilized_increment", "halo:incremental_deformation_gradient", "stabilized_deformation_gradient", "stress",
+          "halo:piola_reference", "stabilized_stress_factor", "halo:force_record", "stabilized_internal_force"},
+         {"halo:deformation_gradient", "reference_update", "neighbour_search", "kernel_and_hessian_correction",
+          "halo:correction_h"}},
+    };
+    for (const Case& c : cases) {
+        Settings s = test::settings(0.1, c.f);
+        s.hessian = c.h;
+        s.update_every = 2;
+        OneProcess d;
+        auto [b, part] = as_part<3>(body, s.support_radius(), d);
+        Solver<3> many(b, s, 1, part);
+        Solver<3> one(body, s, 1);
+        const auto names = [&](Phase p) {
+            std::vector<std::string> out;
+            for (const auto& n : many.pipeline().stage_names(p)) out.push_back(n);
+            return out;
+        };
+        std::vector<std::string> ev = names(Phase::Evaluate), up = names(Phase::Update);
+        CAPTURE(formulation_name(c.f));
+        CHECK(ev == c.evaluate);
+        CHECK(up == c.update);
+        for (const auto& n : names(Phase::Advance)) CHECK(n.rfind("halo:", 0) != 0);
+        const int before = d.exchanges;
+        if (c.f == Formulation::Total) {
+            many.advance(6), one.advance(6);
+        } else {
+            for (int k = 0; k < 6; ++k) {
+                if (many.update_due()) {
+                    many.begin_update();
+                    many.run_update_phase();
+                    many.end_update();
+                }
+                many.evaluate();
+                many.step();
+            }
+            if (many.update_due()) many.begin_update(), many.run_update_phase(), many.end_update();
+            many.evaluate();
+            one.advance(6);
+        }
+        CHECK(d.exchanges > before);
+        // The part's own order is the engine's; its reads come back in that order.
+        std::vector<double> a(static_cast<std::size_t>(3 * body.size())), m(a.size());
+        one.read(Quantity::Position, a);
+        many.read(Quantity::Position, m);
+        std::vector<double> by_body(m.size());
+        for (Index k = 0; k < body.size(); ++k)
+            for (int q = 0; q < 3; ++q)
+                by_body[static_cast<std::size_t>(3 * part.body_index[static_cast<std::size_t>(k)] + q)] = m[static_cast<std::size_t>(3 * k + q)];
+        CHECK(std::memcmp(a.data(), by_body.data(), a.size() * sizeof(double)) == 0);
+        CHECK(std::bit_cast<std::uint64_t>(one.energies().total()) == std::bit_cast<std::uint64_t>(many.energies().total()));
+        CHECK(one.dt() == many.dt());
     }
 }

@@ -1,9 +1,16 @@
-// The thread pool: every chunk runs once, exceptions propagate, reductions are deterministic.
+// The thread pool: every chunk runs once, exceptions propagate, reductions are deterministic; exact
+// sums (ExactSum), whose bits do not depend on the order or grouping of their terms.
+#include "ulsph/exact_sum.hpp"
 #include "ulsph/thread_pool.hpp"
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <bit>
+#include <cmath>
+#include <limits>
+#include <random>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -100,4 +107,103 @@ TEST_CASE("a reduction over a type that is not trivially copyable combines in ch
         256 * 12, std::string(), [](Index b, Index) { return std::to_string(b / 256) + ","; },
         [](std::string acc, const std::string& part) { return acc + part; });
     CHECK(joined == "0,1,2,3,4,5,6,7,8,9,10,11,");
+}
+
+namespace {
+
+/// A reference exact sum (Shewchuk's non-overlapping partials, with the correctly rounded final
+/// step as CPython's math.fsum takes it), for finite terms whose partial sums do not overflow.
+double reference_sum(const std::vector<double>& terms) {
+    std::vector<double> p;
+    for (double x : terms) {
+        std::size_t k = 0;
+        for (double y : p) {
+            if (std::abs(x) < std::abs(y)) std::swap(x, y);
+            const double hi = x + y, lo = y - (hi - x);
+            if (lo != 0.0) p[k++] = lo;
+            x = hi;
+        }
+        p.resize(k);
+        p.push_back(x);
+    }
+    if (p.empty()) return 0.0;
+    std::size_t n = p.size();
+    double hi = p[--n], lo = 0.0;
+    while (n > 0) {
+        const double x = hi, y = p[--n];
+        hi = x + y;
+        lo = y - (hi - x);
+        if (lo != 0.0) break;
+    }
+    // Half-way cases: the partials below decide which way the rounding goes.
+    if (n > 0 && ((lo < 0.0 && p[n - 1] < 0.0) || (lo > 0.0 && p[n - 1] > 0.0))) {
+        const double y = lo * 2.0, x = hi + y;
+        if (y == x - hi) hi = x;
+    }
+    return hi;
+}
+
+double exact(std::initializer_list<double> terms) {
+    ExactSum s;
+    for (double x : terms) s.add(x);
+    return s.value();
+}
+
+}  // namespace
+
+TEST_CASE("exact sums: the correctly rounded total, ties to even, subnormals, no overflow in between, non-finite terms") {
+    const double tiny = std::numeric_limits<double>::denorm_min(), big = std::numeric_limits<double>::max();
+    CHECK(exact({}) == 0.0);
+    CHECK(exact({1e100, 1.0, -1e100}) == 1.0);
+    CHECK(exact({0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1}) == 1.0);  // a plain sum gives 0.9999999999999999
+    CHECK(exact({1.0, std::ldexp(1.0, -53)}) == 1.0);                            // a tie: to the even 1
+    CHECK(exact({1.0, std::ldexp(1.0, -53), tiny}) == 1.0 + std::ldexp(1.0, -52));  // just above the tie
+    CHECK(exact({1.0 + std::ldexp(1.0, -52), std::ldexp(1.0, -53)}) == 1.0 + std::ldexp(1.0, -51));  // tie, odd: up
+    CHECK(exact({-1.0, std::ldexp(1.0, -53)}) == -(1.0 - std::ldexp(1.0, -53)));
+    CHECK(exact({tiny, tiny, tiny}) == 3.0 * tiny);
+    CHECK(exact({std::numeric_limits<double>::min(), -tiny}) == std::numeric_limits<double>::min() - tiny);
+    CHECK(exact({big, big, -big}) == big);
+    CHECK(exact({big, big}) == std::numeric_limits<double>::infinity());
+    CHECK(exact({-big, -big}) == -std::numeric_limits<double>::infinity());
+    CHECK(std::isnan(exact({1.0, std::nan("")})));
+    CHECK(std::isnan(exact({std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()})));
+    CHECK(exact({2.0, std::numeric_limits<double>::infinity()}) == std::numeric_limits<double>::infinity());
+}
+
+TEST_CASE("exact sums: bitwise the reference's on random terms, in any order and grouping, at any thread count") {
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::uniform_int_distribution<int> exponent(-60, 60);
+    for (int trial = 0; trial < 20; ++trial) {
+        std::vector<double> v(5000 + 37 * static_cast<std::size_t>(trial));
+        for (double& x : v) x = std::ldexp(u(rng), exponent(rng));
+        const double want = reference_sum(v);
+        ExactSum forward, backward;
+        for (double x : v) forward.add(x);
+        for (auto it = v.rbegin(); it != v.rend(); ++it) backward.add(*it);
+        CHECK(forward.value() == want);
+        CHECK(std::bit_cast<std::uint64_t>(backward.value()) == std::bit_cast<std::uint64_t>(want));
+        for (int threads : {1, 3}) {
+            ThreadPool pool(threads);
+            const ExactSum grouped = pool.reduce<ExactSum>(
+                static_cast<Index>(v.size()), ExactSum{},
+                [&](Index b, Index e) {
+                    ExactSum s;
+                    for (Index i = b; i < e; ++i) s.add(v[static_cast<std::size_t>(i)]);
+                    return s;
+                },
+                [](ExactSum a, const ExactSum& b) { return a += b; }, 61);
+            CHECK(std::bit_cast<std::uint64_t>(grouped.value()) == std::bit_cast<std::uint64_t>(want));
+        }
+    }
+    // Many terms of one sign push the digits past a normalization (a billion adds would; here
+    // the words are summed as integers, as over processes).
+    ExactSum a, b;
+    for (int k = 0; k < 1000; ++k) a.add(1.0 + std::ldexp(1.0, -40) * k);
+    const auto w = a.words();
+    std::vector<std::int64_t> twice(w.begin(), w.end());
+    for (auto& x : twice) x *= 2;
+    std::copy(twice.begin(), twice.end(), b.words().begin());
+    b.words_changed();
+    CHECK(b.value() == 2.0 * a.value());
 }

@@ -232,20 +232,9 @@ int ulsph_mpi_set_external_force(ulsph_mpi_solver* s, const double* f) {
         },
         [&] {
             visit(s, [&](auto& ds) {
-                // The engine's partition is not the host's: every rank's forces, in rank order (the
-                // whole body's order), then each local particle's by its whole-body index.
+                // The engine's parts are not the host's: the forces go to the ranks that hold the particles.
                 constexpr int D = dimension_of<std::remove_cvref_t<decltype(ds)>>::value;
-                const std::vector<char> bytes = ds.communicator().allgather_bytes(f, count_of(s->count, D) * sizeof(double));
-                std::vector<double> whole(bytes.size() / sizeof(double));
-                std::memcpy(whole.data(), bytes.data(), bytes.size());
-                ulsph::Solver<D>& local = ds.local();
-                const ulsph::State<D>& st = local.state();
-                std::vector<double> forces(count_of(static_cast<long>(local.size()), D));
-                for (std::size_t l = 0; l < st.original_id.size(); ++l)
-                    for (int a = 0; a < D; ++a)
-                        forces[l * D + static_cast<std::size_t>(a)] =
-                            whole[static_cast<std::size_t>(st.original_id[l]) * D + static_cast<std::size_t>(a)];
-                local.set_external_force(forces);
+                ds.set_external_force_mine(std::span<const double>(f, count_of(s->count, D)));
             });
         });
 }
@@ -267,7 +256,7 @@ int ulsph_mpi_advance_to(ulsph_mpi_solver* s, double time) {
         [&] {
             if (!std::isfinite(time)) bad_argument("time is not finite");
         },
-        [&] { visit(s, [&](auto& ds) { ds.local().advance_to(time); }); });
+        [&] { visit(s, [&](auto& ds) { ds.advance_to(time); }); });
 }
 
 double ulsph_mpi_time(const ulsph_mpi_solver* s) {
@@ -302,7 +291,7 @@ int ulsph_mpi_read(const ulsph_mpi_solver* s, const char* name, double* out, lon
         },
         [&] {
             visit(s, [&](auto& ds) {
-                const std::vector<double> mine = ds.read_mine(q);  // every rank's values gathered
+                const std::vector<double> mine = ds.read_mine(q);  // from the ranks that hold them
                 std::memcpy(out, mine.data(), mine.size() * sizeof(double));
             });
         });
@@ -317,8 +306,8 @@ int ulsph_mpi_energies(const ulsph_mpi_solver* s, double* kinetic, double* strai
         },
         [&] {
             visit(s, [&](auto& ds) {
-                ds.local().evaluate();
-                const ulsph::Energies e = ds.energies();  // combined over the ranks in the one-process order
+                ds.evaluate();
+                const ulsph::Energies e = ds.energies();  // exact sums over the ranks: one process's bits
                 *kinetic = e.kinetic;
                 *strain = e.strain;
             });

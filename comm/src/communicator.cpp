@@ -1,5 +1,6 @@
 #include "ulsph/comm/communicator.hpp"
 
+#include <algorithm>
 #include <limits>
 #include <stdexcept>
 
@@ -71,6 +72,28 @@ double Communicator::min(double v) const {
     double out = v;
     check(MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MIN, comm_), "MPI_Allreduce (min)");
     return out;
+}
+
+void Communicator::sum(std::span<std::int64_t> values) const {
+    if (values.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+        throw std::runtime_error("MPI: a sum of " + std::to_string(values.size()) + " integers is above MPI's int count");
+    check(MPI_Allreduce(MPI_IN_PLACE, values.data(), static_cast<int>(values.size()), MPI_INT64_T, MPI_SUM, comm_),
+          "MPI_Allreduce (sum)");
+}
+
+void Communicator::sum(std::span<ExactSum> sums) const {
+    if (sums.empty()) return;
+    std::vector<std::int64_t> words;
+    words.reserve(sums.size() * ExactSum::word_count);
+    for (ExactSum& s : sums)
+        for (std::int64_t w : s.words()) words.push_back(w);
+    sum(std::span<std::int64_t>(words));
+    for (std::size_t k = 0; k < sums.size(); ++k) {
+        const auto w = sums[k].words();
+        std::copy(words.begin() + static_cast<std::ptrdiff_t>(k * ExactSum::word_count),
+                  words.begin() + static_cast<std::ptrdiff_t>((k + 1) * ExactSum::word_count), w.begin());
+        sums[k].words_changed();
+    }
 }
 
 int Communicator::ranks_per_host() const {

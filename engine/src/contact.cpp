@@ -73,36 +73,24 @@ void Contact<D>::run(StepContext<D>& ctx) {
     for (std::size_t k = 0; k < shapes_.size(); ++k) {
         const RigidShape<D>& shape = shapes_[k];
         const Vec<D> vs = shape.velocity_at(t);
-        struct Sum {
-            double p[D];
-        };
-        Sum zero{};
-        // Own particles only, the sums combined in the one-process order over the processes of a
-        // distributed body: every process gets the same impulse.
-        const Sum got = ctx.reduce_owned(
-            zero,
-            [&](Index b, Index e) {
-                Sum acc{};
-                for (Index i = b; i < e; ++i) {
-                    Vec<D> n;
-                    const Vec<D> xi = x.get(i);
-                    const double d = shape.distance(xi, t, n);
-                    if (d >= 0.0) continue;
-                    x.set(i, xi - d * n);
-                    const Vec<D> vi = v.get(i);
-                    const double approach = vs.dot(n) - vi.dot(n);
-                    if (approach <= 0.0) continue;  // already leaving: free
-                    const Vec<D> dv = approach * n;
-                    v.set(i, vi + dv);
-                    for (int a = 0; a < D; ++a) acc.p[a] += m[i] * dv[a];
-                }
-                return acc;
-            },
-            [](Sum a, const Sum& b) {
-                for (int c = 0; c < D; ++c) a.p[c] += b.p[c];
-                return a;
-            });
-        for (int a = 0; a < D; ++a) impulse_[k][a] += got.p[a];
+        // Own particles only; the impulse is an exact sum over every process's, so that every
+        // process holds the one-process impulse.
+        const std::array<double, D> got = ctx.template sum_owned<D>([&](Index b, Index e, std::array<ExactSum, D>& acc) {
+            for (Index i = b; i < e; ++i) {
+                Vec<D> n;
+                const Vec<D> xi = x.get(i);
+                const double d = shape.distance(xi, t, n);
+                if (d >= 0.0) continue;
+                x.set(i, xi - d * n);
+                const Vec<D> vi = v.get(i);
+                const double approach = vs.dot(n) - vi.dot(n);
+                if (approach <= 0.0) continue;  // already leaving: free
+                const Vec<D> dv = approach * n;
+                v.set(i, vi + dv);
+                for (int a = 0; a < D; ++a) acc[static_cast<std::size_t>(a)].add(m[i] * dv[a]);
+            }
+        });
+        for (int a = 0; a < D; ++a) impulse_[k][a] += got[static_cast<std::size_t>(a)];
     }
 }
 

@@ -44,7 +44,7 @@ void KernelCorrection<D>::run(StepContext<D>& ctx) {
             kernels::reference::kernel_correction<D>(kernel, pl, X, V, opt, {b, e}, w, wa, out);
     });
     // Coincident particles (r = 0) or neighbours that do not span the space: a malformed body.
-    const Index bad = detail::first_failure(ctx.pool, s.owned_begin, s.owned_end(), [&](Index i) {
+    const Index bad = detail::first_owned_failure(ctx, [&](Index i) {
         return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
     });
     if (bad >= 0) {

@@ -50,25 +50,18 @@ Energies energies(StepContext<D>& ctx, const Material& material, const std::vect
     const double* m = ps.scalar(Field::Mass);
     const double* V = ps.scalar(Field::Volume);
     const auto F = strain ? ps.mat(Field::DefGrad) : MatView<D, const double>{};
-    return std::visit(
+    // Exact sums: the same bits however the particles fall into chunks, threads and processes.
+    const std::array<double, 2> e = std::visit(
         [&](const auto& law) {
-            return ctx.reduce_owned(
-                Energies{},
-                [&](Index b, Index end) {
-                    Energies e;
-                    for (Index i = b; i < end; ++i) {
-                        e.kinetic += 0.5 * m[i] * v[static_cast<std::size_t>(i)].squaredNorm();
-                        if (strain) e.strain += V[i] * law.template energy<D>(F.get(i));
-                    }
-                    return e;
-                },
-                [](Energies acc, const Energies& e) {
-                    acc.kinetic += e.kinetic;
-                    acc.strain += e.strain;
-                    return acc;
-                });
+            return ctx.template sum_owned<2>([&](Index b, Index end, std::array<ExactSum, 2>& sum) {
+                for (Index i = b; i < end; ++i) {
+                    sum[0].add(0.5 * m[i] * v[static_cast<std::size_t>(i)].squaredNorm());
+                    if (strain) sum[1].add(V[i] * law.template energy<D>(F.get(i)));
+                }
+            });
         },
         material);
+    return {e[0], e[1]};
 }
 
 template <int D>
@@ -100,15 +93,11 @@ template <int D>
 double max_incremental_strain(StepContext<D>& ctx) {
     const auto F = ctx.state.particles.mat(Field::DefGrad);
     const auto Fr = ctx.state.particles.mat(Field::RefDefGrad);
-    return ctx.reduce_owned(
-        0.0,
-        [&](Index b, Index e) {
-            double mx = 0.0;
-            for (Index i = b; i < e; ++i)
-                mx = std::max(mx, (F.get(i) * Fr.get(i).inverse() - Mat<D>::Identity()).norm());
-            return mx;
-        },
-        [](double a, double b) { return std::max(a, b); });
+    return std::max(0.0, ctx.max_owned([&](Index b, Index e) {
+        double mx = 0.0;
+        for (Index i = b; i < e; ++i) mx = std::max(mx, (F.get(i) * Fr.get(i).inverse() - Mat<D>::Identity()).norm());
+        return mx;
+    }));
 }
 
 #define ULSPH_DIAGNOSTICS(D)                                                                                        \

@@ -21,8 +21,8 @@ std::vector<Vec<D>> synchronized_velocity(const State<D>& s, bool evaluated, con
 template <int D>
 Eigen::Matrix3d cauchy_stress(const Material& material, const Mat<D>& F);
 
-/// Kinetic energy of the velocities v and, with `strain`, sum V^0 Psi(F): sums over chunks
-/// combined in chunk order (the same bits at any thread count, and over processes).
+/// Kinetic energy of the velocities v and, with `strain`, sum V^0 Psi(F), over the own particles of
+/// every process: exact sums (ExactSum), the same bits at any thread and process count.
 template <int D>
 Energies energies(StepContext<D>& ctx, const Material& material, const std::vector<Vec<D>>& v, bool strain);
 

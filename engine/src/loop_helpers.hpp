@@ -39,6 +39,19 @@ Index first_failure(ThreadPool& pool, Index n, Check&& check) {
     return first_failure(pool, Index(0), n, std::forward<Check>(check));
 }
 
+/// The first own particle flagged by a chunked check, or -1 (StepContext::for_owned's chunks, in order).
+template <int D, class Check>
+Index first_owned_failure(StepContext<D>& ctx, Check&& check) {
+    return ctx.reduce_own(
+        Index(-1),
+        [&](Index b, Index e) {
+            for (Index i = b; i < e; ++i)
+                if (check(i)) return i;
+            return Index(-1);
+        },
+        [](Index acc, Index part) { return acc >= 0 ? acc : part; });
+}
+
 /// x_i == x^r_i bit for bit for every particle (after a reference update, before any drift).
 template <int D>
 bool positions_equal_reference(StepContext<D>& ctx) {

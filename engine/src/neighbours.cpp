@@ -67,7 +67,7 @@ struct CellGrid {
     int split = 1;
     std::array<double, D> size{};
     /// Cells by multiplication with 1 / size (the neighbour build, where coord is hot) or by
-    /// division (spatial_order, whose order the solver's results depend on).
+    /// division.
     bool multiply = false;
     std::array<double, D> inverse{};
     std::vector<Index> start;    // per cell, into order; size cells + 1
@@ -791,22 +791,85 @@ NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double
 }
 
 template <int D>
-std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cell_size) {
+ParticleOrder<D>::ParticleOrder(const std::array<double, D>& lo, const std::array<double, D>& hi, Index n,
+                                double cell_size) {
+    if (!(cell_size > 0.0) || !std::isfinite(cell_size))
+        throw std::invalid_argument("particle order: the cell size must be positive and finite");
     // Cells are numbered with the grid's last axis slowest, and a thread pool's participants
     // take contiguous blocks of particles: with the body's longest axis last, the blocks are
     // slabs across it and the pairs that cross between two blocks (data moving between the
     // cores) are fewest. A plate 10 times longer than thick, numbered along its length, would
     // cut it into layers instead: about a fifth of its particles near the cut.
-    const Box<D> box = box_of<D>(x, 0, n);
     int longest = D - 1;
     for (int a = 0; a < D; ++a)
-        if (n > 0 && box.hi[a] - box.lo[a] > box.hi[longest] - box.lo[longest]) longest = a;
-    VecView<D, const double> axes = x;
-    for (int a = longest; a < D - 1; ++a) axes.c[a] = x.c[a + 1];
-    axes.c[D - 1] = x.c[longest];
-    CellGrid<D> grid;
-    grid.build(axes, n, cell_size);
-    return grid.order;
+        if (n > 0 && hi[a] - lo[a] > hi[longest] - lo[longest]) longest = a;
+    for (int a = 0, k = 0; a < D; ++a)
+        if (a != longest) axes_[static_cast<std::size_t>(k++)] = a;
+    axes_[D - 1] = longest;
+    std::array<double, D> top{};
+    for (int a = 0; a < D; ++a) {
+        lo_[static_cast<std::size_t>(a)] = lo[static_cast<std::size_t>(axes_[static_cast<std::size_t>(a)])];
+        top[static_cast<std::size_t>(a)] = hi[static_cast<std::size_t>(axes_[static_cast<std::size_t>(a)])];
+    }
+    // Keep the grid no larger than a few cells per particle: a sparse body in a huge box
+    // would otherwise number cells without bound.
+    cell_ = cell_size;
+    for (;;) {
+        Index total = 1;
+        bool overflow = false;
+        for (int a = 0; a < D; ++a) {
+            const double extent = n > 0 ? top[static_cast<std::size_t>(a)] - lo_[static_cast<std::size_t>(a)] : 0.0;
+            const double d = std::floor(extent / cell_) + 1.0;
+            if (d > 1e9) overflow = true;
+            dims_[static_cast<std::size_t>(a)] = static_cast<Index>(std::min(d, 1e9));
+            total = overflow ? total : total * dims_[static_cast<std::size_t>(a)];
+            if (total > 1e12) overflow = true;
+        }
+        if (!overflow && total <= 8 * n + 1024) break;
+        cell_ *= 2.0;
+    }
+}
+
+template <int D>
+std::array<Index, D> ParticleOrder<D>::cell(const Vec<D>& x) const {
+    std::array<Index, D> c{};
+    for (int a = 0; a < D; ++a) {
+        const auto k = static_cast<std::size_t>(a);
+        const double t = x[axes_[k]] - lo_[k];
+        c[k] = std::clamp<Index>(static_cast<Index>(std::floor(t / cell_)), 0, dims_[k] - 1);
+    }
+    return c;
+}
+
+template <int D>
+Index ParticleOrder<D>::cell_number(const std::array<Index, D>& c) const {
+    Index id = 0;
+    for (int a = D - 1; a >= 0; --a) id = id * dims_[static_cast<std::size_t>(a)] + c[static_cast<std::size_t>(a)];
+    return id;
+}
+
+template <int D>
+OrderKey ParticleOrder<D>::key(const Vec<D>& x, Index index) const {
+    return {cell_number(cell(x)), index};
+}
+
+template <int D>
+std::vector<Index> particle_order(VecView<D, const double> x, Index n, double cell_size) {
+    const Box<D> box = box_of<D>(x, 0, n);
+    const ParticleOrder<D> order(box.lo, box.hi, n, cell_size);
+    // By cell (a stable counting sort), then by index: the keys' order.
+    std::vector<Index> cell(static_cast<std::size_t>(n));
+    Index cells = 1;
+    for (Index d : order.dims()) cells *= d;
+    std::vector<Index> start(static_cast<std::size_t>(cells) + 1, 0);
+    for (Index i = 0; i < n; ++i) {
+        cell[static_cast<std::size_t>(i)] = order.key(x.get(i), i).cell;
+        ++start[static_cast<std::size_t>(cell[static_cast<std::size_t>(i)]) + 1];
+    }
+    for (Index c = 0; c < cells; ++c) start[static_cast<std::size_t>(c) + 1] += start[static_cast<std::size_t>(c)];
+    std::vector<Index> out(static_cast<std::size_t>(n));
+    for (Index i = 0; i < n; ++i) out[static_cast<std::size_t>(start[static_cast<std::size_t>(cell[static_cast<std::size_t>(i)])]++)] = i;
+    return out;
 }
 
 void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool) {
@@ -835,7 +898,9 @@ template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);
 template NeighbourList brute_force_neighbours<3>(VecView<3, const double>, Index, double);
-template std::vector<Index> spatial_order<2>(VecView<2, const double>, Index, double);
-template std::vector<Index> spatial_order<3>(VecView<3, const double>, Index, double);
+template class ParticleOrder<2>;
+template class ParticleOrder<3>;
+template std::vector<Index> particle_order<2>(VecView<2, const double>, Index, double);
+template std::vector<Index> particle_order<3>(VecView<3, const double>, Index, double);
 
 }  // namespace ulsph

@@ -18,7 +18,8 @@ SimulationFailure make_failure(const State<D>& s, Index internal, const std::str
         msg << ")";
     }
     msg << ": " << reason;
-    return SimulationFailure(msg.str(), id, s.step, s.time);
+    const OrderKey order = s.order_key.empty() ? OrderKey{internal, id} : s.order_key[static_cast<std::size_t>(internal)];
+    return SimulationFailure(msg.str(), id, s.step, s.time, order);
 }
 
 template <int D>
@@ -87,33 +88,40 @@ struct PendingFailure {
     std::int64_t stage = -1;  ///< the stage's place in the phase (-1: none)
     std::int64_t particle = 0, step = 0;
     double time = 0.0;
+    OrderKey order;
     std::string message;
+    void take(std::size_t k, const SimulationFailure& e) {
+        if (stage < 0) *this = {static_cast<std::int64_t>(k), e.particle(), e.step(), e.time(), e.order(), e.what()};
+    }
 };
 
 /// Every process learns of the failures met in a phase and throws the same one: the earliest
-/// stage's, and of those the lowest process's, which owns the lowest particles (the failure one
-/// process would have stopped at).
+/// stage's, and of those the one first in the engine's order (the failure one process would
+/// have stopped at).
 void agree_on_failure(Distribution& d, const PendingFailure& mine) {
     // One small reduction per phase when nothing failed (the common case); the messages only then.
     if (!(d.max(mine.stage >= 0 ? 1.0 : 0.0) > 0.0)) return;
-    std::vector<char> bytes(4 * sizeof(std::int64_t) + sizeof(double) + mine.message.size());
-    const std::int64_t head[4] = {mine.stage, mine.particle, mine.step, static_cast<std::int64_t>(mine.message.size())};
+    constexpr std::size_t head_size = 6 * sizeof(std::int64_t) + sizeof(double);
+    std::vector<char> bytes(head_size + mine.message.size());
+    const std::int64_t head[6] = {mine.stage, mine.particle, mine.step, mine.order.cell, mine.order.index,
+                                  static_cast<std::int64_t>(mine.message.size())};
     std::memcpy(bytes.data(), head, sizeof(head));
     std::memcpy(bytes.data() + sizeof(head), &mine.time, sizeof(double));
-    std::memcpy(bytes.data() + sizeof(head) + sizeof(double), mine.message.data(), mine.message.size());
+    std::memcpy(bytes.data() + head_size, mine.message.data(), mine.message.size());
     const std::vector<char> all = d.gather(bytes.data(), bytes.size());
     PendingFailure first;
     for (std::size_t at = 0; at < all.size();) {
-        std::int64_t h[4];
+        std::int64_t h[6];
         PendingFailure f;
         std::memcpy(h, all.data() + at, sizeof(h));
         std::memcpy(&f.time, all.data() + at + sizeof(h), sizeof(double));
-        f.stage = h[0], f.particle = h[1], f.step = h[2];
-        f.message.assign(all.data() + at + sizeof(h) + sizeof(double), static_cast<std::size_t>(h[3]));
-        at += sizeof(h) + sizeof(double) + static_cast<std::size_t>(h[3]);
-        if (f.stage >= 0 && (first.stage < 0 || f.stage < first.stage)) first = std::move(f);
+        f.stage = h[0], f.particle = h[1], f.step = h[2], f.order = {h[3], h[4]};
+        f.message.assign(all.data() + at + head_size, static_cast<std::size_t>(h[5]));
+        at += head_size + static_cast<std::size_t>(h[5]);
+        if (f.stage >= 0 && (first.stage < 0 || f.stage < first.stage || (f.stage == first.stage && f.order < first.order)))
+            first = std::move(f);
     }
-    if (first.stage >= 0) throw SimulationFailure(first.message, first.particle, first.step, first.time);
+    if (first.stage >= 0) throw SimulationFailure(first.message, first.particle, first.step, first.time, first.order);
 }
 
 }  // namespace
@@ -124,9 +132,7 @@ void Pipeline<D>::run(Phase phase, StepContext<D>& ctx) {
     // Distributed: a process that failed keeps taking part in the phase's exchanges (the others
     // would wait for it forever) and every process stops at the phase's end with the same failure.
     PendingFailure failed;
-    run_stages(phase, ctx, [&](std::size_t k, const SimulationFailure& e) {
-        if (failed.stage < 0) failed = {static_cast<std::int64_t>(k), e.particle(), e.step(), e.time(), e.what()};
-    });
+    run_stages(phase, ctx, [&](std::size_t k, const SimulationFailure& e) { failed.take(k, e); });
     agree_on_failure(*ctx.distribution, failed);
 }
 
@@ -145,9 +151,7 @@ void Pipeline<D>::run_through(Phase phase, const std::string& last, StepContext<
     PendingFailure failed;
     run_stages(
         phase, ctx,
-        [&](std::size_t k, const SimulationFailure& e) {
-            if (failed.stage < 0) failed = {static_cast<std::int64_t>(k), e.particle(), e.step(), e.time(), e.what()};
-        },
+        [&](std::size_t k, const SimulationFailure& e) { failed.take(k, e); },
         count);
     agree_on_failure(*ctx.distribution, failed);
 }

@@ -94,7 +94,7 @@ void QuadraticCorrection<D>::run(StepContext<D>& ctx) {
             }
         }
     });
-    const Index bad = detail::first_failure(ctx.pool, s.owned_begin, s.owned_end(), [&](Index i) {
+    const Index bad = detail::first_owned_failure(ctx, [&](Index i) {
         return !(condition[static_cast<std::size_t>(i)] > min_condition_ratio);
     });
     if (bad >= 0) {

@@ -41,7 +41,7 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
         FieldStore<D> tmp;
         tmp.allocate(Field::Position, n);
         for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
-        state_.original_id = spatial_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
+        state_.original_id = particle_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
         internal_of_original_.assign(static_cast<std::size_t>(n), 0);
         for (Index k = 0; k < n; ++k)
             internal_of_original_[static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)])] = k;
@@ -53,7 +53,7 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     bound_.reset(cfl_step());
 
     build_pipeline(body);
-    if (part && part->add_stages) part->add_stages(pipeline_);
+    if (part) pipeline_.place_exchanges();
     pipeline_.assemble(state_);
     // Constraints act from t = 0: the initial velocity already satisfies them.
     for (auto* c : constraints_) c->constrain(state_.particles.vec(Field::Velocity));
@@ -79,21 +79,25 @@ void Solver<D>::add_external_force_stage() {
 
 template <int D>
 void Solver<D>::check_part(const BodyPart<D>& part, Index n, const char* who) {
-    if (static_cast<Index>(part.body_index.size()) != n || static_cast<Index>(part.global_index.size()) != n ||
-        part.owned_begin < 0 || part.owned_count < 0 || part.owned_begin + part.owned_count > n || !part.distribution)
-        throw std::invalid_argument(std::string(who) + ": a body part needs one body index per particle, an owned "
-                                    "range inside the part and a distribution");
+    bool ranges = !part.owned.empty();
+    Index last = 0;
+    for (const IndexRange& r : part.owned) {
+        ranges = ranges && r.begin >= last && r.end > r.begin && r.end <= n;
+        last = r.end;
+    }
+    if (static_cast<Index>(part.body_index.size()) != n || static_cast<Index>(part.order_key.size()) != n || !ranges ||
+        !part.distribution)
+        throw std::invalid_argument(std::string(who) + ": a body part needs one body index and order key per particle, "
+                                    "ascending ranges of own particles inside the part and a distribution");
 }
 
 template <int D>
 void Solver<D>::take_part(const BodyPart<D>& part, Index n, const char* who) {
     check_part(part, n, who);
     state_.original_id = part.body_index;
-    state_.owned_begin = part.owned_begin;
-    state_.owned_count = part.owned_count;
+    state_.set_owned(part.owned);
+    state_.order_key = part.order_key;
     distribution_ = part.distribution;
-    global_index_ = part.global_index;
-    part_update_ = part.reference_update;
     internal_of_original_.resize(static_cast<std::size_t>(n));
     for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(k)] = k;
 }
@@ -112,8 +116,7 @@ double Solver<D>::cfl_step() const {
 
 template <int D>
 BoundProblem<D> Solver<D>::bound_problem() {
-    return {constraints_, [this](StepContext<D>& ctx) { run_evaluate(ctx); }, pipeline_.writes(Phase::Evaluate),
-            global_index_};
+    return {constraints_, [this](StepContext<D>& ctx) { run_evaluate(ctx); }, pipeline_.writes(Phase::Evaluate)};
 }
 
 template <int D>
@@ -315,36 +318,55 @@ std::vector<double> Solver<D>::mode_indicator() const {
 }
 
 template <int D>
+bool Solver<D>::update_due() const {
+    return settings_.formulation != Formulation::Total && state_.step > last_update_step_ &&
+           ((settings_.update_every > 0 && state_.step - last_update_step_ >= settings_.update_every) || strain_due_);
+}
+
+template <int D>
 void Solver<D>::evaluate() {
     if (evaluated_) return;
-    StepContext<D> ctx = context();
-    const bool due = settings_.formulation != Formulation::Total && state_.step > last_update_step_ &&
-                     ((settings_.update_every > 0 && state_.step - last_update_step_ >= settings_.update_every) ||
-                      strain_due_);
-    if (due) {
-        // The Update phase (section 5) reads F with the old reference at the current positions:
-        // the F stage alone gives it, unless the update's energy is measured, which needs the
-        // whole Evaluate with the old reference (the energy before the update, then after it).
-        double before = 0.0;
-        if (settings_.update_energy) {
-            run_evaluate(ctx);
-            evaluated_ = true;
-            before = energies().total();
-        } else {
-            run_gradient_alone(ctx);
-        }
-        run_update(ctx);
-        last_update_step_ = state_.step;
-        ++updates_;
-        strain_due_ = false;
-        run_evaluate(ctx);
-        evaluated_ = true;  // the bound perturbs this state and puts it back
-        if (settings_.update_energy) update_energy_ += energies().total() - before;
-        control_time_step(settings_.power_iterations, settings_.power_tolerance);
+    if (update_due()) {
+        if (state_.is_part())
+            throw std::logic_error("evaluate: a reference update is due on this part of a distributed body; the "
+                                   "distributed solver makes it (comm::DistributedSolver::evaluate or advance)");
+        begin_update();
+        StepContext<D> ctx = context();
+        pipeline_.run(Phase::Update, ctx);
+        end_update();
     } else {
+        StepContext<D> ctx = context();
         run_evaluate(ctx);
     }
     evaluated_ = true;
+    measure_incremental_strain();
+}
+
+template <int D>
+void Solver<D>::begin_update() {
+    // The Update phase (section 5) reads F with the old reference at the current positions:
+    // the F stage alone gives it, unless the update's energy is measured, which needs the
+    // whole Evaluate with the old reference (the energy before the update, then after it).
+    StepContext<D> ctx = context();
+    if (settings_.update_energy) {
+        run_evaluate(ctx);
+        evaluated_ = true;
+        energy_before_update_ = energies().total();
+    } else {
+        run_gradient_alone(ctx);
+    }
+}
+
+template <int D>
+void Solver<D>::end_update() {
+    last_update_step_ = state_.step;
+    ++updates_;
+    strain_due_ = false;
+    StepContext<D> ctx = context();
+    run_evaluate(ctx);
+    evaluated_ = true;  // the bound perturbs this state and puts it back
+    if (settings_.update_energy) update_energy_ += energies().total() - energy_before_update_;
+    control_time_step(settings_.power_iterations, settings_.power_tolerance);
     measure_incremental_strain();
 }
 

@@ -9,6 +9,7 @@
 #include "loop_helpers.hpp"
 #include "ulsph/kernels/stabilized.hpp"
 
+#include <algorithm>
 #include <sstream>
 #include <utility>
 
@@ -125,6 +126,27 @@ void StabilizedDeformationGradient<D>::run(StepContext<D>& ctx) {
         kernels::stabilized_gradient<D>(pl, w, wa, s.gradient_record.data(), ell, Ah, detail::in<D>(Fr), eta, hc,
                                         {b, e}, F.c);
     });
+}
+
+template <int D>
+void StabilizedDeformationGradient<D>::ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) {
+    namespace sr = kernels::stabilized_gradient_record;
+    auto& s = ctx.state;
+    if (std::find(fields.begin(), fields.end(), Field::IncDefGrad0) == fields.end() ||
+        s.gradient_record.size() != sr::stride * s.n)
+        return;
+    const auto f0 = detail::in<D>(std::as_const(s.particles).mat(Field::IncDefGrad0));
+    for (const IndexRange& g : s.ghosts) sr::pack_increment<D>(f0, {g.begin, g.end}, s.gradient_record.data());
+}
+
+template <int D>
+void StabilizedStressFactor<D>::ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) {
+    namespace qr = kernels::stabilized_stress_record;
+    auto& s = ctx.state;
+    if (std::find(fields.begin(), fields.end(), Field::Piola) == fields.end() || s.stress_record.size() != qr::stride * s.n)
+        return;  // no records yet: the next run packs every particle
+    const auto P = detail::in<D>(std::as_const(s.particles).mat(Field::Piola));
+    for (const IndexRange& g : s.ghosts) qr::pack_stress<D>(P, {g.begin, g.end}, s.stress_record.data());
 }
 
 template <int D>

@@ -5,6 +5,7 @@
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <Eigen/LU>
 #include <cmath>
 #include <sstream>
@@ -85,8 +86,8 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
     const auto what = store_piola_ ? kernels::StressRecord::Piola : kernels::StressRecord::Lambda;
     const Index bad = std::visit(
         [&](const auto& law) {
-            return ctx.pool.template reduce<Index>(
-                s.owned_begin, s.owned_end(), Index(-1),
+            return ctx.reduce_own(
+                Index(-1),
                 [&](Index b, Index e) {
                     return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what);
                 },
@@ -126,6 +127,16 @@ void InternalForce<D>::run(StepContext<D>& ctx) {
     }
     const double* rec = s.stress_record.data();
     ctx.for_owned([&](Index b, Index e) { kernels::internal_force<D>(pl, w, rec, beta, V, {b, e}, f); });
+}
+
+template <int D>
+void InternalForce<D>::ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) {
+    auto& s = ctx.state;
+    if (std::find(fields.begin(), fields.end(), Field::StressCorrection) == fields.end() ||
+        s.stress_record.size() != pack_stride * s.n)
+        return;  // no records yet: the next run packs every particle
+    const auto Lam = in<D>(std::as_const(s.particles).mat(Field::StressCorrection));
+    for (const IndexRange& g : s.ghosts) kernels::force_record::pack_stress<D>(Lam, {g.begin, g.end}, s.stress_record.data());
 }
 
 template <int D>

@@ -54,9 +54,11 @@ private:
     std::vector<Entry> entries_;
 };
 
-/// The power iteration's sums over particles of one iteration.
+/// The power iteration's sums over particles of one iteration (exact: the same bits however the
+/// particles fall into chunks and processes) and its largest entry.
 struct PowerSums {
-    double num = 0.0, den = 0.0, amax = 0.0;
+    ExactSum num, den;
+    double amax = 0.0;
 };
 
 }  // namespace
@@ -90,8 +92,9 @@ double TimeStepBound<D>::power_iteration(StepContext<D>& ctx, const BoundProblem
             // A deterministic start with content at every wavelength.
             power_[a].resize(static_cast<std::size_t>(n));
             for (Index i = 0; i < n; ++i) {
-                // By the particle's place in the one-process order, so that a distributed body starts alike.
-                const Index g = problem.global_index.empty() ? i : problem.global_index[static_cast<std::size_t>(i)];
+                // By the particle's index in the body as given, so that any part of a distributed
+                // body starts as one process does.
+                const Index g = state.original_id[static_cast<std::size_t>(i)];
                 power_[a][static_cast<std::size_t>(i)] = std::sin(0.7 * double(g) + 1.9 * double(a) + 0.3 * double(g % 7));
             }
         }
@@ -112,15 +115,12 @@ double TimeStepBound<D>::power_iteration(StepContext<D>& ctx, const BoundProblem
     estimates_.clear();
     for (int it = 0; it < iterations; ++it) {
         for (auto* c : problem.constraints) c->constrain(v);
-        const double vmax = ctx.reduce_owned(
-            0.0,
-            [&](Index b, Index e) {
-                double mx = 0.0;
-                for (int a = 0; a < D; ++a)
-                    for (Index i = b; i < e; ++i) mx = std::max(mx, std::abs(v.c[a][i]));
-                return mx;
-            },
-            largest);
+        const double vmax = ctx.max_owned([&](Index b, Index e) {
+            double mx = 0.0;
+            for (int a = 0; a < D; ++a)
+                for (Index i = b; i < e; ++i) mx = std::max(mx, std::abs(v.c[a][i]));
+            return mx;
+        });
         if (!(vmax > 0.0)) break;
         // A perturbation of 1e-6 dx keeps the difference linear and far above round-off.
         const double eps = 1e-6 * ctx.settings.spacing / vmax;
@@ -130,15 +130,15 @@ double TimeStepBound<D>::power_iteration(StepContext<D>& ctx, const BoundProblem
         });
         problem.evaluate(ctx);
         // v <- A v = -(f(x0 + eps v) - f(x0)) / (eps m); lambda^2 = |A v|^2_m / |v|^2_m.
-        const PowerSums sums = ctx.reduce_owned(
+        PowerSums sums = ctx.reduce_own(
             PowerSums{},
             [&](Index b, Index e) {
                 PowerSums p;
                 for (Index i = b; i < e; ++i)
                     for (int a = 0; a < D; ++a) {
                         const double Av = -(f.c[a][i] - f0[a][i]) / (eps * m[i]);
-                        p.den += m[i] * v.c[a][i] * v.c[a][i];
-                        p.num += m[i] * Av * Av;
+                        p.den.add(m[i] * v.c[a][i] * v.c[a][i]);
+                        p.num.add(m[i] * Av * Av);
                         v.c[a][i] = Av;
                         p.amax = std::max(p.amax, std::abs(Av));
                     }
@@ -150,7 +150,11 @@ double TimeStepBound<D>::power_iteration(StepContext<D>& ctx, const BoundProblem
                 acc.amax = std::max(acc.amax, p.amax);
                 return acc;
             });
-        lambda = sums.den > 0.0 ? std::sqrt(sums.num / sums.den) : 0.0;
+        ExactSum both[2] = {sums.num, sums.den};
+        ctx.sum_over_processes(both);
+        sums.amax = ctx.max_over_processes(sums.amax);
+        const double num = both[0].value(), den = both[1].value();
+        lambda = den > 0.0 ? std::sqrt(num / den) : 0.0;
         estimates_.push_back(lambda);
         if (!(sums.amax > 0.0) || !std::isfinite(sums.amax)) break;
         const double scale = 1.0 / sums.amax;  // keep the vector of order one

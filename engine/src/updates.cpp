@@ -4,19 +4,22 @@
 
 #include <stdexcept>
 
-// The solver's reference updates (METHOD.md section 5): on demand, when due, a distributed
-// body's re-partition, and the reference a one-process copy of a distributed run adopts.
+// The solver's reference updates (METHOD.md section 5): on demand, the steps a distributed body's
+// update is made of (its solver, comm::DistributedSolver, drives them), and a re-partition.
 namespace ulsph {
 
 template <int D>
 void Solver<D>::update_reference() {
     if (settings_.formulation == Formulation::Total)
         throw std::logic_error("update_reference: a total Lagrangian solver has no reference updates");
+    if (state_.is_part())
+        throw std::logic_error("update_reference: this is a part of a distributed body; its reference updates are "
+                               "the distributed solver's (comm::DistributedSolver)");
     StepContext<D> ctx = context();
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).
     run_gradient_alone(ctx);
-    run_update(ctx);
+    pipeline_.run(Phase::Update, ctx);
     last_update_step_ = state_.step;
     ++updates_;
     evaluated_ = false;
@@ -27,17 +30,6 @@ void Solver<D>::run_gradient_alone(StepContext<D>& ctx) {
     // The Evaluate stages through the F stage: a distributed body's exchanges before it included.
     pipeline_.run_through(Phase::Evaluate, pipeline_.update_inputs(), ctx);
     ++gradient_evaluations_;
-}
-
-template <int D>
-void Solver<D>::run_update(StepContext<D>& ctx) {
-    if (part_update_) {
-        // May replace the part (and this hook with it): a copy runs. ctx refers to the same state object.
-        const auto hook = part_update_;
-        hook(*this);
-    } else {
-        pipeline_.run(Phase::Update, ctx);
-    }
 }
 
 template <int D>
@@ -73,8 +65,8 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
     Pipeline<D> old = std::move(pipeline_);  // its timings go on in the new one
     pipeline_ = Pipeline<D>({body_fields.begin(), body_fields.end()});
     build_pipeline(part_body);
-    if (part.add_stages) part.add_stages(pipeline_);
     if (forced) add_external_force_stage();  // fill() gives the forces
+    pipeline_.place_exchanges();
     pipeline_.assemble(state_);
     pipeline_.absorb_timings(old);
     for (std::size_t k = 0; k < impulses.size() && contact_; ++k) contact_->set_impulse(k, impulses[k]);
@@ -84,34 +76,12 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
     evaluated_ = false;
 }
 
-template <int D>
-void Solver<D>::adopt_reference(const std::vector<Vec<D>>& xr, const std::vector<Mat<D>>& F, std::int64_t step) {
-    if (settings_.formulation == Formulation::Total)
-        throw std::logic_error("adopt_reference: a total Lagrangian solver has no reference updates");
-    const Index n = state_.n;
-    if (static_cast<Index>(xr.size()) != n || static_cast<Index>(F.size()) != n)
-        throw std::invalid_argument("adopt_reference: one position and one deformation gradient per particle");
-    const auto x = state_.particles.vec(Field::Position);
-    const auto Fv = state_.particles.mat(Field::DefGrad);
-    for (Index i = 0; i < n; ++i) {
-        x.set(i, xr[static_cast<std::size_t>(i)]);
-        Fv.set(i, F[static_cast<std::size_t>(i)]);
-    }
-    StepContext<D> ctx = context();
-    pipeline_.run(Phase::Update, ctx);  // x^r = x, F^r = F, V^r = det F V^0, neighbours, corrections
-    last_update_step_ = step;
-    strain_due_ = false;
-    evaluated_ = false;
-}
-
 #define ULSPH_SOLVER_UPDATES(D)                                                                             \
     template void Solver<D>::update_reference();                                                            \
     template void Solver<D>::run_gradient_alone(StepContext<D>&);                                           \
-    template void Solver<D>::run_update(StepContext<D>&);                                                   \
     template void Solver<D>::run_update_phase();                                                            \
     template void Solver<D>::repart(const Body<D>&, BodyPart<D>,                                            \
-                                    const std::function<void(State<D>&, std::array<std::vector<double>, D>&)>&); \
-    template void Solver<D>::adopt_reference(const std::vector<Vec<D>>&, const std::vector<Mat<D>>&, std::int64_t);
+                                    const std::function<void(State<D>&, std::array<std::vector<double>, D>&)>&);
 ULSPH_SOLVER_UPDATES(2)
 ULSPH_SOLVER_UPDATES(3)
 #undef ULSPH_SOLVER_UPDATES

@@ -1,6 +1,7 @@
 #include "ulsph/plan.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -8,6 +9,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 namespace ulsph {
 namespace {
@@ -27,6 +29,8 @@ std::string num(double v, int precision = 3) {
 struct Count {
     double axis = 0.0;
     double particles = 0.0;
+    /// The body's bounding box in lattice spacings along each axis (the third is 1 in 2-D).
+    std::array<double, 3> extent{1.0, 1.0, 1.0};
 };
 
 /// Lattice points i dx, j dx (|i|, |j| <= n) strictly inside radius R, counted column by column.
@@ -51,22 +55,29 @@ Count count_particles(const SceneConfig& c) {
         const double R = c.param("radius"), L = c.param("length");
         k.axis = std::max(std::ceil(R / dx), n(L));
         k.particles = disc_points(R, dx) * n(L);
+        k.extent = {2.0 * std::ceil(R / dx), 2.0 * std::ceil(R / dx), n(L)};
     } else if (c.kind == "rubber_ring") {
         const double Ro = c.param("outer_radius"), Ri = c.param("inner_radius");
         k.axis = std::ceil(Ro / dx);
         k.particles = Ri < Ro ? std::numbers::pi * (Ro * Ro - Ri * Ri) / (dx * dx) : 0.0;
+        k.extent = {2.0 * std::ceil(Ro / dx), 2.0 * std::ceil(Ro / dx), 1.0};
     } else if (c.kind == "punch") {
         const double nx = n(c.param("width")), ny = n(c.param("height"));
-        k.axis = std::max(nx, ny);
-        k.particles = (nx + 1.0) * (ny + 1.0);
+        const double planes = c.param("symmetry_planes");
+        const double ex = planes < 2.0 ? 2.0 * nx + 1.0 : nx + 1.0, ey = planes < 1.0 ? 2.0 * ny + 1.0 : ny + 1.0;
+        k.axis = std::max(ex, ey);
+        k.particles = ex * ey;
+        k.extent = {ex, ey, 1.0};
     } else if (c.kind == "oscillating_plate") {
         const double nl = n(c.param("length")), nc = n(c.param("clamp_length")), ny = n(c.param("thickness"));
         k.axis = nl + nc;
         k.particles = ny * (nl + nc);
+        k.extent = {nl + nc, ny, 1.0};
     } else if (c.kind == "twisting_column") {
         const double ns = n(c.param("side")), nz = n(c.param("length"));
         k.axis = std::max(ns, nz);
         k.particles = ns * ns * nz;
+        k.extent = {ns, ns, nz};
     } else {
         throw std::logic_error("plan_run: no particle count for scene kind '" + c.kind + "'");
     }
@@ -125,32 +136,61 @@ struct ModelFit {
 };
 constexpr ModelFit fit{{3.9, 2.9}, {17.0, 12.0}, {10.5, 8.1}, {27.0, 23.0}, 2.0, 7.0, 0.8};
 
-/// A distributed run (comm/). The engine's particle order runs across the body's longest axis
-/// (spatial_order), so the partition's contiguous runs are slabs across it, and a process's
-/// ghosts are the particles within the support of its one or two cuts: per cut the cross-section
-/// (the particles over those along the axis) times ceil(2 h / dx) layers (the lattice layers
-/// inside the support, and one more for the cut's steps through a layer of cells). The largest
-/// process is an inner one, its own particles up to 10% more than an equal share (the partition
-/// balances pairs, and a process near the surface has fewer per particle: measured up to 8% on
-/// the punch), its work the pairs' equal share. Every process builds the whole body's neighbour
-/// list at set-up (8-byte indices, and about 40 + 16 D bytes per particle of ordering and
-/// positions), holds its part in a solver of its own (the one-process model on its particles)
-/// and MPI's own memory; rank 0 also holds the whole body's solver for the history (the
-/// one-process model without the base), so it is the largest.
+/// A distributed run (comm/): the parts are a recursive coordinate bisection of the body's cells
+/// (comm/partition.hpp), modelled here on its bounding box with the particles spread evenly over
+/// it: each box is cut across its longest extent in the ratio of its ranks. A part's ghosts are the
+/// lattice layers within the ghosts' reach (the support radius, (1 + 1/4) of it for the updated
+/// family) beyond each face of its box inside the body, floor(reach / dx) of them. The largest
+/// part with its ghosts, its own particles up to 10% more than an equal share (the partition
+/// balances pairs, and a part near the surface has fewer per particle; cuts are at cells of the
+/// support radius), holds the largest rank's memory: the one-process model on its particles,
+/// with MPI's own memory. No rank holds anything of the whole body.
 void distributed_share(RunEstimate& e, const Count& k, const SceneConfig& c, const MemoryModel& m) {
     const int P = e.processes, D = c.dimension;
-    const double own = std::min(e.particles, std::ceil(1.1 * e.particles / P));
-    const double cuts = P == 2 ? 1.0 : 2.0;
-    const double layers = std::ceil(2.0 * c.settings.h_over_dx);
-    const double cross = k.axis > 0.0 ? e.particles / k.axis : e.particles;
-    e.rank_ghosts = std::max(0.0, std::min(e.particles - own, cuts * layers * cross));
+    const double reach = (c.settings.formulation == Formulation::Total ? 1.0 : 1.25) * 2.0 * c.settings.h_over_dx;
+    const double layers = std::floor(reach - 1e-9);
+    const double box_volume = k.extent[0] * k.extent[1] * k.extent[2];
+    const double density = box_volume > 0.0 ? e.particles / box_volume : 0.0;  // particles per lattice cell
+    double largest = 0.0, ghosts_of_largest = 0.0;
+    struct Box {
+        std::array<double, 3> lo, hi;
+        int ranks;
+    };
+    std::vector<Box> open{{{0.0, 0.0, 0.0}, k.extent, P}};
+    while (!open.empty()) {
+        Box b = open.back();
+        open.pop_back();
+        if (b.ranks == 1) {
+            double own = density, ghosts = 0.0;
+            for (int a = 0; a < 3; ++a) own *= b.hi[a] - b.lo[a];
+            for (int a = 0; a < D; ++a) {
+                double face = density * layers;
+                for (int q = 0; q < D; ++q)
+                    if (q != a) face *= b.hi[q] - b.lo[q];
+                ghosts += (b.lo[a] > 0.0 ? face : 0.0) + (b.hi[a] < k.extent[a] ? face : 0.0);
+            }
+            if (own + ghosts > largest + ghosts_of_largest) largest = own, ghosts_of_largest = ghosts;
+            continue;
+        }
+        int axis = 0;
+        for (int a = 1; a < D; ++a)
+            if (b.hi[a] - b.lo[a] >= b.hi[axis] - b.lo[axis]) axis = a;
+        const int below = b.ranks / 2;
+        const double cut = b.lo[axis] + (b.hi[axis] - b.lo[axis]) * below / b.ranks;
+        Box lower = b, upper = b;
+        lower.hi[axis] = cut, lower.ranks = below;
+        upper.lo[axis] = cut, upper.ranks = b.ranks - below;
+        open.push_back(lower);
+        open.push_back(upper);
+    }
+    const double own = std::min(e.particles, std::ceil(1.1 * largest));
+    e.rank_ghosts = std::max(0.0, std::min(e.particles - own, std::ceil(ghosts_of_largest)));
     e.rank_particles = own + e.rank_ghosts;
     e.rank_pairs = e.pairs / P;
-    const double setup = e.particles * (40.0 + 16.0 * D) + e.pairs * 8.0;
     const double part = e.rank_particles * (m.per_particle + e.neighbours * m.per_pair);
     constexpr double mpi_base = 10e6;  // Open MPI's libraries and buffers: measured 9 MB per rank
-    e.other_rank_bytes = m.base + mpi_base + setup + part;
-    e.bytes = e.other_rank_bytes + e.particles * m.per_particle + e.pairs * m.per_pair;
+    e.other_rank_bytes = m.base + mpi_base + part;
+    e.bytes = e.other_rank_bytes;
 }
 
 std::string on_ranks(const RunEstimate& e) {
@@ -257,10 +297,8 @@ std::string RunEstimate::describe() const {
     if (processes > 1)
         s << "estimate per rank: " << num(particles) << " particles on " << processes << " ranks, the largest rank "
           << num(rank_particles) << " with " << num(rank_ghosts) << " ghosts, " << num(rank_pairs) << " of the "
-          << num(pairs) << " neighbour pairs, memory " << format_bytes(bytes)
-          << " per rank on rank 0 (which also holds the whole body for the history), "
-          << format_bytes(other_rank_bytes) << " on the others (limit " << format_bytes(memory_limit) << " per rank, "
-          << memory_limit_source << "), ";
+          << num(pairs) << " neighbour pairs, memory " << format_bytes(bytes) << " per rank (limit "
+          << format_bytes(memory_limit) << " per rank, " << memory_limit_source << "), ";
     else
         s << "estimate: " << num(particles) << " particles, " << num(pairs) << " neighbour pairs, memory "
           << format_bytes(bytes) << " (limit " << format_bytes(memory_limit) << ", " << memory_limit_source << "), ";
@@ -321,9 +359,9 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
     }
     if (e.bytes > e.memory_limit && distributed)
         throw SceneError(where(c, "discretization.spacing") + ": the run needs about " + format_bytes(e.bytes) +
-                         " per rank on rank 0 of " + std::to_string(e.processes) + " (the largest rank holds " +
-                         num(e.rank_particles) + " particles with its ghosts, and rank 0 also the whole body's " +
-                         num(e.particles) + " particles for the history), above the limit of " +
+                         " per rank on the largest of " + std::to_string(e.processes) + " ranks (it holds " +
+                         num(e.rank_particles) + " of the " + num(e.particles) +
+                         " particles with its ghosts), above the limit of " +
                          format_bytes(e.memory_limit) + " per rank (" + e.memory_limit_source +
                          "); raise discretization.spacing (now " + num(s.spacing) +
                          " m) or pass --max-memory with a larger size (a limit per rank)");
@@ -348,9 +386,8 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
                                                         : ", no updates");
     e.speedup = thread_speedup(e.threads);
     e.outputs = std::min(e.steps, std::floor(c.end_time / c.output_every)) + 2.0;
-    // Several processes: the largest one's share of the pairs each step, and rank 0 evaluates the
-    // whole body's copy at each output.
-    const double pair_steps = distributed ? e.rank_pairs * e.steps + e.pairs * e.outputs : e.pairs * e.steps;
+    // Several processes: the largest one's share of the pairs each step.
+    const double pair_steps = distributed ? e.rank_pairs * e.steps : e.pairs * e.steps;
     e.wall_seconds = pair_steps * e.pair_step_ns * 1e-9 / e.speedup;
     const double hours = e.wall_seconds / 3600.0;
     if (!(e.steps < 1e12) || hours > limits.max_wall_hours)

@@ -144,14 +144,25 @@ std::string failure_message(const SceneConfig& c, const RunEstimate& est, const 
     return s.str();
 }
 
+/// The scene's body (or a process's share of it), checked: a bad geometry is the scene's error.
+template <int D>
+void check_body(const SceneConfig& c, const Body<D>& body, bool share) {
+    if (share && body.position.empty()) return;  // a share may be empty; the group refuses empty parts
+    try {
+        body.validate();
+    } catch (const std::invalid_argument& e) {
+        throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
+    }
+}
+
 /// Collective: a distributed run's frame, each process's piece from its own particles, then
 /// (once every piece is on disk) process 0's .pvtu and .pvd. A piece that cannot be written
 /// fails the run on every process (OutputError) before anything lists the frame.
 template <int D>
-void write_pieces(SolverGroup<D>& group, FrameWriter& frames, double time) {
+void write_pieces(SolverGroup<D>& group, FrameWriter& frames, double time, const std::vector<double>& mode) {
     const Solver<D>& sv = group.stepper();
     const State<D>& st = sv.state();
-    const FrameData piece = frame_of<D>(sv, sv.mode_indicator(), st.owned_begin, st.owned_end());
+    const FrameData piece = frame_of<D>(sv, mode, st.owned);
     std::string error;
     double bytes = 0.0;
     try {
@@ -167,6 +178,81 @@ void write_pieces(SolverGroup<D>& group, FrameWriter& frames, double time) {
     if (group.rank() == 0) frames.write_parallel(time, piece, group.processes(), bytes);
 }
 
+/// One history row's values after the clock: the energies, the probes and the mode indicator's
+/// maximum and mean, from this process's solver and, for a group, over every process: the sums
+/// exact, the extremes exact, each particle probe from the process that owns its particle, so that
+/// the row is one process's on any number of them. Collective for a group; the row is valid on
+/// the writer (process 0).
+template <int D>
+std::vector<double> output_row(const Solver<D>& sv, SolverGroup<D>* group, const std::vector<Probe<D>>& probes,
+                               const std::vector<double>& mode, Index total) {
+    const Energies e = sv.energies();  // collective: exact sums over the processes
+    std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
+    const State<D>& st = sv.state();
+    const IndexRange all{0, sv.size()};
+    const std::span<const IndexRange> own = st.is_part() ? std::span<const IndexRange>(st.owned)
+                                                         : std::span<const IndexRange>(&all, 1);
+    // This process's share: per probe (found, value), then the mode indicator's maximum.
+    std::vector<double> mine;
+    for (const Probe<D>& p : probes) {
+        double found = 0.0, v = 0.0;
+        if (p.kind == Probe<D>::Kind::Particle) {
+            for (const IndexRange& r : own)
+                for (Index i = r.begin; i < r.end && found == 0.0; ++i)
+                    if (st.original_id[static_cast<std::size_t>(i)] == p.particle) found = 1.0, v = p.at(sv, i);
+        } else if (p.kind != Probe<D>::Kind::Whole) {
+            const bool largest = p.kind == Probe<D>::Kind::Max;
+            v = largest ? -std::numeric_limits<double>::infinity() : std::numeric_limits<double>::infinity();
+            for (const IndexRange& r : own)
+                for (Index i = r.begin; i < r.end; ++i) v = largest ? std::max(v, p.at(sv, i)) : std::min(v, p.at(sv, i));
+            found = 1.0;
+        }
+        mine.push_back(found);
+        mine.push_back(v);
+    }
+    double mmax = 0.0;
+    ExactSum msum;  // exact: the same bits on any number of processes
+    for (const IndexRange& r : own)
+        for (Index i = r.begin; i < r.end; ++i) {
+            mmax = std::max(mmax, mode[static_cast<std::size_t>(i)]);
+            msum.add(mode[static_cast<std::size_t>(i)]);
+        }
+    mine.push_back(mmax);
+    std::vector<double> all_shares = mine;
+    if (group) {
+        all_shares = group->gather_of(mine);
+        group->sum_of(std::span<ExactSum>(&msum, 1));
+    }
+    const std::size_t width = mine.size(), processes = all_shares.size() / width;
+    for (std::size_t k = 0; k < probes.size(); ++k) {
+        const Probe<D>& p = probes[k];
+        double v = 0.0;
+        if (p.kind == Probe<D>::Kind::Whole) {
+            v = p.whole(sv);
+        } else {
+            const bool largest = p.kind == Probe<D>::Kind::Max;
+            bool first = true;
+            for (std::size_t q = 0; q < processes; ++q) {
+                const double* at = all_shares.data() + q * width + 2 * k;
+                if (at[0] == 0.0) continue;
+                if (p.kind == Probe<D>::Kind::Particle) {
+                    v = at[1];
+                    break;
+                }
+                v = first ? at[1] : largest ? std::max(v, at[1]) : std::min(v, at[1]);
+                first = false;
+            }
+            if (p.finish) v = p.finish(v);
+        }
+        row.push_back(v);
+    }
+    double mode_max = 0.0;
+    for (std::size_t q = 0; q < processes; ++q) mode_max = std::max(mode_max, all_shares[q * width + width - 1]);
+    row.push_back(mode_max);
+    row.push_back(msum.value() / double(total));
+    return row;
+}
+
 template <int D>
 RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     const auto t_start = Clock::now();
@@ -175,18 +261,21 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     RunLimits limits = opt.limits;
     limits.threads = opt.threads;
     // Refusals come first: nothing is allocated or written for a run that cannot go ahead.
-    SceneSetup<D> setup = prepare_scene<D>(c, limits, sum.estimate, opt.thresholds);
+    // Several processes: they all step, process 0 alone writes (opt.write_outputs); each builds
+    // only its own share of the body (the group's business), so here only the scene's probes,
+    // shapes and counts (a filter that keeps no particle).
+    const SolverGroupFactory<D>* factory = nullptr;
+    if constexpr (D == 2) factory = opt.group_2d ? &opt.group_2d : nullptr;
+    else factory = opt.group_3d ? &opt.group_3d : nullptr;
+    SceneSetup<D> setup = factory ? prepare_scene_share<D>(c, limits, sum.estimate, opt.thresholds)
+                                  : prepare_scene<D>(c, limits, sum.estimate, opt.thresholds);
     sum.warnings = sum.estimate.warnings;
     // Known before the solver exists, so that a set-up failure reports them truthfully.
-    sum.particles = setup.body.size();
+    sum.particles = setup.total;
     sum.threads = resolved_threads(opt.threads);
     sum.dt = c.settings.time_step();
 
     const JsonObject info = scene_info(c, sum.estimate);
-    // Several processes: they all step, process 0 alone writes (opt.write_outputs).
-    const SolverGroupFactory<D>* factory = nullptr;
-    if constexpr (D == 2) factory = opt.group_2d ? &opt.group_2d : nullptr;
-    else factory = opt.group_3d ? &opt.group_3d : nullptr;
     const bool writer = opt.write_outputs;
     if (writer) prepare_output_folder(sum.out_dir);
     if (writer) {
@@ -210,7 +299,12 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     std::exception_ptr fatal;  // out of memory or an output error: summary first, then rethrown
     try {
         if (factory) {
-            group = (*factory)(setup.body, c.settings, opt.threads);
+            const BodySource<D> source = [&c](const ParticleFilter<D>& keep) {
+                SceneSetup<D> share = build_scene<D>(c, keep);
+                check_body(c, share.body, true);
+                return share;
+            };
+            group = (*factory)(source, c.settings, opt.threads);
             solver = &group->stepper();
         } else {
             own = std::make_unique<Solver<D>>(setup.body, c.settings, opt.threads);
@@ -219,7 +313,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         auto& sv = *solver;
         sum.threads = sv.threads();
         sum.dt = sv.dt();
-        sum.neighbors_mean = sv.state().neighbours.mean_neighbours();
+        sum.neighbors_mean = group ? group->mean_neighbours() : sv.state().neighbours.mean_neighbours();
         sum.bytes_per_particle = sv.bytes_per_particle();  // what the API reports
 
         std::vector<std::string> cols{"time", "kinetic_energy", "strain_energy", "total_energy"};
@@ -240,7 +334,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         if (group) {
             const State<D>& st = sv.state();
             rank_particles = group->max_of(static_cast<int>(sv.size()));
-            rank_ghosts = group->max_of(static_cast<int>(sv.size() - (st.owned_end() - st.owned_begin)));
+            rank_ghosts = group->max_of(static_cast<int>(sv.size() - st.own_count()));
         }
         if (c.write_frames && (writer || group)) frames = std::make_unique<FrameWriter>(sum.out_dir, c.name);
 
@@ -253,28 +347,20 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         double update_energy_before = 0.0;
         for (;;) {
             const auto t0 = Clock::now();
-            sv.evaluate();
+            if (group)
+                group->evaluate();  // collective, reference updates included
+            else
+                sv.evaluate();
             step_seconds += seconds_since(t0);
             int signal = opt.stop ? opt.stop->load(std::memory_order_relaxed) : 0;
             // Every process ends at the same step: a signal seen by one stops them all.
             if (group) signal = group->max_of(signal);
             const bool last = sv.time() >= c.end_time - 1e-9 * sv.dt() || signal != 0;
             const bool due = last || sv.time() >= next_output - 1e-6 * sv.dt();
-            const Solver<D>* out = !due ? nullptr : group ? group->gather() : &sv;  // gather: every process
-            if (out && writer) {
-                const Solver<D>& osv = *out;  // the whole body (one process's, or gathered on process 0)
-                if (group && table.rows.empty()) sum.neighbors_mean = osv.state().neighbours.mean_neighbours();
-                const Energies e = osv.energies();
-                std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
-                for (const auto& p : setup.probes) row.push_back(p.eval(osv));
-                const std::vector<double> mode = osv.mode_indicator();
-                double mmax = 0.0, msum = 0.0;
-                for (double m : mode) {
-                    mmax = std::max(mmax, m);
-                    msum += m;
-                }
-                row.push_back(mmax);
-                row.push_back(msum / double(mode.size()));
+            if (due) {
+                // Every process takes part (the row's reductions, the frame's pieces); the writer writes.
+                const std::vector<double> mode = sv.mode_indicator();
+                std::vector<double> row = output_row<D>(sv, group.get(), setup.probes, mode, setup.total);
                 if (updated) {
                     row.push_back(double(sv.reference_updates() - updates_before));
                     if (c.settings.update_energy) row.push_back(sv.update_energy() - update_energy_before);
@@ -282,11 +368,13 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                     updates_before = sv.reference_updates();
                     update_energy_before = sv.update_energy();
                 }
-                history->row(row);
-                table.rows.push_back(row);
-                if (frames && !group) frames->write(sv.time(), frame_of<D>(osv, mode));
+                if (writer) {
+                    history->row(row);
+                    table.rows.push_back(row);
+                    if (frames && !group) frames->write(sv.time(), frame_of<D>(sv, mode));
+                }
+                if (group && frames) write_pieces(*group, *frames, sv.time(), mode);
             }
-            if (due && group && frames) write_pieces(*group, *frames, sv.time());
             if (due) {
                 // The next output time after this one, computed rather than stepped so that a
                 // tiny output.every cannot loop.
@@ -297,7 +385,10 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 break;
             }
             const auto t1 = Clock::now();
-            sv.step();
+            if (group)
+                group->step();
+            else
+                sv.step();
             step_seconds += seconds_since(t1);
             progress.update(sv.steps(), sv.time());
         }
@@ -470,13 +561,15 @@ std::vector<std::string> run_warnings(const HistoryTable& h, bool has_shapes, co
 
 template <int D>
 FrameData frame_of(const Solver<D>& sv, std::vector<double> mode_indicator) {
-    return frame_of<D>(sv, mode_indicator, 0, sv.size());
+    const IndexRange all{0, sv.size()};
+    return frame_of<D>(sv, mode_indicator, std::span<const IndexRange>(&all, 1));
 }
 
 template <int D>
-FrameData frame_of(const Solver<D>& sv, const std::vector<double>& mode_indicator, Index begin, Index end) {
+FrameData frame_of(const Solver<D>& sv, const std::vector<double>& mode_indicator, std::span<const IndexRange> ranges) {
     FrameData f;
-    const Index n = end - begin;
+    Index n = 0;
+    for (const IndexRange& r : ranges) n += r.end - r.begin;
     f.points = n;
     f.position.resize(static_cast<std::size_t>(3 * n), 0.0);
     f.id.resize(static_cast<std::size_t>(n));
@@ -485,48 +578,53 @@ FrameData frame_of(const Solver<D>& sv, const std::vector<double>& mode_indicato
     FrameData::Array J{"J", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array vm{"von_mises", 1, std::vector<double>(static_cast<std::size_t>(n))};
     FrameData::Array szz{"sigma_zz", 1, std::vector<double>(static_cast<std::size_t>(n))};
-    FrameData::Array mode{"mode_indicator", 1,
-                          std::vector<double>(mode_indicator.begin() + static_cast<std::ptrdiff_t>(begin),
-                                              mode_indicator.begin() + static_cast<std::ptrdiff_t>(end))};
+    FrameData::Array mode{"mode_indicator", 1, std::vector<double>(static_cast<std::size_t>(n))};
     const auto v = sv.synchronized_velocity();
-    for (Index i = begin; i < end; ++i) {
-        const auto k = static_cast<std::size_t>(i - begin);
-        const Vec<D> x = sv.position(i), X = sv.initial_position(i);
-        for (int a = 0; a < D; ++a) {
-            f.position[3 * k + a] = x[a];
-            disp.values[3 * k + a] = x[a] - X[a];
-            vel.values[3 * k + a] = v[static_cast<std::size_t>(i)][a];
+    std::size_t k = 0;
+    for (const IndexRange& r : ranges)
+        for (Index i = r.begin; i < r.end; ++i, ++k) {
+            const Vec<D> x = sv.position(i), X = sv.initial_position(i);
+            for (int a = 0; a < D; ++a) {
+                f.position[3 * k + a] = x[a];
+                disp.values[3 * k + a] = x[a] - X[a];
+                vel.values[3 * k + a] = v[static_cast<std::size_t>(i)][a];
+            }
+            f.id[k] = sv.state().original_id[static_cast<std::size_t>(i)];
+            J.values[k] = sv.deformation_gradient(i).determinant();
+            const Eigen::Matrix3d s = sv.cauchy_stress(i);
+            vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
+            szz.values[k] = s(2, 2);
+            mode.values[k] = mode_indicator[static_cast<std::size_t>(i)];
         }
-        f.id[k] = sv.state().original_id[static_cast<std::size_t>(i)];
-        J.values[k] = sv.deformation_gradient(i).determinant();
-        const Eigen::Matrix3d s = sv.cauchy_stress(i);
-        vm.values[k] = kernels::von_mises(s(0, 0), s(1, 1), s(2, 2), s(0, 1), s(1, 2), s(2, 0));
-        szz.values[k] = s(2, 2);
-    }
     f.arrays = {std::move(disp), std::move(vel), std::move(J), std::move(vm), std::move(szz), std::move(mode)};
     return f;
 }
 
 template FrameData frame_of<2>(const Solver<2>&, std::vector<double>);
 template FrameData frame_of<3>(const Solver<3>&, std::vector<double>);
-template FrameData frame_of<2>(const Solver<2>&, const std::vector<double>&, Index, Index);
-template FrameData frame_of<3>(const Solver<3>&, const std::vector<double>&, Index, Index);
+template FrameData frame_of<2>(const Solver<2>&, const std::vector<double>&, std::span<const IndexRange>);
+template FrameData frame_of<3>(const Solver<3>&, const std::vector<double>&, std::span<const IndexRange>);
 
 template <int D>
 SceneSetup<D> prepare_scene(const SceneConfig& c, const RunLimits& limits, RunEstimate& estimate,
                             const WarningThresholds& thresholds) {
     estimate = plan_run(c, limits, thresholds);
     SceneSetup<D> setup = build_scene<D>(c);
-    try {
-        setup.body.validate();
-    } catch (const std::invalid_argument& e) {
-        throw SceneError(c.file.string() + ": scene '" + c.kind + "' gives an invalid body: " + e.what());
-    }
+    check_body(c, setup.body, false);
     return setup;
+}
+
+template <int D>
+SceneSetup<D> prepare_scene_share(const SceneConfig& c, const RunLimits& limits, RunEstimate& estimate,
+                                  const WarningThresholds& thresholds) {
+    estimate = plan_run(c, limits, thresholds);
+    return build_scene<D>(c, ParticleFilter<D>([](Index, const Vec<D>&) { return false; }));
 }
 
 template SceneSetup<2> prepare_scene<2>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
 template SceneSetup<3> prepare_scene<3>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
+template SceneSetup<2> prepare_scene_share<2>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
+template SceneSetup<3> prepare_scene_share<3>(const SceneConfig&, const RunLimits&, RunEstimate&, const WarningThresholds&);
 
 RunSummary run_scene(const SceneConfig& config, const RunOptions& options) {
     if (config.dimension == 2) return run<2>(config, options);

@@ -1,8 +1,9 @@
 """A run on several ranks prints its estimate per rank before it allocates (the largest rank's
 particles with ghosts, memory per rank against a limit per rank), the estimate bounds what the
 run then measures (summary.json "ranks": the largest part and its ghosts; each rank's peak
-resident memory), and the memory guard refuses, with exit 2 and nothing written, a run whose
-memory per rank exceeds the limit per rank, though one process would fit in that limit.
+resident memory), a body one process is refused under a memory limit runs on the ranks under
+it (no rank holds the whole body), and the memory guard refuses, with exit 2 and nothing
+written, a run whose memory per rank exceeds the limit per rank.
 
 Usage: check_estimate_mpi.py MPIEXEC ULSPH SCENE OUT_DIR"""
 import json
@@ -13,8 +14,8 @@ import sys
 
 mpiexec, ulsph, scene, out = sys.argv[1:5]
 ranks = 3
-args = ["run", scene, "--set", "discretization.spacing=0.05", "--set", "scene.end_time=0.002", "--threads", "1",
-        "--progress", "off"]
+args = ["run", scene, "--set", "discretization.spacing=0.03", "--set", "scene.end_time=0.002", "--threads", "1",
+        "--progress", "off", "--set", "output.frames=false"]
 # Each rank's peak resident memory, from a wrapper that starts that rank's ulsph (its child) and
 # writes the figure to a file of its own (the ranks' standard outputs interleave).
 peak_dir = os.path.join(out, "estimate_peaks")
@@ -33,44 +34,50 @@ p = subprocess.run([mpiexec, "-n", str(ranks), sys.executable, "-c", wrapper, pe
 assert p.returncode == 0, (p.returncode, p.stdout, p.stderr)
 line = next((l for l in p.stdout.splitlines() if l.startswith("estimate")), "")
 assert line.startswith(f"estimate per rank: ") and f" particles on {ranks} ranks, the largest rank " in line, line
-assert " per rank on rank 0 " in line and " per rank, 80% of the available " in line, line
+assert " per rank (limit " in line and " per rank, 80% of the available " in line, line
 assert p.stdout.index(line) < p.stdout.index("completed:"), "the estimate comes before the run"
 s = json.load(open(os.path.join(d, "summary.json")))
 e, measured = s["estimate"], s["ranks"]
 assert e["processes"] == measured["processes"] == ranks, (e, measured)
-# The model (slabs across the longest axis) bounds the partition's largest part and its ghosts.
+# The model (the bisection of the body's box) bounds the partition's largest part and its ghosts.
 assert measured["particles_max"] <= e["rank_particles"] <= 1.5 * measured["particles_max"], (e, measured)
 assert 0 < measured["ghosts_max"] <= e["rank_ghosts"] <= 3 * measured["ghosts_max"], (e, measured)
 peaks = {int(r): float(open(os.path.join(peak_dir, r)).read()) for r in os.listdir(peak_dir)}
 assert sorted(peaks) == list(range(ranks)), (sorted(peaks), p.stdout)
-assert 0.25 * e["memory_bytes"] <= peaks[0] <= e["memory_bytes"], (peaks[0], e["memory_bytes"])
-for r in range(1, ranks):
-    assert peaks[r] <= e["other_rank_memory_bytes"] <= e["memory_bytes"], (r, peaks[r], e)
+for r in range(ranks):
+    assert 0.25 * e["memory_bytes"] <= peaks[r] <= e["memory_bytes"], (r, peaks[r], e["memory_bytes"])
 print(f"{ranks} ranks: estimated largest part {e['rank_particles']:.0f} particles ({e['rank_ghosts']:.0f} ghosts), "
-      f"measured {measured['particles_max']} ({measured['ghosts_max']}); memory per rank: rank 0 estimated "
-      f"{e['memory_bytes'] / 1e6:.1f} MB, peak {peaks[0] / 1e6:.1f} MB; the others estimated "
-      f"{e['other_rank_memory_bytes'] / 1e6:.1f} MB, peaks "
-      + ", ".join(f"{peaks[r] / 1e6:.1f}" for r in range(1, ranks)) + " MB")
+      f"measured {measured['particles_max']} ({measured['ghosts_max']}); memory per rank estimated "
+      f"{e['memory_bytes'] / 1e6:.1f} MB, peaks " + ", ".join(f"{peaks[r] / 1e6:.1f}" for r in range(ranks)) + " MB")
 
-# The guard: a limit per rank just below rank 0's estimate, above what one process needs.
+# One process's estimate, and limits around it and the ranks' estimate.
 one = subprocess.run([ulsph] + args + ["--out", os.path.join(out, "estimate_one"), "--max-memory", "1GB"],
                      capture_output=True, text=True, timeout=300)
 assert one.returncode == 0, (one.stdout, one.stderr)
 whole = json.load(open(os.path.join(out, "estimate_one", "summary.json")))["estimate"]["memory_bytes"]
-limit = int(0.99 * e["memory_bytes"])
-assert whole < limit, (whole, limit)
-for nranks, refused in ((1, False), (ranks, True)):
-    r_dir = os.path.join(out, f"estimate_limit_{nranks}")
+assert e["memory_bytes"] < 0.6 * whole, (e["memory_bytes"], whole)
+
+
+def run_limited(nranks, limit, name):
+    r_dir = os.path.join(out, name)
     shutil.rmtree(r_dir, ignore_errors=True)
-    cmd = ([mpiexec, "-n", str(nranks)] if nranks > 1 else []) + [ulsph] + args + ["--out", r_dir,
-                                                                                   "--max-memory", str(limit)]
-    q = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    if not refused:
-        assert q.returncode == 0, (q.stdout, q.stderr)
-        continue
-    assert q.returncode == 2, (q.returncode, q.stdout, q.stderr)
-    assert not os.path.exists(r_dir), os.listdir(r_dir)
-    assert f"per rank on rank 0 of {ranks}" in q.stderr and "per rank (set by --max-memory)" in q.stderr, q.stderr
-    assert q.stderr.count("the run needs about") == 1, q.stderr  # rank 0 alone says it
-    print(f"--max-memory {limit}: one process runs (estimate {whole / 1e6:.1f} MB), {ranks} ranks are refused: "
-          + q.stderr.strip().splitlines()[0][:160])
+    cmd = ([mpiexec, "-n", str(nranks)] if nranks > 1 else []) + [ulsph] + args + ["--out", r_dir, "--max-memory", str(limit)]
+    return r_dir, subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+# Below one process's estimate: one process is refused, the ranks run.
+limit = int(0.99 * whole)
+r_dir, q = run_limited(1, limit, "estimate_limit_one")
+assert q.returncode == 2 and not os.path.exists(r_dir), (q.returncode, q.stderr)
+r_dir, q = run_limited(ranks, limit, "estimate_limit_ranks")
+assert q.returncode == 0, (q.stdout, q.stderr)
+print(f"--max-memory {limit}: one process is refused (estimate {whole / 1e6:.1f} MB), {ranks} ranks run "
+      f"({e['memory_bytes'] / 1e6:.1f} MB per rank)")
+# Below the ranks' estimate per rank: refused on every rank, rank 0 alone saying why.
+limit = int(0.99 * e["memory_bytes"])
+r_dir, q = run_limited(ranks, limit, "estimate_limit_refused")
+assert q.returncode == 2, (q.returncode, q.stdout, q.stderr)
+assert not os.path.exists(r_dir), os.listdir(r_dir)
+assert f"per rank on the largest of {ranks} ranks" in q.stderr and "per rank (set by --max-memory)" in q.stderr, q.stderr
+assert q.stderr.count("the run needs about") == 1, q.stderr
+print(f"--max-memory {limit}: {ranks} ranks are refused: " + q.stderr.strip().splitlines()[0][:160])

@@ -58,11 +58,11 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
     // Every update adopts the fresh cut of particle counts alone (not the set-up's load cut): particles migrate.
     if (rebalance_always) many.set_rebalancing(-1.0, -1.0, 1e6);
     many.advance(steps);
-    const auto& p = many.partition();
+    const std::vector<Index> counts = many.own_counts();
     std::string parts;
-    for (int r = 0; r < p.ranks(); ++r) {
+    for (std::size_t r = 0; r < counts.size(); ++r) {
         if (r) parts += '/';
-        parts += std::to_string(p.size(r));
+        parts += std::to_string(counts[r]);
     }
     if (world.rank() == 0)
         std::printf("scene %s: %lld particles on %d ranks (%s owned, %lld ghosts on rank 0), %d threads, %lld steps\n",
@@ -91,7 +91,7 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
     expect(world, a.kinetic == b.kinetic && a.strain == b.strain, "the energies are bitwise the one-process run's");
     expect(world, one.dt() == many.local().dt() && one.time() == many.local().time(),
            "the time step and the clock are the one-process run's");
-    expect(world, many.local().state().owned_count < many.size() || world.size() == 1,
+    expect(world, many.local().state().own_count() < many.size() || world.size() == 1,
            "each rank holds a part of the body, not all of it");
 }
 
@@ -161,7 +161,7 @@ void compare_failure(const comm::Communicator& world, const SceneConfig& config,
     }
     try {
         comm::DistributedSolver<D> many(setup.body, config.settings, world, threads);
-        many.local().advance_to(config.end_time);
+        many.advance_to(config.end_time);
     } catch (const SimulationFailure& e) {
         together = e.what();
     }

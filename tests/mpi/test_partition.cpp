@@ -1,10 +1,10 @@
-// The partition over ranks (comm/partition.hpp): contiguous runs of the particle order cut at
-// chunk boundaries, balanced by load, deterministic, with clear errors.
+// The partition over ranks (comm/partition.hpp): recursive coordinate bisection of cells by load,
+// boxes that tile the grid, balanced, compact, deterministic, with clear errors. On one process
+// (the sum over ranks is the identity), as every rank computes it from the summed loads.
 #include "ulsph/comm/partition.hpp"
 
 #include <doctest/doctest.h>
 
-#include <numeric>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -15,77 +15,121 @@ using namespace ulsph::comm;
 
 namespace {
 
-void check_well_formed(const Partition& p, Index n, int ranks, Index grain) {
-    REQUIRE(p.ranks() == ranks);
-    CHECK(p.cuts.front() == 0);
-    CHECK(p.cuts.back() == n);
-    for (int r = 0; r < ranks; ++r) {
-        CHECK(p.size(r) > 0);
-        if (r > 0) CHECK(p.begin(r) % grain == 0);
-        for (Index i : {p.begin(r), p.end(r) - 1}) CHECK(p.owner(i) == r);
+/// One particle per cell of a grid of dims, with load(cell).
+struct Grid {
+    std::array<Index, 3> dims;
+    std::vector<Cell> cells;
+    std::vector<std::int64_t> loads;
+    template <class Load>
+    Grid(std::array<Index, 3> d, Load&& load) : dims(d) {
+        for (Index k = 0; k < d[2]; ++k)
+            for (Index j = 0; j < d[1]; ++j)
+                for (Index i = 0; i < d[0]; ++i) {
+                    cells.push_back({i, j, k});
+                    loads.push_back(load(Cell{i, j, k}));
+                }
+    }
+    std::vector<double> rank_loads(const Partition& p) const {
+        std::vector<double> out(static_cast<std::size_t>(p.ranks()), 0.0);
+        for (std::size_t c = 0; c < cells.size(); ++c) out[static_cast<std::size_t>(p.owner(cells[c]))] += double(loads[c]);
+        return out;
+    }
+};
+
+/// The boxes tile the grid: every cell is in the box of its owner and of no other.
+void check_tiles(const Partition& p, const Grid& g) {
+    for (const Cell& c : g.cells) {
+        int inside = 0;
+        for (int r = 0; r < p.ranks(); ++r) {
+            const auto& b = p.boxes[static_cast<std::size_t>(r)];
+            bool in = true;
+            for (int a = 0; a < 3; ++a) in = in && c[a] >= b[0][a] && c[a] < b[1][a];
+            if (in) {
+                ++inside;
+                CHECK(p.owner(c) == r);
+            }
+        }
+        CHECK(inside == 1);
     }
 }
 
 }  // namespace
 
-TEST_CASE("equal loads give parts within one chunk of an equal share") {
-    const Index grain = 256;
-    for (Index n : {Index(256), Index(1000), Index(10000), Index(128001)})
-        for (int ranks : {1, 2, 3, 7}) {
-            if ((n + grain - 1) / grain < ranks) continue;
-            const std::vector<double> load(static_cast<std::size_t>(n), 1.0);
-            const Partition p = partition_by_load(load, ranks, grain);
-            check_well_formed(p, n, ranks, grain);
-            for (int r = 0; r < ranks; ++r) CHECK(std::abs(double(p.size(r)) - double(n) / ranks) <= grain);
-        }
+TEST_CASE("equal loads give boxes within a layer of cells of an equal share, and every rank a part") {
+    for (int ranks : {1, 2, 3, 4, 7, 8}) {
+        const Grid g({24, 10, 40}, [](const Cell&) { return 1; });
+        const Partition p = bisect(3, g.dims, g.cells, g.loads, ranks, {});
+        REQUIRE(p.ranks() == ranks);
+        check_tiles(p, g);
+        const std::vector<double> l = g.rank_loads(p);
+        const double share = double(g.cells.size()) / ranks;
+        for (double x : l) CHECK(std::abs(x - share) <= 2.0 * 24 * 10);  // a layer or two of the long axis
+    }
 }
 
-TEST_CASE("a heavier region gets fewer particles and the imbalance stays within a chunk's load") {
-    // The first third of the particles have 4 times the neighbours of the rest.
-    const Index n = 30000, grain = 256;
-    std::vector<double> load(static_cast<std::size_t>(n));
-    for (Index i = 0; i < n; ++i) load[static_cast<std::size_t>(i)] = i < n / 3 ? 4 * 60.0 + 8 : 60.0 + 8;
-    const Partition p = partition_by_load(load, 2, grain);
-    check_well_formed(p, n, 2, grain);
-    CHECK(p.size(0) < p.size(1));
-    const Balance b = balance(p, load);
-    // One chunk of the heaviest particles over the mean share bounds the imbalance.
-    CHECK(b.imbalance() <= grain * load[0] / b.mean_load);
-    // Cutting by counts alone would be far worse.
-    Partition by_count{{0, n / 2 / grain * grain, n}};
-    CHECK(balance(by_count, load).imbalance() > 5 * b.imbalance());
-    CHECK(needs_rebalance(by_count, load, 0.05));
-    CHECK_FALSE(needs_rebalance(p, load, 0.05));
+TEST_CASE("the cuts go across the longest extent, so that the parts are compact") {
+    // A cube of cells in 8 parts: 8 cubes of half the side, not slabs.
+    const Grid g({16, 16, 16}, [](const Cell&) { return 1; });
+    const Partition p = bisect(3, g.dims, g.cells, g.loads, 8, {});
+    for (const auto& b : p.boxes)
+        for (int a = 0; a < 3; ++a) CHECK(b[1][a] - b[0][a] == 8);
+    // A long bar (the cylinder) in 4 parts: 4 slabs across it.
+    const Grid bar({6, 6, 64}, [](const Cell&) { return 1; });
+    const Partition q = bisect(3, bar.dims, bar.cells, bar.loads, 4, {});
+    for (const auto& b : q.boxes) CHECK((b[1][0] - b[0][0] == 6 && b[1][1] - b[0][1] == 6 && b[1][2] - b[0][2] == 16));
 }
 
-TEST_CASE("the cuts depend only on the loads, the rank count and the grain") {
+TEST_CASE("a heavier region gets fewer cells, and the balance is far better than by counts") {
+    const Grid g({8, 8, 60}, [](const Cell& c) { return c[2] < 20 ? 4 * 60 + 8 : 60 + 8; });
+    const Partition p = bisect(3, g.dims, g.cells, g.loads, 2, {});
+    const Balance b = balance(g.rank_loads(p));
+    CHECK(b.imbalance() <= 0.5 * 8 * 8 * (4 * 60 + 8) / b.mean_load);  // half a layer of the heavy region
+    CHECK(p.boxes[0][1][2] < 30);  // the cut below the middle of the bar
+    const Grid counts({8, 8, 60}, [](const Cell&) { return 1; });
+    const Partition by_count = bisect(3, counts.dims, counts.cells, counts.loads, 2, {});
+    CHECK(balance(g.rank_loads(by_count)).imbalance() > 5 * b.imbalance());
+}
+
+TEST_CASE("the cuts depend only on the loads and the rank count, not on how the particles are listed") {
     std::mt19937_64 rng(7);
-    std::uniform_real_distribution<double> u(10.0, 200.0);
-    std::vector<double> load(50000);
-    for (double& l : load) l = u(rng);
-    const Partition a = partition_by_load(load, 3, 256), b = partition_by_load(load, 3, 256);
-    CHECK(a.cuts == b.cuts);
-    check_well_formed(a, 50000, 3, 256);
+    std::uniform_int_distribution<std::int64_t> u(10, 200);
+    Grid g({20, 12, 30}, [&](const Cell&) { return u(rng); });
+    const Partition a = bisect(3, g.dims, g.cells, g.loads, 5, {});
+    // The same particles in reverse order, each load split over two particles of its cell.
+    std::vector<Cell> cells;
+    std::vector<std::int64_t> loads;
+    for (std::size_t k = g.cells.size(); k-- > 0;) {
+        cells.push_back(g.cells[k]), loads.push_back(g.loads[k] / 2);
+        cells.push_back(g.cells[k]), loads.push_back(g.loads[k] - g.loads[k] / 2);
+    }
+    const Partition b = bisect(3, g.dims, cells, loads, 5, {});
+    REQUIRE(a.nodes.size() == b.nodes.size());
+    for (std::size_t k = 0; k < a.nodes.size(); ++k) {
+        CHECK(a.nodes[k].axis == b.nodes[k].axis);
+        CHECK(a.nodes[k].cut == b.nodes[k].cut);
+        CHECK(a.nodes[k].rank == b.nodes[k].rank);
+    }
+    check_tiles(a, g);
 }
 
-TEST_CASE("pair_loads counts each particle's neighbours plus its own cost") {
-    const std::vector<Index> offsets{0, 3, 3, 10};
-    const std::vector<double> l = pair_loads(offsets, 8.0);
-    CHECK(l == std::vector<double>{11.0, 8.0, 15.0});
-}
-
-TEST_CASE("too few chunks for the ranks, a bad load or a bad rank count are refused with the reason") {
-    const std::vector<double> load(600, 1.0);
+TEST_CASE("a body too small for the ranks, or a bad rank count, is refused with the reason") {
+    const Grid g({3, 1, 1}, [](const Cell&) { return 1; });
     try {
-        (void)partition_by_load(load, 4, 256);
+        (void)bisect(3, g.dims, g.cells, g.loads, 4, {});
         FAIL("expected an error");
     } catch (const std::invalid_argument& e) {
-        const std::string m = e.what();
-        CHECK(m.find("600 particles make 3 chunks of 256") != std::string::npos);
-        CHECK(m.find("use at most 3 ranks") != std::string::npos);
+        CHECK(std::string(e.what()).find("too small for 4 ranks") != std::string::npos);
     }
-    std::vector<double> bad(600, 1.0);
-    bad[417] = -1.0;
-    CHECK_THROWS_WITH_AS((void)partition_by_load(bad, 2, 256), doctest::Contains("particle 417"), std::invalid_argument);
-    CHECK_THROWS_AS((void)partition_by_load(load, 0, 256), std::invalid_argument);
+    CHECK_THROWS_AS((void)bisect(3, g.dims, g.cells, g.loads, 0, {}), std::invalid_argument);
+    // Two layers, but every particle in one of them: no cut leaves particles on both sides.
+    const Grid half({2, 1, 1}, [](const Cell& c) { return c[0] == 0 ? 1 : 0; });
+    CHECK_THROWS_WITH_AS((void)bisect(3, half.dims, half.cells, half.loads, 2, {}), doctest::Contains("both sides"),
+                         std::invalid_argument);
+}
+
+TEST_CASE("the balance names the busiest rank and its excess over the mean") {
+    const Balance b = balance(std::vector<double>{10.0, 14.0, 12.0});
+    CHECK(b.busiest == 1);
+    CHECK(b.mean_load == doctest::Approx(12.0));
+    CHECK(b.imbalance() == doctest::Approx(14.0 / 12.0 - 1.0));
 }

@@ -1,13 +1,16 @@
 /// A body distributed over several processes, as the engine sees it: no MPI here (comm/ holds
 /// it). Each process's solver holds its own particles and ghosts (copies of other processes'
-/// particles within the support radius of its own), numbered in the engine's global particle
-/// order, so that every pair sum runs over the same neighbours in the same order as on one process.
+/// particles within the support radius of its own), numbered in the engine's particle order of
+/// the whole body (ParticleOrder), so that every pair sum runs over the same neighbours in the
+/// same order as on one process; every sum over particles is exact (ExactSum), so that its bits
+/// do not depend on which process holds which particle.
 #pragma once
 
+#include "ulsph/exact_sum.hpp"
+#include "ulsph/neighbours.hpp"
 #include "ulsph/types.hpp"
 
-#include <cstring>
-#include <type_traits>
+#include <span>
 #include <vector>
 
 namespace ulsph {
@@ -16,27 +19,27 @@ namespace ulsph {
 class Distribution {
 public:
     virtual ~Distribution() = default;
-    /// Every process's bytes, concatenated in process order; processes own consecutive runs of the
-    /// particle order in process order.
+    /// Every process's bytes, concatenated in process order.
     virtual std::vector<char> gather(const void* data, std::size_t bytes) = 0;
     /// The largest value over the processes (exact: the same for any process count).
     virtual double max(double v) = 0;
-};
+    /// Every process's accumulators added, in place on every process: exact, so the totals are
+    /// those of one process whatever the processes' shares of the terms.
+    virtual void sum(std::span<ExactSum> sums) = 0;
 
-/// combine(...combine(combine(init, p_0), p_1)..., p_last) over every process's chunk partials
-/// (ThreadPool::partials of its own particles), in chunk order: the bits of ThreadPool::reduce on
-/// one process, whatever the process count.
-template <class T, class Combine>
-T ordered_reduce(Distribution& d, const std::vector<T>& partials, T init, Combine&& combine) {
-    static_assert(std::is_trivially_copyable_v<T>, "ordered_reduce sends the partials' bytes");
-    const std::vector<char> all = d.gather(partials.data(), partials.size() * sizeof(T));
-    T acc = init;
-    for (std::size_t k = 0; k < all.size() / sizeof(T); ++k) {
-        T part;
-        std::memcpy(static_cast<void*>(&part), all.data() + k * sizeof(T), sizeof(T));
-        acc = combine(acc, part);
-    }
-    return acc;
-}
+    /// `width` doubles per particle at data + width i (a field's component: width 1; a record
+    /// buffer: its stride), or per pair at data + width p.
+    struct Column {
+        double* data = nullptr;
+        std::size_t width = 1;
+    };
+    /// Collective: the ghosts' values of every column replaced by their owners' (one message per
+    /// pair of processes that share ghosts).
+    virtual void exchange(std::span<const Column> particle_columns) = 0;
+    /// Collective: for each ghost j, the values of the pairs (j, i) of its row with this process's
+    /// own particles i replaced by those its owner computed (pair columns indexed like
+    /// `neighbours`, whose lists are this process's; each side's rows ascending).
+    virtual void exchange_pairs(const NeighbourList& neighbours, std::span<const Column> pair_columns) = 0;
+};
 
 }  // namespace ulsph

@@ -105,10 +105,51 @@ void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool);
 template <int D>
 NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double radius);
 
-/// A permutation that orders particles cell by cell (cells of the given size, in lexicographic
-/// order with the last axis slowest; within a cell by index), so that neighbours are close in
-/// memory. order[new] = old.
+/// A particle's place in the engine's order (ParticleOrder): compared as (cell, index).
+struct OrderKey {
+    Index cell = 0;   ///< the cell's number in the order
+    Index index = 0;  ///< the particle's index in the body as given
+    friend bool operator<(const OrderKey& a, const OrderKey& b) {
+        return a.cell < b.cell || (a.cell == b.cell && a.index < b.index);
+    }
+    friend bool operator==(const OrderKey& a, const OrderKey& b) { return a.cell == b.cell && a.index == b.index; }
+};
+
+/// The engine's particle order of a body: particles numbered cell by cell (cells of the given size
+/// in lexicographic order, the body's longest axis slowest; within a cell by index in the body),
+/// so that neighbours are close in memory. The order is a pure function of the whole body's
+/// bounding box and particle count and of each particle's own position and index: a process
+/// holding a part of a body (comm/) numbers its particles by their keys as one process numbers
+/// the whole body (particle_order), with no whole-body array.
 template <int D>
-std::vector<Index> spatial_order(VecView<D, const double> x, Index n, double cell_size);
+class ParticleOrder {
+public:
+    /// For a body of n particles inside the box lo..hi (its bounding box).
+    ParticleOrder(const std::array<double, D>& lo, const std::array<double, D>& hi, Index n, double cell_size);
+    /// The order of the body's particle `index` at x (its initial position).
+    OrderKey key(const Vec<D>& x, Index index) const;
+    /// The cell of x: its coordinates along the order's axes (axis(a) of the body), each in [0, dims()[a]).
+    std::array<Index, D> cell(const Vec<D>& x) const;
+    /// The number of a cell from its coordinates (as in OrderKey::cell).
+    Index cell_number(const std::array<Index, D>& c) const;
+    /// The body's axis that is the order's axis a (the last one is the body's longest).
+    int axis(int a) const { return axes_[static_cast<std::size_t>(a)]; }
+    const std::array<Index, D>& dims() const { return dims_; }
+    /// The edge of a cell (the cell size, doubled as often as keeps the grid within 8 n + 1024 cells).
+    double cell_edge() const { return cell_; }
+    /// The lowest corner of the grid along the order's axes.
+    const std::array<double, D>& origin() const { return lo_; }
+
+private:
+    std::array<int, D> axes_{};
+    std::array<double, D> lo_{};
+    std::array<Index, D> dims_{};
+    double cell_ = 0.0;
+};
+
+/// The engine's order of the body's particles (ParticleOrder, from their bounding box): a
+/// permutation, order[new] = old.
+template <int D>
+std::vector<Index> particle_order(VecView<D, const double> x, Index n, double cell_size);
 
 }  // namespace ulsph

@@ -68,6 +68,18 @@ public:
     /// The fields the stages of a phase write, in stage order, each once.
     std::vector<Field> writes(Phase phase) const;
 
+    /// A part of a distributed body (State::owned): places the halo exchanges the stages' declared
+    /// gathers need (Access::gathers, gathers_records, gathers_pairs), as stages named "halo:" and
+    /// what they exchange. What a stage computes for its own particles only is stale on the
+    /// ghosts until an exchange; positions are stale at every Evaluate (the drift, the time-step
+    /// bound and a host move them). An item stale where a stage gathers it is exchanged right
+    /// before that stage (after the phase's last writer of it), except that what the Setup and
+    /// Update phases write and another phase gathers is exchanged at their end (they run once,
+    /// or once in every few steps). The Update phase starts where the Evaluate phase's F stage
+    /// ended. Placing again replaces the exchanges placed before. No stage names are involved:
+    /// the exchanges follow from the declarations alone.
+    void place_exchanges();
+
     /// Seconds and calls per stage, in phase and stage order; then one entry per group of
     /// consecutive by-ranges stages run as one loop (named "kick+fixed_constraint+drift"), which
     /// holds the group's seconds (its stages count their calls with no seconds of their own).
@@ -92,6 +104,7 @@ private:
         StageTiming timing;
         int group = -1;              ///< the first stage of a group: its entry in groups_
         std::size_t group_size = 0;  ///< and how many stages it had then
+        bool exchange = false;       ///< placed by place_exchanges
     };
     std::vector<Field> provided_;
     std::vector<Entry> stages_[phase_count];

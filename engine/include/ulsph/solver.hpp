@@ -20,24 +20,17 @@ namespace ulsph {
 
 /// One process's part of a body distributed over several (comm::DistributedSolver makes them):
 /// the part's body holds this process's own particles and its ghosts, already in the engine's
-/// particle order (ascending global_index), its own ones the consecutive run
-/// [owned_begin, owned_begin + owned_count).
+/// particle order (ascending order_key), its own ones the ranges `owned`.
 template <int D>
 class Solver;
 
 template <int D>
 struct BodyPart {
-    Index owned_begin = 0;
-    Index owned_count = 0;
+    std::vector<IndexRange> owned;    ///< the own particles (ascending, disjoint ranges)
     std::vector<Index> body_index;    ///< each particle's index in the whole body (as the host gave it)
-    std::vector<Index> global_index;  ///< each particle's place in the one-process engine order
+    std::vector<OrderKey> order_key;  ///< each particle's place in the engine's order of the whole body
+    /// The processes (their reductions and the halo exchanges the pipeline places, pipeline.hpp).
     Distribution* distribution = nullptr;
-    /// Places the exchange stages before the pipeline is assembled and the set-up runs.
-    std::function<void(Pipeline<D>&)> add_stages;
-    /// Updated Lagrangian: run at every reference update in place of the Update phase, F just
-    /// evaluated with the old reference. A distributed body runs the Update phase there
-    /// (Solver::run_update_phase) or re-partitions (Solver::repart, which runs it on the new part).
-    std::function<void(Solver<D>&)> reference_update;
 };
 
 template <int D>
@@ -97,7 +90,8 @@ public:
     /// One leap-frog step: evaluate() if not yet done, then time integration.
     void step();
     /// Positions to forces at the current time (reference update first when due). Idempotent
-    /// within a step; diagnostics need it.
+    /// within a step; diagnostics need it. A part of a distributed body with an update due throws
+    /// std::logic_error: its distributed solver makes the update (begin_update ... end_update).
     void evaluate();
 
     double time() const { return state_.time; }
@@ -162,8 +156,18 @@ public:
     /// The estimate of omega_max^2 after each iteration of the last max_eigenvalue() call.
     const std::vector<double>& power_estimates() const { return bound_.estimates(); }
 
-    /// A distributed updated Lagrangian body's re-partition at a reference update (called from
-    /// BodyPart::reference_update; comm/ does it): this process's particles become `part_body`
+    // A reference update in steps, as a distributed body's solver (comm::DistributedSolver) makes
+    // it around its own work (the part kept or made anew): begin_update(), then
+    // run_update_phase() or repart(), then end_update(). evaluate() is the same on one process.
+    /// A reference update is due at this step (update_every, or the incremental strain).
+    bool update_due() const;
+    /// F with the old reference at the current positions (the whole Evaluate phase when the
+    /// update's energy is measured).
+    void begin_update();
+    /// The update's bookkeeping, the Evaluate phase with the new reference and the time-step bound.
+    void end_update();
+    /// A distributed updated Lagrangian body's re-partition at a reference update (comm/ makes
+    /// it, between begin_update() and end_update()): this process's particles become `part_body`
     /// with `part` (its own and its ghosts, in the engine order), the clock, counters, time-step
     /// state and contact impulses carry on. `fill` then sets what the body does not give for
     /// every particle of the part: InitialPosition (X), DefGrad (F with the old reference), the
@@ -172,14 +176,8 @@ public:
     /// (add_stage) do not carry over: a solver that has them refuses (std::logic_error).
     void repart(const Body<D>& part_body, BodyPart<D> part,
                 const std::function<void(State<D>&, std::array<std::vector<double>, D>& power)>& fill);
-    /// The Update phase (a reference update after F with the old reference), for
-    /// BodyPart::reference_update.
+    /// The Update phase (a reference update after F with the old reference).
     void run_update_phase();
-    /// A one-process copy of a distributed updated Lagrangian run (comm/ keeps one on rank 0 for
-    /// the outputs): takes the reference configuration of the run's last update, made at step
-    /// `step` from positions `xr` and deformation gradients `F` (internal order), and rebuilds the
-    /// neighbours and corrections as that update did; the copy's own updates wait until after it.
-    void adopt_reference(const std::vector<Vec<D>>& xr, const std::vector<Mat<D>>& F, std::int64_t step);
     /// The power-iteration vector of the time-step bound, per component, by internal index
     /// (empty before the first bound).
     const std::array<std::vector<double>, D>& power_vector() const { return bound_.vector(); }
@@ -192,8 +190,8 @@ public:
 
 private:
     Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool, BodyPart<D>* part);
-    /// Takes a body part's indices, owned range, distribution and update hook (`who` names the
-    /// caller in the error for an inconsistent part).
+    /// Takes a body part's indices, own particles and distribution (`who` names the caller in
+    /// the error for an inconsistent part).
     void take_part(const BodyPart<D>& part, Index n, const char* who);
     static void check_part(const BodyPart<D>& part, Index n, const char* who);
     /// The external_force stage before the kick and its field (set_external_force, repart).
@@ -218,8 +216,6 @@ private:
     // Reference updates (updates.cpp).
     /// The Evaluate phase through its F stage (a distributed body's exchanges before it included).
     void run_gradient_alone(StepContext<D>& ctx);
-    /// The Update phase, or a distributed body's reference_update hook in its place.
-    void run_update(StepContext<D>& ctx);
 
     Settings settings_;
     Material material_;
@@ -228,16 +224,12 @@ private:
     Pipeline<D> pipeline_;
     std::vector<Constraint<D>*> constraints_;
     Contact<D>* contact_ = nullptr;
-    std::function<void(Solver<D>&)> part_update_;  ///< BodyPart::reference_update
     bool host_stages_ = false;                     ///< add_stage or external forces were used
     std::vector<Index> internal_of_original_;
     Distribution* distribution_ = nullptr;  ///< a distributed body's processes (nullptr: one process)
-    std::vector<Index> global_index_;       ///< a body part's places in the one-process order
     /// Where particle i goes in the host's arrays: its body index, or for a body part (given in
     /// the engine's order, its original_id naming the whole body's particles) i itself.
-    Index host_slot(Index i) const {
-        return global_index_.empty() ? state_.original_id[static_cast<std::size_t>(i)] : i;
-    }
+    Index host_slot(Index i) const { return state_.is_part() ? i : state_.original_id[static_cast<std::size_t>(i)]; }
     mutable std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     TimeStepBound<D> bound_;
 
@@ -245,6 +237,7 @@ private:
     bool evaluated_ = false;
     std::int64_t updates_ = 0;
     double update_energy_ = 0.0;
+    double energy_before_update_ = 0.0;  ///< begin_update()'s, with Settings::update_energy
     std::int64_t evaluations_ = 0;
     std::int64_t gradient_evaluations_ = 0;
     bool strain_due_ = false;

@@ -26,8 +26,9 @@ class NeighbourSearch final : public Stage<D> {
 public:
     explicit NeighbourSearch(Field reference) : reference_(reference) {}
     std::string name() const override { return "neighbour_search"; }
-    Access access() const override { return {{reference_}, {Field::Neighbours}}; }
+    Access access() const override { return {{reference_}, {Field::Neighbours}, {reference_}}; }
     void run(StepContext<D>& ctx) override;
+    bool computes_ghosts() const override { return true; }
 
 private:
     Field reference_;
@@ -55,7 +56,9 @@ public:
     KernelCorrection(Field reference, Field volume) : o_{reference, volume, false, true} {}
     std::string name() const override { return o_.hessian ? "kernel_and_hessian_correction" : "kernel_correction"; }
     Access access() const override {
-        Access a{{o_.reference, o_.volume, Field::Neighbours}, {Field::PairWeight, Field::Correction, Field::GradSum}};
+        Access a{{o_.reference, o_.volume, Field::Neighbours},
+                 {Field::PairWeight, Field::Correction, Field::GradSum},
+                 {o_.reference, o_.volume}};
         if (o_.hessian)
             a.writes.insert(a.writes.end(),
                             {Field::HessianPairWeight, Field::HessianA, Field::CorrectedH, Field::HessianSelf});
@@ -80,7 +83,9 @@ public:
     explicit DeformationGradient(Field reference = Field::InitialPosition) : ref_(reference) {}
     std::string name() const override { return "deformation_gradient"; }
     Access access() const override {
-        Access a{{Field::Position, ref_, Field::PairWeight, Field::Correction, Field::Neighbours}, {Field::DefGrad}};
+        Access a{{Field::Position, ref_, Field::PairWeight, Field::Correction, Field::Neighbours},
+                 {Field::DefGrad},
+                 {Field::Position, ref_}};
         if (updated()) a.reads.push_back(Field::RefDefGrad);
         return a;
     }
@@ -135,9 +140,12 @@ public:
     std::string name() const override { return "internal_force"; }
     Access access() const override {
         return {{Field::StressCorrection, ref_, vol_, Field::PairWeight, Field::GradSum, Field::Neighbours},
-                {Field::Force}};
+                {Field::Force},
+                {Field::StressCorrection, ref_}};
     }
     void run(StepContext<D>& ctx) override;
+    /// Lambda of the ghosts into their force records.
+    void ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) override;
     static constexpr int pack_stride = 16;  ///< kernels::force_record::stride
 
 private:
@@ -156,6 +164,7 @@ public:
         return {{Field::InitialPosition, Field::Volume}, {Field::RefPosition, Field::RefVolume, Field::RefDefGrad}};
     }
     void run(StepContext<D>& ctx) override;
+    bool computes_ghosts() const override { return true; }
 };
 
 /// The reference update of the updated Lagrangian form (METHOD.md section 5): x^r <- x,
@@ -166,9 +175,12 @@ class ReferenceUpdate final : public Stage<D> {
 public:
     std::string name() const override { return "reference_update"; }
     Access access() const override {
-        return {{Field::Position, Field::DefGrad, Field::Volume}, {Field::RefPosition, Field::RefDefGrad, Field::RefVolume}};
+        return {{Field::Position, Field::DefGrad, Field::Volume},
+                {Field::RefPosition, Field::RefDefGrad, Field::RefVolume},
+                {Field::Position, Field::DefGrad}};
     }
     void run(StepContext<D>& ctx) override;
+    bool computes_ghosts() const override { return true; }
 };
 
 /// The filtered reference update (METHOD_STUDY.md): the new reference positions are the linear-MLS
@@ -228,7 +240,8 @@ public:
     Access access() const override {
         return {{Field::Position, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
                  Field::Neighbours},
-                {Field::IncDefGrad0}};
+                {Field::IncDefGrad0},
+                {Field::Position, Field::RefPosition, Field::RefVolume}};
     }
     void run(StepContext<D>& ctx) override;
 
@@ -246,9 +259,12 @@ public:
     Access access() const override {
         return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::HessianPairWeight, Field::CorrectedH,
                  Field::HessianA, Field::RefDefGrad, Field::IncDefGrad0, Field::Neighbours},
-                {Field::DefGrad}};
+                {Field::DefGrad},
+                {Field::Position, Field::RefPosition, Field::RefVolume, Field::IncDefGrad0}};
     }
     void run(StepContext<D>& ctx) override;
+    /// f0 of the ghosts into the pass-2 records.
+    void ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) override;
 };
 
 /// Stabilized internal force by virtual work, T_j = sum_i V_i P_i s_j(x_i) (METHOD.md section 6),
@@ -269,9 +285,14 @@ public:
     Access access() const override {
         return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
                  Field::CorrectedH, Field::HessianA, Field::GradSum, Field::Neighbours},
-                {}};
+                {},
+                {Field::Piola, Field::CorrectedH, Field::RefPosition},
+                {},
+                {Record::Force}};
     }
     void run(StepContext<D>& ctx) override;
+    /// P of the ghosts into the Q records.
+    void ghosts_refreshed(StepContext<D>& ctx, const std::vector<Field>& fields) override;
 
 private:
     std::uint64_t packed_generation_ = ~std::uint64_t(0);  ///< State::reference_generation of the x^r, l lanes
@@ -285,7 +306,9 @@ public:
     Access access() const override {
         return {{Field::RefVolume, Field::PairWeight, Field::HessianPairWeight, Field::HessianSelf, Field::GradSum,
                  Field::Neighbours},
-                {Field::Force}};
+                {Field::Force},
+                {},
+                {Record::Force}};
     }
     void run(StepContext<D>& ctx) override;
 };
@@ -302,7 +325,8 @@ public:
     std::string name() const override { return "quadratic_hessian_correction"; }
     Access access() const override {
         return {{Field::RefPosition, Field::RefVolume, Field::Correction, Field::Neighbours},
-                {Field::QuadGrad, Field::QuadHessH, Field::CorrectedH}};
+                {Field::QuadGrad, Field::QuadHessH, Field::CorrectedH},
+                {Field::RefPosition, Field::RefVolume}};
     }
     void run(StepContext<D>& ctx) override;
     static constexpr int basis = D + D * (D + 1) / 2;
@@ -321,7 +345,8 @@ public:
     Access access() const override {
         return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::Correction, Field::QuadGrad,
                  Field::Neighbours},
-                {Field::IncDefGrad0, Field::IncDefGrad2}};
+                {Field::IncDefGrad0, Field::IncDefGrad2},
+                {Field::Position, Field::RefPosition}};
     }
     void run(StepContext<D>& ctx) override;
 
@@ -337,7 +362,8 @@ public:
     Access access() const override {
         return {{Field::Position, Field::RefPosition, Field::PairWeight, Field::CorrectedH, Field::QuadHessH,
                  Field::RefDefGrad, Field::IncDefGrad0, Field::IncDefGrad2, Field::Neighbours},
-                {Field::DefGrad}};
+                {Field::DefGrad},
+                {Field::Position, Field::RefPosition, Field::IncDefGrad2}};
     }
     void run(StepContext<D>& ctx) override;
 };
@@ -358,7 +384,10 @@ public:
     Access access() const override {
         return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::CorrectedH,
                  Field::GradSum, Field::Neighbours},
-                {}};
+                {},
+                {Field::Piola, Field::CorrectedH, Field::RefPosition},
+                {},
+                {Record::Force}};
     }
     void run(StepContext<D>& ctx) override;
 };
@@ -371,7 +400,11 @@ public:
     Access access() const override {
         return {{Field::Piola, Field::RefPosition, Field::RefVolume, Field::PairWeight, Field::Correction,
                  Field::GradSum, Field::QuadGrad, Field::QuadHessH, Field::Neighbours},
-                {Field::Force}};
+                {Field::Force},
+                {Field::Piola, Field::Correction, Field::RefPosition, Field::RefVolume},
+                {Record::Force},
+                {},
+                {Field::QuadGrad, Field::QuadHessH}};
     }
     void run(StepContext<D>& ctx) override;
 };

@@ -2,12 +2,17 @@
 #pragma once
 
 #include "ulsph/distribution.hpp"
+#include "ulsph/exact_sum.hpp"
 #include "ulsph/fields.hpp"
 #include "ulsph/neighbours.hpp"
 #include "ulsph/settings.hpp"
 #include "ulsph/thread_pool.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cstdint>
+#include <limits>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -54,12 +59,39 @@ struct State {
     /// The stabilized force's pass-2 gather records (kernels::stabilized_force_record), written by
     /// StabilizedStressFactor (the Q pass), read by StabilizedForce.
     AlignedBuffer force_record;
-    /// A process's part of a distributed body (distribution.hpp): its own particles are
-    /// [owned_begin, owned_end()), the rest are ghosts, which the stages read as neighbours but
-    /// never compute (exchange stages fill them). One process owns every particle.
-    Index owned_begin = 0;
-    Index owned_count = -1;  ///< -1: all n
-    Index owned_end() const { return owned_count < 0 ? n : owned_begin + owned_count; }
+    /// A process's part of a distributed body (distribution.hpp): its own particles are the ranges
+    /// `owned` (ascending, disjoint), the others are ghosts, which the stages read as neighbours but
+    /// never compute (exchanges fill them). Empty on one process, which owns every particle.
+    std::vector<IndexRange> owned;
+    /// `owned` cut into ranges of at most ThreadPool::default_grain, the chunks for_owned runs.
+    std::vector<IndexRange> owned_chunks;
+    /// The ghosts: the ranges between those of `owned` (empty on one process).
+    std::vector<IndexRange> ghosts;
+    /// A part's particles' places in the engine's order of the whole body (a failure names the
+    /// first of them that failed on any process, as one process does). Empty on one process.
+    std::vector<OrderKey> order_key;
+    bool is_part() const { return !owned.empty(); }
+    /// The own particles: all n on one process.
+    Index own_count() const {
+        if (owned.empty()) return n;
+        Index c = 0;
+        for (const IndexRange& r : owned) c += r.end - r.begin;
+        return c;
+    }
+    /// Sets `owned` (and its chunks).
+    void set_owned(std::vector<IndexRange> ranges) {
+        owned = std::move(ranges);
+        owned_chunks.clear();
+        ghosts.clear();
+        Index at = 0;
+        for (const IndexRange& r : owned) {
+            if (r.begin > at) ghosts.push_back({at, r.begin});
+            at = r.end;
+            for (Index b = r.begin; b < r.end; b += ThreadPool::default_grain)
+                owned_chunks.push_back({b, std::min(r.end, b + ThreadPool::default_grain)});
+        }
+        if (!owned.empty() && at < n) ghosts.push_back({at, n});
+    }
 };
 
 /// What a stage needs from the solver besides the state.
@@ -74,32 +106,70 @@ struct StepContext {
     /// body(b, e) over chunks of this process's own particles.
     template <class Body>
     void for_owned(Body&& body) {
-        pool.for_ranges(state.owned_begin, state.owned_end(), std::forward<Body>(body));
+        if (state.owned_chunks.empty())
+            pool.for_ranges(state.n, std::forward<Body>(body));
+        else
+            pool.for_chunks(state.owned_chunks, std::forward<Body>(body));
     }
-    /// ThreadPool::reduce over this process's own particles, combined over every process in
-    /// chunk order when distributed (the bits of one process).
+    /// ThreadPool::reduce over this process's own particles, on this process alone (its chunks in order).
     template <class T, class Partial, class Combine>
-    T reduce_owned(T init, Partial&& partial, Combine&& combine) {
-        if (!distribution) return pool.template reduce<T>(state.owned_begin, state.owned_end(), init, partial, combine);
-        return ordered_reduce(*distribution, pool.template partials<T>(state.owned_begin, state.owned_end(), init, partial),
-                              init, combine);
+    T reduce_own(T init, Partial&& partial, Combine&& combine) {
+        if (state.owned_chunks.empty()) return pool.template reduce<T>(state.n, init, partial, combine);
+        return pool.template reduce_chunks<T>(state.owned_chunks, init, partial, combine);
     }
+    /// K sums over the particles of every process: terms(b, e, sums) adds the terms of the own
+    /// particles [b, e) to sums[0..K). Exact (ExactSum): the bits depend on the terms alone, not on
+    /// the chunks, threads, processes or the parts of the body they fall in.
+    template <std::size_t K, class Terms>
+    std::array<double, K> sum_owned(Terms&& terms) {
+        using Sums = std::array<ExactSum, K>;
+        Sums s = reduce_own(
+            Sums{},
+            [&](Index b, Index e) {
+                Sums part{};
+                terms(b, e, part);
+                return part;
+            },
+            [](Sums acc, const Sums& part) {
+                for (std::size_t k = 0; k < K; ++k) acc[k] += part[k];
+                return acc;
+            });
+        sum_over_processes(s);
+        std::array<double, K> out;
+        for (std::size_t k = 0; k < K; ++k) out[k] = s[k].value();
+        return out;
+    }
+    /// The largest partial(b, e) over the own particles' chunks and every process (exact).
+    template <class Partial>
+    double max_owned(Partial&& partial) {
+        return max_over_processes(
+            reduce_own(-std::numeric_limits<double>::infinity(), partial, [](double a, double b) { return std::max(a, b); }));
+    }
+    /// Every process's accumulators added (exactly), on every process; nothing on one process.
+    void sum_over_processes(std::span<ExactSum> sums) {
+        if (distribution) distribution->sum(sums);
+    }
+    double max_over_processes(double v) { return distribution ? distribution->max(v) : v; }
 };
 
 /// A run that cannot continue: an inverted particle, a NaN, a singular moment matrix. Names
 /// the particle (by its index in the body as given), the step and the time.
 class SimulationFailure : public std::runtime_error {
 public:
-    SimulationFailure(const std::string& what, Index particle, std::int64_t step, double time)
-        : std::runtime_error(what), particle_(particle), step_(step), time_(time) {}
+    SimulationFailure(const std::string& what, Index particle, std::int64_t step, double time, OrderKey order = {})
+        : std::runtime_error(what), particle_(particle), step_(step), time_(time), order_(order) {}
     Index particle() const { return particle_; }
     std::int64_t step() const { return step_; }
     double time() const { return time_; }
+    /// The particle's place in the engine's order (processes that fail in one stage agree on the
+    /// first, where one process would have stopped).
+    OrderKey order() const { return order_; }
 
 private:
     Index particle_;
     std::int64_t step_;
     double time_;
+    OrderKey order_;
 };
 
 /// Builds the failure message "step S, t = T s: particle P at (x, y, z): reason".

@@ -20,6 +20,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <thread>
 #include <type_traits>
 #include <vector>
@@ -82,8 +83,7 @@ public:
     void for_ranges(Index n, Body&& body, Index grain = default_grain) {
         for_ranges(Index(0), n, std::forward<Body>(body), grain);
     }
-    /// The same over [begin, end), in chunks of `grain` from begin (a process's own particles of a
-    /// distributed body: its chunks are the ones one process would have, State::owned_begin).
+    /// The same over [begin, end), in chunks of `grain` from begin.
     template <class Body>
     void for_ranges(Index begin, Index end, Body&& body, Index grain = default_grain) {
         const Index chunks = chunk_count(end - begin, grain);
@@ -93,6 +93,26 @@ public:
             body(b, e);
         };
         run_chunks(chunks, task);
+    }
+
+    /// Calls body(c.begin, c.end) once per range c of `chunks`, in parallel (a process's own
+    /// particles of a distributed body, State::owned_chunks).
+    template <class Body>
+    void for_chunks(std::span<const IndexRange> chunks, Body&& body) {
+        auto task = [&](Index c) { body(chunks[static_cast<std::size_t>(c)].begin, chunks[static_cast<std::size_t>(c)].end); };
+        run_chunks(static_cast<Index>(chunks.size()), task);
+    }
+    /// reduce() over the given ranges as its chunks, combined in their order.
+    template <class T, class Partial, class Combine>
+    T reduce_chunks(std::span<const IndexRange> chunks, T init, Partial&& partial, Combine&& combine) {
+        std::vector<T> parts(chunks.size(), init);
+        auto task = [&](Index c) {
+            parts[static_cast<std::size_t>(c)] = partial(chunks[static_cast<std::size_t>(c)].begin, chunks[static_cast<std::size_t>(c)].end);
+        };
+        run_chunks(static_cast<Index>(chunks.size()), task);
+        T acc = init;
+        for (const T& p : parts) acc = combine(acc, p);
+        return acc;
     }
 
     /// Deterministic reduction: partial(begin, end) per chunk, then combine(acc, part) in chunk
@@ -120,14 +140,6 @@ public:
         T acc = init;
         for (std::size_t c = 0; c < count; ++c) acc = combine(acc, parts[c]);
         return acc;
-    }
-    /// The chunk partials of a reduction over [begin, end), in chunk order, uncombined (a
-    /// distributed reduction combines every process's in one order: ordered_reduce).
-    template <class T, class Partial>
-    std::vector<T> partials(Index begin, Index end, T init, Partial&& partial, Index grain = default_grain) {
-        std::vector<T> out(static_cast<std::size_t>(chunk_count(end - begin, grain)), init);
-        run_partials(begin, end, partial, grain, out.data());
-        return out;
     }
 
 private:

@@ -13,14 +13,12 @@
 namespace ulsph {
 
 /// What the power iteration works on: the constraints (applied to every iterate), the Evaluate
-/// phase (counted by the solver that owns it), the fields that phase writes (saved and put back)
-/// and, for a body part, its particles' places in the one-process order (an empty vector: one process).
+/// phase (counted by the solver that owns it) and the fields that phase writes (saved and put back).
 template <int D>
 struct BoundProblem {
     const std::vector<Constraint<D>*>& constraints;
     std::function<void(StepContext<D>&)> evaluate;
     std::vector<Field> evaluate_writes;
-    const std::vector<Index>& global_index;
 };
 
 /// The bound's state across calls: the power vector (the warm start), the last estimate and the

@@ -14,6 +14,11 @@ namespace ulsph {
 using Index = std::int64_t;
 /// Neighbour indices are 32-bit: it halves the bandwidth of the hottest arrays.
 using NeighbourIndex = std::uint32_t;
+/// The indices [begin, end).
+struct IndexRange {
+    Index begin = 0;
+    Index end = 0;
+};
 
 // DontAlign: the engine is compiled with -march=native and a host may not be; over-aligned
 // Eigen types (a 2x2 matrix is 32-byte aligned under AVX, 16 under SSE) would give the two sides

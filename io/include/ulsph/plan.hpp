@@ -53,13 +53,13 @@ struct RunEstimate {
     double speedup = 1.0;         ///< the model's speed-up at `threads`
     std::string cost_basis;       ///< what pair_step_ns is the cost of ("TL in 3-D", ...)
     int threads = 0;
-    /// Several processes: bytes, pairs and wall time above are the largest process's (rank 0,
-    /// which also holds a copy of the whole body for the history); its particles are these.
+    /// Several processes: bytes, pairs and wall time above are the largest process's; its
+    /// particles are these.
     int processes = 1;
     double rank_particles = 0.0;  ///< the largest process's own particles and ghosts
-    double rank_ghosts = 0.0;     ///< of them, ghosts (a slab model of the partition, plan.cpp)
+    double rank_ghosts = 0.0;     ///< of them, ghosts (a model of the bisection's parts, plan.cpp)
     double rank_pairs = 0.0;      ///< its share of the neighbour pairs (the partition balances them)
-    double other_rank_bytes = 0.0;  ///< memory of a process other than rank 0
+    double other_rank_bytes = 0.0;  ///< memory of any process (all alike: the largest part's)
     std::vector<std::string> warnings;  ///< said before the run starts
     /// One line: particles, pairs, memory and limit, steps, wall time and what it assumes.
     std::string describe() const;

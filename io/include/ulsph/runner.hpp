@@ -13,6 +13,7 @@
 #include <functional>
 #include <iosfwd>
 #include <memory>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -26,32 +27,45 @@ enum class ProgressMode {
 };
 
 /// One scene run by several processes (comm::distributed_runs makes these for the command line,
-/// so that this library needs no MPI). The runner steps `stepper()` on every process alike;
-/// process 0 writes history.csv and summary.json, reading the whole body from `gather()`, and
-/// each frame is a .pvtu of process 0 naming one VTU piece per process, each written by its
-/// process from its stepper's own particles (State::owned_begin, owned_end()).
+/// so that this library needs no MPI). Each process holds its part of the body (its own
+/// particles and their ghosts) in `stepper()`, and the runner drives them alike through the
+/// group's collective calls: the history row, the summary and the frames are taken from the
+/// processes' parts (output_row in runner.cpp: exact sums, exact extremes, each particle probe
+/// where its particle lives), and no process ever holds the whole body. Process 0 writes
+/// history.csv, summary.json and each frame's .pvtu, which names one VTU piece per process, each
+/// written by its process from its own particles (State::owned).
 template <int D>
 class SolverGroup {
 public:
     virtual ~SolverGroup() = default;
-    /// This process's solver; evaluate() and step() are collective.
+    /// This process's solver (its part); read it, drive it through evaluate() and step().
     virtual Solver<D>& stepper() = 0;
-    /// Collective, after stepper().evaluate(): the whole body's evaluated state in a solver of its
-    /// own on process 0 (its probes, energies and frames are those of one process), nullptr on
-    /// the others.
-    virtual const Solver<D>* gather() = 0;
+    /// Collective: the part evaluated at the current time (the updated family's reference
+    /// updates, which may re-partition the body, included).
+    virtual void evaluate() = 0;
+    /// Collective: one step.
+    virtual void step() = 0;
     /// Collective: the largest v over the processes (a signal seen by one stops them all).
     virtual int max_of(int v) = 0;
     /// Collective: the sum of v over the processes.
     virtual double sum_of(double v) = 0;
+    /// Collective: the accumulators added over the processes, in place (exact).
+    virtual void sum_of(std::span<ExactSum> sums) = 0;
+    /// Collective: every process's values, concatenated in process order, on every process.
+    virtual std::vector<double> gather_of(const std::vector<double>& mine) = 0;
+    /// Collective: neighbour pairs over particles of the whole body (summary.json's neighbors_mean).
+    virtual double mean_neighbours() = 0;
     virtual int rank() const = 0;
     virtual int processes() const = 0;
     /// Figures of the distribution for summary.json's "ranks" (process 0's): the partition's
     /// imbalance, what reference updates did to the parts.
     virtual std::vector<std::pair<std::string, double>> figures() const { return {}; }
 };
+/// A scene's body as a process builds its share: the particles the filter keeps (build_scene).
 template <int D>
-using SolverGroupFactory = std::function<std::unique_ptr<SolverGroup<D>>(const Body<D>&, const Settings&, int threads)>;
+using BodySource = std::function<SceneSetup<D>(const ParticleFilter<D>&)>;
+template <int D>
+using SolverGroupFactory = std::function<std::unique_ptr<SolverGroup<D>>(const BodySource<D>&, const Settings&, int threads)>;
 
 struct RunOptions {
     int threads = 0;                   ///< 0: every hardware thread
@@ -98,6 +112,11 @@ struct RunSummary {
 template <int D>
 SceneSetup<D> prepare_scene(const SceneConfig& config, const RunLimits& limits, RunEstimate& estimate,
                             const WarningThresholds& thresholds = {});
+/// The same for a process of a distributed run: the estimate, and the scene's probes, shapes and
+/// counts without any particle (each process builds its own share, SolverGroupFactory).
+template <int D>
+SceneSetup<D> prepare_scene_share(const SceneConfig& config, const RunLimits& limits, RunEstimate& estimate,
+                                  const WarningThresholds& thresholds = {});
 
 /// Runs the scene. Before anything is allocated or written, plan_run checks the estimate and
 /// the scene builds its body: a refusal or a bad geometry throws SceneError. The output folder
@@ -118,9 +137,9 @@ std::vector<std::string> run_warnings(const HistoryTable& history, bool has_shap
 /// zero-energy-mode indicator (internal order) and the body index `id`.
 template <int D>
 FrameData frame_of(const Solver<D>& solver, std::vector<double> mode_indicator);
-/// The same for the solver's particles [begin, end) only (a process's own ones), mode_indicator
-/// still the solver's whole vector.
+/// The same for the solver's particles in `ranges` only (a process's own ones, State::owned),
+/// mode_indicator still the solver's whole vector.
 template <int D>
-FrameData frame_of(const Solver<D>& solver, const std::vector<double>& mode_indicator, Index begin, Index end);
+FrameData frame_of(const Solver<D>& solver, const std::vector<double>& mode_indicator, std::span<const IndexRange> ranges);
 
 }  // namespace ulsph

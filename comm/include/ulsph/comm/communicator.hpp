@@ -1,11 +1,14 @@
 /// MPI, as the distributed engine uses it: a communicator handed in by the host (or the world's,
-/// for the command line), and the reductions that keep a run's bits independent of the ranks.
+/// for the command line), and the reductions that keep a run's bits independent of the ranks
+/// (exact: maxima, minima, integer sums and ExactSum's words).
 #pragma once
 
-#include "ulsph/distribution.hpp"
+#include "ulsph/exact_sum.hpp"
 
 #include <mpi.h>
 
+#include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -41,6 +44,10 @@ public:
     /// The largest value over the ranks; exact, so the same on any rank count.
     double max(double v) const;
     double min(double v) const;
+    /// Every rank's accumulators added (an integer sum of their words, exact), in place on every rank.
+    void sum(std::span<ExactSum> sums) const;
+    /// The integers summed over the ranks, in place on every rank.
+    void sum(std::span<std::int64_t> values) const;
     /// True on every rank if any rank passed true (a failure seen on one rank stops them all).
     bool any(bool v) const;
     void barrier() const;
@@ -52,19 +59,6 @@ private:
     MPI_Comm comm_;
     int rank_ = 0;
     int size_ = 1;
-};
-
-/// Distribution (engine/distribution.hpp) over an MPI communicator: ulsph::ordered_reduce over
-/// it gives every rank the one-process bits of a chunked reduction.
-class MpiDistribution final : public Distribution {
-public:
-    explicit MpiDistribution(Communicator comm) : comm_(comm) {}
-    std::vector<char> gather(const void* data, std::size_t bytes) override { return comm_.allgather_bytes(data, bytes); }
-    double max(double v) override { return comm_.max(v); }
-    const Communicator& communicator() const { return comm_; }
-
-private:
-    Communicator comm_;
 };
 
 /// The message of the MPI error code `code`.
