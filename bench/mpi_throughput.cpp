@@ -2,6 +2,8 @@
 // (built with MPI only).
 //
 // Usage: tools/mpirun -np R build/release/bench/mpi_throughput SCENE STEPS THREADS [key=value ...]
+//        build/release/bench/mpi_throughput --one SCENE STEPS THREADS [key=value ...]
+// (--one: one process with no MPI in it, a plain Solver on the whole body: the reference.)
 // Rank 0 prints one JSON line: particles, ranks, threads, steps, the stepping wall time, the rate
 // in particle-steps/s, the partition's imbalance, and per rank the own particles and ghosts, the
 // halo's bytes and messages per step (measured), the seconds per step in the halo exchange stages
@@ -16,6 +18,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
+#include <memory>
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -26,22 +30,61 @@ using namespace ulsph;
 
 namespace {
 
+double cpu_seconds() {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 double peak_rss_bytes() {
     rusage u{};
     getrusage(RUSAGE_SELF, &u);
     return 1024.0 * static_cast<double>(u.ru_maxrss);  // kB on Linux
 }
 
+/// One process, no MPI in the solver (the reference of the set-up and memory per rank): the
+/// whole body built and a Solver on it.
+template <int D>
+int run_one(const SceneConfig& config, std::int64_t steps, int threads) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const double cpu0 = cpu_seconds();
+    auto solver = std::make_unique<Solver<D>>(build_scene<D>(config).body, config.settings, threads);
+    const double setup = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double setup_cpu = cpu_seconds() - cpu0, setup_peak = peak_rss_bytes();
+    solver->advance(2);
+    const auto t1 = std::chrono::steady_clock::now();
+    solver->advance(steps);
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    std::printf("{\"scene\": \"%s\", \"formulation\": \"%s\", \"update_every\": %d, \"particles\": %lld, "
+                "\"ranks\": 0, \"threads\": %d, \"steps\": %lld, \"wall_seconds\": %.6g, "
+                "\"particle_steps_per_second\": %.6g, \"setup_seconds\": %.4g, \"setup_cpu_seconds\": %.4g, "
+                "\"setup_peak_bytes\": %.0f, \"peak_bytes\": %.0f}\n",
+                config.name.c_str(), formulation_name(config.settings.formulation), config.settings.update_every,
+                static_cast<long long>(solver->size()), threads, static_cast<long long>(steps), wall,
+                double(solver->size()) * double(steps) / wall, setup, setup_cpu, setup_peak, peak_rss_bytes());
+    return 0;
+}
+
 template <int D>
 int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t steps, int threads) {
-    // Each rank builds its slice of the body only (as `ulsph run` does), then the solver moves
-    // the particles to their parts.
+    // Each rank builds its share of the body only (as `ulsph run` does), then the solver makes
+    // its part; the set-up's times include the building, as run_one's do.
+    world.barrier();
+    const auto s0 = std::chrono::steady_clock::now();
+    const double cpu0 = cpu_seconds();
     const Index total = build_scene<D>(config, ParticleFilter<D>([](Index, const Vec<D>&) { return false; })).total;
     const Index b = total * world.rank() / world.size(), e = total * (world.rank() + 1) / world.size();
     SceneSetup<D> share = build_scene<D>(config, ParticleFilter<D>([b, e](Index k, const Vec<D>&) { return k >= b && k < e; }));
-    comm::DistributedSolver<D> s(share.body, std::move(share.index), config.settings, world, threads);
+    const comm::ShareSource<D> boxes = [&config](const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& body,
+                                                 std::vector<Index>& index) {
+        SceneSetup<D> part = build_scene<D>(config, ParticleFilter<D>(keep));
+        body = std::move(part.body);
+        index = std::move(part.index);
+    };
+    comm::DistributedSolver<D> s(share.body, std::move(share.index), config.settings, world, threads, boxes);
     share = SceneSetup<D>{};
-    const double setup_peak = peak_rss_bytes();
+    const double setup_wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+    const double setup_cpu = cpu_seconds() - cpu0, setup_peak = peak_rss_bytes();
     s.advance(2);  // warm: the force stage's records, first-touch pages
     world.barrier();
     const double sent0 = s.halo_doubles_sent();
@@ -70,8 +113,8 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
            halo * per_step,
            double(s.local().state().own_count()),
            s.repartition_seconds() * per_step,
-           s.setup_seconds(),
-           s.setup_cpu_seconds(),
+           setup_wall,
+           setup_cpu,
            setup_peak,
            peak_rss_bytes(),
            {}};
@@ -111,12 +154,22 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
 
 int main(int argc, char** argv) {
     try {
-        comm::Session session(&argc, &argv);
-        const comm::Communicator world;
+        const bool one = argc > 1 && std::string(argv[1]) == "--one";
+        if (one) --argc, ++argv;
         if (argc < 4) {
-            std::fprintf(stderr, "usage: mpi_throughput SCENE STEPS THREADS [section.key=value ...]\n");
+            std::fprintf(stderr, "usage: mpi_throughput [--one] SCENE STEPS THREADS [section.key=value ...]\n");
             return 2;
         }
+        if (one) {
+            std::vector<Override> overrides;
+            for (int k = 4; k < argc; ++k) overrides.push_back(parse_override(argv[k]));
+            const SceneConfig config = load_scene(argv[1], overrides);
+            const std::int64_t steps = std::stoll(argv[2]);
+            const int threads = std::stoi(argv[3]);
+            return config.dimension == 2 ? run_one<2>(config, steps, threads) : run_one<3>(config, steps, threads);
+        }
+        comm::Session session(&argc, &argv);
+        const comm::Communicator world;
         std::vector<Override> overrides;
         for (int k = 4; k < argc; ++k) overrides.push_back(parse_override(argv[k]));
         const SceneConfig config = load_scene(argv[1], overrides);

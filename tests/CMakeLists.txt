@@ -347,8 +347,8 @@ add_test(NAME "docs: no Markdown file links to or names a path outside the repos
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
 
-# MPI (comm/): the partition's unit tests, and the self test run under the MPI launcher on 1, 2
-# and 3 ranks (3 oversubscribes this 2-core machine). Every launcher test has a timeout. Open MPI
+# MPI (comm/): the partition's unit tests, and the self test run under the MPI launcher on 1, 2,
+# 3, 4 and 8 ranks (more than 2 oversubscribe this 2-core machine). Every launcher test has a timeout. Open MPI
 # refuses root without --allow-run-as-root and more ranks than cores without --oversubscribe:
 # CI runs as root on 2 cores, so both are allowed (tools/mpirun does the same for users).
 if(ULSPH_HAVE_MPI)
@@ -361,7 +361,7 @@ if(ULSPH_HAVE_MPI)
   # Unbound: Open MPI binds each of at most 2 ranks to one core, where a rank's threads would share it.
   set(ulsph_mpi_env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
       OMPI_MCA_hwloc_base_binding_policy=none)
-  foreach(ranks 1 2 3)
+  foreach(ranks 1 2 3 4 8)
     add_test(NAME "mpi: the partition, the ordered reductions and a raised flag agree on ${ranks} ranks"
       COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS}
               $<TARGET_FILE:mpi_selftest> ${MPIEXEC_POSTFLAGS})
@@ -389,6 +389,14 @@ if(ULSPH_HAVE_MPI)
       $<TARGET_FILE:mpi_distributed> ${cyl} 40 ${threads} discretization.spacing=0.08)
     ulsph_mpi_test("TL plate on ${ranks} ranks x ${threads} threads is bitwise one process" ${ranks}
       $<TARGET_FILE:mpi_distributed> ${plate} 40 ${threads} discretization.spacing=0.002)
+  endforeach()
+  # Compact parts on more ranks than cores (oversubscribed): 4 and 8 boxes of the bisection, each
+  # with ghosts on several faces.
+  foreach(ranks 4 8)
+    ulsph_mpi_test("TL cylinder on ${ranks} ranks is bitwise one process" ${ranks}
+      $<TARGET_FILE:mpi_distributed> ${cyl} 40 1 discretization.spacing=0.08)
+    ulsph_mpi_test("stabilized cylinder on ${ranks} ranks is bitwise one process" ${ranks}
+      $<TARGET_FILE:mpi_distributed> ${cyl} 20 1 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=4)
   endforeach()
   # Rigid contact: the punch (symmetry walls and the moving tool) and the rings (a wall).
   set(punch ${PROJECT_SOURCE_DIR}/scenes/punch.toml)
@@ -419,6 +427,12 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${rings} 100 1 formulation.hessian=paper)
   ulsph_mpi_test("the quadratic form in 3-D (cylinder) on 2 ranks x 2 threads is bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> ${cyl} 12 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
+  ulsph_mpi_test("UL cylinder on 8 ranks makes its parts anew at updates and is bitwise one process" 8
+    $<TARGET_FILE:mpi_distributed> ${cyl} 20 1 discretization.spacing=0.08 formulation.kind=updated formulation.update_every=5)
+  ulsph_mpi_test("the quadratic form in 3-D (cylinder) on 4 ranks is bitwise one process" 4
+    $<TARGET_FILE:mpi_distributed> ${cyl} 8 1 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
+  ulsph_mpi_test("the stabilized plate on 1 rank (one part, no ghosts) is bitwise one process" 1
+    $<TARGET_FILE:mpi_distributed> ${plate} 20 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=3)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
     $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
@@ -475,6 +489,12 @@ if(ULSPH_HAVE_MPI)
       run ${rings} --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --set formulation.kind=updated --set formulation.update_every=5 --threads 2)
+    ulsph_mpi_run_test("ulsph run of the TL cylinder on 8 ranks writes one process's history and .pvtu frames VTK reads as one process's" 8 0
+      run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the rings scene on 4 ranks writes one process's history and .pvtu frames VTK reads as one process's" 4 0
+      run ${rings} --set scene.end_time=0.001 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 8 ranks writes one process's history and .pvtu frames VTK reads as one process's" 8 0
+      run ${punch} --set scene.end_time=0.0003 --threads 1)
     ulsph_mpi_run_test("an unstable stabilized ulsph run on 3 ranks exits 3 with one process's history, frames and failure" 3 3
       run ${punch} --set discretization.dt=2e-5 --threads 1)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3

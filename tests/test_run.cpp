@@ -194,31 +194,32 @@ TEST_CASE("a distributed run's estimate is per rank: its particles with ghosts, 
     CHECK(r.processes == 4);
     CHECK(r.particles == whole.particles);  // the body's
     CHECK(r.rank_ghosts > 0.0);
-    CHECK(r.rank_particles == doctest::Approx(std::ceil(1.1 * whole.particles / 4) + r.rank_ghosts));
     CHECK(r.rank_particles < 0.5 * whole.particles);
+    CHECK(r.rank_particles > whole.particles / 4 + r.rank_ghosts);  // an equal share and more, with its ghosts
     CHECK(r.rank_pairs == doctest::Approx(whole.pairs / 4));
-    // Rank 0 holds a copy of the whole body for the history besides its part: more than one process.
-    CHECK(r.bytes > whole.bytes);
-    CHECK(r.other_rank_bytes < whole.bytes);
+    // No rank holds the whole body: every rank's memory is its part's, under one process's.
+    CHECK(r.bytes == r.other_rank_bytes);
+    CHECK(r.bytes < 0.5 * whole.bytes);
     // The default limit: 80% of the host's available memory shared by its ranks.
     CHECK(whole.memory_limit == doctest::Approx(0.8 * 8e9));
     CHECK(r.memory_limit == doctest::Approx(0.8 * 8e9 / 2));
     CHECK(has(r.memory_limit_source, "shared by 2 ranks on a host"));
-    // The largest rank's work per step, and rank 0's copy evaluated at each output.
-    CHECK(r.wall_seconds ==
-          doctest::Approx((r.rank_pairs * r.steps + r.pairs * r.outputs) * r.pair_step_ns * 1e-9).epsilon(1e-12));
-    CHECK(r.wall_seconds < 0.5 * whole.wall_seconds);
+    // The largest rank's work per step (its share of the pairs), nothing of the whole body.
+    CHECK(r.wall_seconds == doctest::Approx(r.rank_pairs * r.steps * r.pair_step_ns * 1e-9).epsilon(1e-12));
+    CHECK(r.wall_seconds < 0.3 * whole.wall_seconds);
     const std::string d = r.describe();
     CHECK(has(d, "estimate per rank: 3.86e+04 particles on 4 ranks, the largest rank "));
-    CHECK(has(d, " per rank on rank 0 (which also holds the whole body for the history), "));
+    CHECK(has(d, " per rank (limit "));
     CHECK(has(d, " on 4 ranks of 1 thread each (assumes "));
-    // The guard: refused when rank 0's estimate exceeds the limit per rank, though the whole body
-    // on one process would fit in it.
+    // The guard: a limit per rank between the rank's estimate and one process's refuses one
+    // process and lets the 4 ranks run; below the rank's estimate, the ranks are refused.
     RunLimits tight = four;
     tight.max_memory_bytes = 0.5 * (whole.bytes + r.bytes);
-    CHECK(refusal(c, RunLimits{.max_memory_bytes = tight.max_memory_bytes, .threads = 1}).empty());
+    CHECK(refusal(c, tight).empty());
+    CHECK(has(refusal(c, RunLimits{.max_memory_bytes = tight.max_memory_bytes, .threads = 1}), "the run needs about"));
+    tight.max_memory_bytes = 0.99 * r.bytes;
     const std::string e = refusal(c, tight);
-    CHECK(has(e, "key 'discretization.spacing': the run needs about " + format_bytes(r.bytes) + " per rank on rank 0 of 4"));
+    CHECK(has(e, "key 'discretization.spacing': the run needs about " + format_bytes(r.bytes) + " per rank on the largest of 4 ranks"));
     CHECK(has(e, "above the limit of " + format_bytes(tight.max_memory_bytes) + " per rank (set by --max-memory)"));
     tight.max_memory_bytes = 1.01 * r.bytes;
     CHECK(refusal(c, tight).empty());

@@ -14,8 +14,20 @@
 #include <type_traits>
 #include <utility>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 namespace ulsph::comm {
 namespace {
+
+/// Returns the heap's free pages to the system (glibc): the set-up's transient particles and
+/// neighbour lists leave holes that would otherwise stay resident.
+void release_free_memory() {
+#if defined(__GLIBC__)
+    malloc_trim(0);
+#endif
+}
 
 double cpu_seconds() {
     timespec t{};
@@ -120,13 +132,36 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
 
 template <int D>
 DistributedSolver<D>::DistributedSolver(const Body<D>& share, std::vector<Index> index, const Settings& settings,
-                                        Communicator comm, int threads)
+                                        Communicator comm, int threads, const ShareSource<D>& source)
     : settings_(settings), dist_(std::make_unique<MpiDistribution>(comm)), impl_(std::make_unique<Impl>()) {
-    setup(share, std::move(index), threads);
+    setup(share, std::move(index), threads, source);
 }
 
+namespace {
+
+/// A share's particles, each with what it carries (its owner `me` for now).
 template <int D>
-void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index, int threads) {
+detail::Particles<D> particles_of(const Body<D>& share, std::vector<Index> index, double density, int me) {
+    detail::Particles<D> p;
+    const std::size_t m = share.position.size();
+    p.index = std::move(index);
+    p.owner.assign(m, me);
+    p.flags.assign(m, 0);
+    for (Index k : share.fixed) p.flags[static_cast<std::size_t>(k)] |= 1u;
+    for (std::size_t s = 0; s < share.symmetry.size(); ++s)
+        for (Index k : share.symmetry[s].particles) p.flags[static_cast<std::size_t>(k)] |= std::uint64_t(1) << (s + 1);
+    p.volume = share.volume;
+    for (std::size_t k = 0; k < m; ++k) p.mass.push_back(share.mass.empty() ? density * share.volume[k] : share.mass[k]);
+    p.X = share.position;
+    p.x = share.position;
+    p.v = share.velocity.empty() ? std::vector<Vec<D>>(m, Vec<D>::Zero()) : share.velocity;
+    return p;
+}
+
+}  // namespace
+
+template <int D>
+void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index, int threads, const ShareSource<D>& source) {
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();
     const Communicator& comm = dist_->communicator();
@@ -151,21 +186,9 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
     impl_->pool = std::make_unique<ThreadPool>(threads);
 
     // The share as particles, by their place in the whole body.
-    detail::Particles<D> mine;
     const int me = comm.rank();
     const std::size_t m = share.position.size();
-    mine.index = std::move(index);
-    mine.owner.assign(m, me);
-    mine.flags.assign(m, 0);
-    for (Index k : share.fixed) mine.flags[static_cast<std::size_t>(k)] |= 1u;
-    for (std::size_t s = 0; s < share.symmetry.size(); ++s)
-        for (Index k : share.symmetry[s].particles) mine.flags[static_cast<std::size_t>(k)] |= std::uint64_t(1) << (s + 1);
-    mine.volume = share.volume;
-    for (std::size_t k = 0; k < m; ++k)
-        mine.mass.push_back(share.mass.empty() ? settings_.material.density * share.volume[k] : share.mass[k]);
-    mine.X = share.position;
-    mine.x = share.position;
-    mine.v = share.velocity.empty() ? std::vector<Vec<D>>(m, Vec<D>::Zero()) : share.velocity;
+    detail::Particles<D> mine = particles_of(share, std::move(index), settings_.material.density, me);
     for (Index k : mine.index)
         if (k < 0 || k >= n_)
             throw std::invalid_argument("distributed runs: body index " + std::to_string(k) + " outside 0.." +
@@ -179,12 +202,41 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
     for (std::size_t k = 0; k < m; ++k) cells[k] = cell_of<D>(*impl_->order, mine.X[k]);
     const RankSum sum = [&comm](std::span<std::int64_t> v) { comm.sum(v); };
     partition_ = bisect(D, dims_of<D>(*impl_->order), cells, std::vector<std::int64_t>(m, 1), comm.size(), sum);
-    std::vector<int> owners(m);
-    for (std::size_t k = 0; k < m; ++k) owners[k] = partition_.owner(cells[k]);
-    detail::Particles<D> own = detail::migrate<D>(c, mine, owners);
-    mine = detail::Particles<D>{};
-    impl_->part = detail::make_part<D>(c, own, detail::candidates<D>(c, own), *impl_->pool, impl_->symmetry,
-                                       impl_->shapes, rebalance_particle_cost_);
+    if (source) {
+        // The share's builder makes this rank's box of cells and two cells around it (the ghosts'
+        // reach is at most 1.25 cells): the own particles and every candidate ghost, built here
+        // in place of moving them; each one's owner is the partition's.
+        mine = detail::Particles<D>{};
+        const auto& box = partition_.boxes[static_cast<std::size_t>(me)];
+        const ParticleOrder<D>& order = *impl_->order;
+        Body<D> near_body;
+        std::vector<Index> near_index;
+        source(
+            [&](Index, const Vec<D>& x) {
+                const Cell q = cell_of<D>(order, x);
+                for (int a = 0; a < D; ++a)
+                    if (q[static_cast<std::size_t>(a)] < box[0][a] - 2 || q[static_cast<std::size_t>(a)] >= box[1][a] + 2) return false;
+                return true;
+            },
+            near_body, near_index);
+        detail::Particles<D> near = particles_of(near_body, std::move(near_index), settings_.material.density, me);
+        near_body = Body<D>{};
+        std::vector<std::size_t> own_k, ghost_k;
+        for (std::size_t k = 0; k < near.size(); ++k) {
+            near.owner[k] = partition_.owner(cell_of<D>(order, near.X[k]));
+            (near.owner[k] == me ? own_k : ghost_k).push_back(k);
+        }
+        impl_->part = detail::make_part<D>(c, near.subset(own_k), near.subset(ghost_k), *impl_->pool, impl_->symmetry,
+                                           impl_->shapes, rebalance_particle_cost_);
+    } else {
+        std::vector<int> owners(m);
+        for (std::size_t k = 0; k < m; ++k) owners[k] = partition_.owner(cells[k]);
+        detail::Particles<D> own = detail::migrate<D>(c, mine, owners);
+        mine = detail::Particles<D>{};
+        detail::Particles<D> near = detail::candidates<D>(c, own);
+        impl_->part = detail::make_part<D>(c, std::move(own), std::move(near), *impl_->pool, impl_->symmetry,
+                                           impl_->shapes, rebalance_particle_cost_);
+    }
     // Then by the exact loads (neighbour pairs and a cost per particle), once, if it gains.
     {
         const auto& p = impl_->part;
@@ -214,13 +266,15 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
                 detail::Particles<D> moved = detail::migrate<D>(c, held, to);
                 held = detail::Particles<D>{};
                 impl_->part = detail::Part<D>{};
-                impl_->part = detail::make_part<D>(c, moved, detail::candidates<D>(c, moved), *impl_->pool,
-                                                   impl_->symmetry, impl_->shapes, rebalance_particle_cost_);
+                detail::Particles<D> near = detail::candidates<D>(c, moved);
+                impl_->part = detail::make_part<D>(c, std::move(moved), std::move(near), *impl_->pool, impl_->symmetry,
+                                                   impl_->shapes, rebalance_particle_cost_);
                 partition_ = std::move(cut);
                 balance_ = b;
             }
         }
     }
+    release_free_memory();  // the set-up's particles and lists go back before the solver allocates
     install(false);
     impl_->pool.reset();
     setup_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -233,11 +287,16 @@ void DistributedSolver<D>::install(bool at_update) {
     impl_->part = detail::Part<D>{};
     part.info.distribution = dist_.get();
     dist_->set_plan(std::move(part.plan));
-    impl_->flags = part.held.flags;
+    // What a re-partition needs of the part that the solver does not keep (the updated family only).
+    impl_->flags.clear();
     impl_->x_part.clear();
-    for (const IndexRange& r : part.info.owned)
-        for (Index k = r.begin; k < r.end; ++k) impl_->x_part.push_back(part.held.x[static_cast<std::size_t>(k)]);
+    if (settings_.formulation != Formulation::Total) {
+        impl_->flags = part.held.flags;
+        for (const IndexRange& r : part.info.owned)
+            for (Index k = r.begin; k < r.end; ++k) impl_->x_part.push_back(part.held.x[static_cast<std::size_t>(k)]);
+    }
     if (!at_update) {
+        part.held = detail::Particles<D>{};  // what the body does not give is for re-partitions only
         solver_ = std::make_unique<Solver<D>>(part.body, settings_, impl_->threads, std::move(part.info));
         return;
     }
@@ -319,7 +378,8 @@ void DistributedSolver<D>::reference_update() {
     } else {
         const auto c = impl_->context(dist_->communicator(), settings_, true);
         detail::Particles<D> own = own_particles<D>(s, impl_->flags, dist_->communicator().rank());
-        impl_->part = detail::make_part<D>(c, own, detail::candidates<D>(c, own), s.pool(), impl_->symmetry,
+        detail::Particles<D> near = detail::candidates<D>(c, own);
+        impl_->part = detail::make_part<D>(c, std::move(own), std::move(near), s.pool(), impl_->symmetry,
                                            impl_->shapes, rebalance_particle_cost_);
         install(true);
     }
@@ -362,9 +422,9 @@ bool DistributedSolver<D>::rebalance() {
     // Only a cut better by rebalance_gain: cells of the support radius may allow no better one.
     if (!(b.imbalance() < balance_.imbalance() - rebalance_gain_)) return false;
     const auto c = impl_->context(comm, settings_, true);
-    const detail::Particles<D> own = own_particles<D>(s, impl_->flags, comm.rank());
-    const detail::Particles<D> moved = detail::migrate<D>(c, own, to);
-    impl_->part = detail::make_part<D>(c, moved, detail::candidates<D>(c, moved), s.pool(), impl_->symmetry,
+    detail::Particles<D> moved = detail::migrate<D>(c, own_particles<D>(s, impl_->flags, comm.rank()), to);
+    detail::Particles<D> near = detail::candidates<D>(c, moved);
+    impl_->part = detail::make_part<D>(c, std::move(moved), std::move(near), s.pool(), impl_->symmetry,
                                        impl_->shapes, rebalance_particle_cost_);
     install(true);
     partition_ = std::move(cut);

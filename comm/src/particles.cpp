@@ -241,6 +241,7 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
     for (auto& p : peers)
         if (!p.send.empty() || !p.recv.empty()) part.plan.peers.push_back(std::move(p));
     part.held = all.subset(kept);
+    all = Particles<D>{};
     part.loads = std::move(loads);
     const Particles<D>& h = part.held;
     part.plan.owner = h.owner;

@@ -205,7 +205,17 @@ void Pipeline<D>::place_exchanges() {
     walk(advance, entry[advance], true);
 }
 
+template <int D>
+bool Pipeline<D>::gathers_pairs() const {
+    for (const auto& list : stages_)
+        for (const Entry& e : list)
+            if (!e.stage->access().gathers_pairs.empty()) return true;
+    return false;
+}
+
 template void Pipeline<2>::place_exchanges();
 template void Pipeline<3>::place_exchanges();
+template bool Pipeline<2>::gathers_pairs() const;
+template bool Pipeline<3>::gathers_pairs() const;
 
 }  // namespace ulsph

@@ -120,12 +120,12 @@ Recipe<D> advance(Pipeline<D>& p, const Body<D>& body, const std::vector<Index>&
     p.template emplace<Kick<D>>(Phase::Advance);
     if (!body.fixed.empty()) {
         auto& c = p.template emplace<FixedConstraint<D>>(Phase::Advance, body.fixed);
-        c.remap(internal_of_original);
+        if (!internal_of_original.empty()) c.remap(internal_of_original);
         r.constraints.push_back(&c);
     }
     for (const auto& s : body.symmetry) {
         auto& c = p.template emplace<SymmetryConstraint<D>>(Phase::Advance, s.particles, s.normal);
-        c.remap(internal_of_original);
+        if (!internal_of_original.empty()) c.remap(internal_of_original);
         r.constraints.push_back(&c);
     }
     p.template emplace<Drift<D>>(Phase::Advance);

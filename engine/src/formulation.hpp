@@ -19,7 +19,8 @@ struct Recipe {
 
 /// Places the stages of settings.formulation (METHOD.md sections 4-6) in `pipeline`, then the
 /// Advance phase for the body (kick, its constraints, drift, contact); internal_of_original maps
-/// the body's constraint indices to the engine's order.
+/// the body's constraint indices to the engine's order (empty: they are in it, a part of a
+/// distributed body).
 template <int D>
 Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, const Material& material,
                                  const Body<D>& body, const std::vector<Index>& internal_of_original);

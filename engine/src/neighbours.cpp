@@ -872,6 +872,23 @@ std::vector<Index> particle_order(VecView<D, const double> x, Index n, double ce
     return out;
 }
 
+void drop_rows(NeighbourList& nl, const std::vector<IndexRange>& rows) {
+    // In place: every kept row moves down over the dropped ones before it, in order.
+    Index at = 0;
+    std::size_t r = 0;
+    for (Index i = 0; i < nl.particles; ++i) {
+        while (r < rows.size() && rows[r].end <= i) ++r;
+        const bool drop = r < rows.size() && rows[r].begin <= i;
+        const Index b = nl.offsets[static_cast<std::size_t>(i)], e = nl.offsets[static_cast<std::size_t>(i) + 1];
+        nl.offsets[static_cast<std::size_t>(i)] = at;
+        if (!drop)
+            for (Index p = b; p < e; ++p) nl.indices[static_cast<std::size_t>(at++)] = nl.indices[static_cast<std::size_t>(p)];
+    }
+    nl.offsets[static_cast<std::size_t>(nl.particles)] = at;
+    nl.indices.resize(static_cast<std::size_t>(at));
+    nl.indices.shrink_to_fit();
+}
+
 void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool) {
     nl.reverse.resize(static_cast<std::size_t>(nl.pairs()));
     const auto* idx = nl.indices.data();

@@ -53,7 +53,10 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     bound_.reset(cfl_step());
 
     build_pipeline(body);
-    if (part) pipeline_.place_exchanges();
+    if (part) {
+        pipeline_.place_exchanges();
+        state_.ghost_rows = pipeline_.gathers_pairs();
+    }
     pipeline_.assemble(state_);
     // Constraints act from t = 0: the initial velocity already satisfies them.
     for (auto* c : constraints_) c->constrain(state_.particles.vec(Field::Velocity));
@@ -98,8 +101,7 @@ void Solver<D>::take_part(const BodyPart<D>& part, Index n, const char* who) {
     state_.set_owned(part.owned);
     state_.order_key = part.order_key;
     distribution_ = part.distribution;
-    internal_of_original_.resize(static_cast<std::size_t>(n));
-    for (Index k = 0; k < n; ++k) internal_of_original_[static_cast<std::size_t>(k)] = k;
+    internal_of_original_.clear();  // a part's particles are in its own (the engine's) order already
 }
 
 template <int D>
@@ -256,7 +258,7 @@ void Solver<D>::fix(std::span<const Index> particles) {
         if (k < 0 || k >= state_.n)
             throw std::invalid_argument("fix: particle " + std::to_string(k) + " is outside 0.." +
                                         std::to_string(state_.n - 1));
-        internal.push_back(internal_of_original_[static_cast<std::size_t>(k)]);
+        internal.push_back(state_.is_part() ? k : internal_of_original_[static_cast<std::size_t>(k)]);
     }
     FixedConstraint<D>* fixed = nullptr;
     for (auto* c : constraints_)

@@ -29,6 +29,9 @@ void NeighbourSearch<D>::run(StepContext<D>& ctx) {
         build_neighbours<D>(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
     else
         builder_.build(ps.vec(reference_), s.n, ctx.settings.support_radius(), ctx.pool, s.neighbours);
+    // A part of a distributed body computes its own particles only: its ghosts' rows go, unless a
+    // stage reads pairs of neighbours' rows (the quadratic form's reverse pairs).
+    if (s.is_part() && !s.ghost_rows) drop_rows(s.neighbours, s.ghosts);
 }
 
 using detail::in;

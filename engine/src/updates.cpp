@@ -67,6 +67,7 @@ void Solver<D>::repart(const Body<D>& part_body, BodyPart<D> part,
     build_pipeline(part_body);
     if (forced) add_external_force_stage();  // fill() gives the forces
     pipeline_.place_exchanges();
+    state_.ghost_rows = pipeline_.gathers_pairs();
     pipeline_.assemble(state_);
     pipeline_.absorb_timings(old);
     for (std::size_t k = 0; k < impulses.size() && contact_; ++k) contact_->set_impulse(k, impulses[k]);

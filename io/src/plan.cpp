@@ -142,13 +142,22 @@ constexpr ModelFit fit{{3.9, 2.9}, {17.0, 12.0}, {10.5, 8.1}, {27.0, 23.0}, 2.0,
 /// lattice layers within the ghosts' reach (the support radius, (1 + 1/4) of it for the updated
 /// family) beyond each face of its box inside the body, floor(reach / dx) of them. The largest
 /// part with its ghosts, its own particles up to 10% more than an equal share (the partition
-/// balances pairs, and a part near the surface has fewer per particle; cuts are at cells of the
-/// support radius), holds the largest rank's memory: the one-process model on its particles,
-/// with MPI's own memory. No rank holds anything of the whole body.
+/// balances pairs, and a part near the surface has fewer per particle), holds the largest rank's
+/// memory: the one-process model on its particles, with MPI's own memory. A cut goes through a
+/// layer of cells (the support radius thick), which it splits by rows: each face cut so has a
+/// step across the box (on the widest of the other axes, an upper bound), whose ghosts are
+/// added: the layers within reach of its side (as many lattice rows as a cell holds) and those
+/// around its convex edge (lattice points within reach of the edge beyond both of its faces).
+/// No rank holds anything of the whole body.
 void distributed_share(RunEstimate& e, const Count& k, const SceneConfig& c, const MemoryModel& m) {
     const int P = e.processes, D = c.dimension;
     const double reach = (c.settings.formulation == Formulation::Total ? 1.0 : 1.25) * 2.0 * c.settings.h_over_dx;
     const double layers = std::floor(reach - 1e-9);
+    const double cell = 2.0 * c.settings.h_over_dx;  // the cell edge (the support radius), in lattice spacings
+    double edge = 0.0;  // lattice points per unit length around a convex edge, beyond both faces
+    for (double i = 1.0; i < reach; i += 1.0)
+        for (double j = 1.0; i * i + j * j < reach * reach; j += 1.0) edge += 1.0;
+    const double step = layers * std::ceil(cell) + edge;  // a step's ghosts per unit of its width
     const double box_volume = k.extent[0] * k.extent[1] * k.extent[2];
     const double density = box_volume > 0.0 ? e.particles / box_volume : 0.0;  // particles per lattice cell
     double largest = 0.0, ghosts_of_largest = 0.0;
@@ -164,9 +173,13 @@ void distributed_share(RunEstimate& e, const Count& k, const SceneConfig& c, con
             double own = density, ghosts = 0.0;
             for (int a = 0; a < 3; ++a) own *= b.hi[a] - b.lo[a];
             for (int a = 0; a < D; ++a) {
-                double face = density * layers;
+                double face = density * layers, widest = 1.0;
                 for (int q = 0; q < D; ++q)
                     if (q != a) face *= b.hi[q] - b.lo[q];
+                // The step of a face cut through a layer: one cell thick, across the widest other axis.
+                for (int q = 0; q < D; ++q)
+                    if (q != a && D == 3) widest = std::max(widest, b.hi[q] - b.lo[q]);
+                face += density * step * widest;
                 ghosts += (b.lo[a] > 0.0 ? face : 0.0) + (b.hi[a] < k.extent[a] ? face : 0.0);
             }
             if (own + ghosts > largest + ghosts_of_largest) largest = own, ghosts_of_largest = ghosts;

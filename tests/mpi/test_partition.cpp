@@ -36,26 +36,25 @@ struct Grid {
     }
 };
 
-/// The boxes tile the grid: every cell is in the box of its owner and of no other.
+/// Every cell's owner's bounding box holds it, and every rank owns some cells.
 void check_tiles(const Partition& p, const Grid& g) {
+    std::vector<int> cells(static_cast<std::size_t>(p.ranks()), 0);
     for (const Cell& c : g.cells) {
-        int inside = 0;
-        for (int r = 0; r < p.ranks(); ++r) {
-            const auto& b = p.boxes[static_cast<std::size_t>(r)];
-            bool in = true;
-            for (int a = 0; a < 3; ++a) in = in && c[a] >= b[0][a] && c[a] < b[1][a];
-            if (in) {
-                ++inside;
-                CHECK(p.owner(c) == r);
-            }
-        }
-        CHECK(inside == 1);
+        const int r = p.owner(c);
+        REQUIRE(r >= 0);
+        REQUIRE(r < p.ranks());
+        ++cells[static_cast<std::size_t>(r)];
+        const auto& b = p.boxes[static_cast<std::size_t>(r)];
+        bool in = true;
+        for (int a = 0; a < 3; ++a) in = in && c[a] >= b[0][a] && c[a] < b[1][a];
+        CHECK(in);
     }
+    for (int n : cells) CHECK(n > 0);
 }
 
 }  // namespace
 
-TEST_CASE("equal loads give boxes within a layer of cells of an equal share, and every rank a part") {
+TEST_CASE("equal loads give parts within a few cells of an equal share (cuts go through layers), and every rank a part") {
     for (int ranks : {1, 2, 3, 4, 7, 8}) {
         const Grid g({24, 10, 40}, [](const Cell&) { return 1; });
         const Partition p = bisect(3, g.dims, g.cells, g.loads, ranks, {});
@@ -63,7 +62,7 @@ TEST_CASE("equal loads give boxes within a layer of cells of an equal share, and
         check_tiles(p, g);
         const std::vector<double> l = g.rank_loads(p);
         const double share = double(g.cells.size()) / ranks;
-        for (double x : l) CHECK(std::abs(x - share) <= 2.0 * 24 * 10);  // a layer or two of the long axis
+        for (double x : l) CHECK(std::abs(x - share) <= 3.0);  // a cell per level of cuts
     }
 }
 
@@ -83,7 +82,7 @@ TEST_CASE("a heavier region gets fewer cells, and the balance is far better than
     const Grid g({8, 8, 60}, [](const Cell& c) { return c[2] < 20 ? 4 * 60 + 8 : 60 + 8; });
     const Partition p = bisect(3, g.dims, g.cells, g.loads, 2, {});
     const Balance b = balance(g.rank_loads(p));
-    CHECK(b.imbalance() <= 0.5 * 8 * 8 * (4 * 60 + 8) / b.mean_load);  // half a layer of the heavy region
+    CHECK(b.imbalance() <= (4 * 60 + 8) / b.mean_load);  // a cell of the heavy region
     CHECK(p.boxes[0][1][2] < 30);  // the cut below the middle of the bar
     const Grid counts({8, 8, 60}, [](const Cell&) { return 1; });
     const Partition by_count = bisect(3, counts.dims, counts.cells, counts.loads, 2, {});
@@ -120,6 +119,7 @@ TEST_CASE("a body too small for the ranks, or a bad rank count, is refused with 
     } catch (const std::invalid_argument& e) {
         CHECK(std::string(e.what()).find("too small for 4 ranks") != std::string::npos);
     }
+    (void)bisect(3, g.dims, g.cells, g.loads, 3, {});  // one cell each
     CHECK_THROWS_AS((void)bisect(3, g.dims, g.cells, g.loads, 0, {}), std::invalid_argument);
     // Two layers, but every particle in one of them: no cut leaves particles on both sides.
     const Grid half({2, 1, 1}, [](const Cell& c) { return c[0] == 0 ? 1 : 0; });

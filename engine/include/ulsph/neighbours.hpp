@@ -97,6 +97,10 @@ private:
     NeighbourScratch grid_scratch_;
 };
 
+/// Empties the lists of the particles in `rows` (ascending ranges), keeping the others' (a part of
+/// a distributed body drops its ghosts' rows), and returns their memory.
+void drop_rows(NeighbourList& nl, const std::vector<IndexRange>& rows);
+
 /// Fills nl.reverse: the lists are symmetric and sorted, so each reverse pair is found by a
 /// binary search in the neighbour's list.
 void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool);

@@ -79,6 +79,8 @@ public:
     /// ended. Placing again replaces the exchanges placed before. No stage names are involved:
     /// the exchanges follow from the declarations alone.
     void place_exchanges();
+    /// Some stage reads pairs of its neighbours' rows (Access::gathers_pairs).
+    bool gathers_pairs() const;
 
     /// Seconds and calls per stage, in phase and stage order; then one entry per group of
     /// consecutive by-ranges stages run as one loop (named "kick+fixed_constraint+drift"), which

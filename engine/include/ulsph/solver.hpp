@@ -110,8 +110,9 @@ public:
     }
     const Pipeline<D>& pipeline() const { return pipeline_; }
 
-    /// Internal index of the body's particle k.
-    Index internal(Index body_index) const { return internal_of_original_[static_cast<std::size_t>(body_index)]; }
+    /// Internal index of the body's particle k (one process: a part's particles are its own
+    /// numbering, State::original_id names them in the whole body).
+    Index internal(Index body_index) const { return internal_of_original_.at(static_cast<std::size_t>(body_index)); }
 
     // Per-particle values, by internal index, valid after evaluate().
     Vec<D> position(Index i) const { return state_.particles.vec(Field::Position).get(i); }

@@ -67,6 +67,10 @@ struct State {
     std::vector<IndexRange> owned_chunks;
     /// The ghosts: the ranges between those of `owned` (empty on one process).
     std::vector<IndexRange> ghosts;
+    /// Whether the ghosts keep their neighbour lists: only a stage that reads pairs of a
+    /// neighbour's row needs them (Access::gathers_pairs); the others compute own particles from
+    /// their own rows, so NeighbourSearch leaves a part's ghost rows empty.
+    bool ghost_rows = true;
     /// A part's particles' places in the engine's order of the whole body (a failure names the
     /// first of them that failed on any process, as one process does). Empty on one process.
     std::vector<OrderKey> order_key;

@@ -22,6 +22,7 @@
 #include "ulsph/comm/partition.hpp"
 #include "ulsph/solver.hpp"
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <span>
@@ -29,6 +30,12 @@
 #include <vector>
 
 namespace ulsph::comm {
+
+/// A body's builder (a scene's): it enumerates the whole body's particles and gives those `keep`
+/// accepts (by their index in the whole body and initial position), with their indices.
+template <int D>
+using ShareSource = std::function<void(const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& share,
+                                       std::vector<Index>& index)>;
 
 /// Every call that steps, evaluates or reads (advance, advance_to, evaluate, step, read_all,
 /// read_mine, energies, set_external_force_mine) is collective: every process of the
@@ -43,9 +50,11 @@ public:
     /// Each process's share: `share` holds its particles and `index` their indices in the whole
     /// body (ascending or not; every index of the whole body on exactly one process). Fixed and
     /// symmetry sets index the share; every process passes the same shapes and number of
-    /// symmetry sets, and masses (or velocities) on every process or on none.
+    /// symmetry sets. With a `source` (the share's builder), each process builds its part's box
+    /// of cells and its surroundings once the share has given the first cut, in place of moving
+    /// particles between the processes (a scene's generator by sub-box).
     DistributedSolver(const Body<D>& share, std::vector<Index> index, const Settings& settings, Communicator comm,
-                      int threads = 1);
+                      int threads = 1, const ShareSource<D>& source = {});
     /// A host's own particles on each process (a host code that has split its body already): the
     /// whole body is every process's `mine` in rank order, so that the results are those of one
     /// process on that whole body. read_mine() and set_external_force_mine() work in this
@@ -114,7 +123,7 @@ public:
 
 private:
     struct Impl;
-    void setup(const Body<D>& share, std::vector<Index> index, int threads);
+    void setup(const Body<D>& share, std::vector<Index> index, int threads, const ShareSource<D>& source = {});
     void reference_update();
     bool rebalance();
     void install(bool at_update);

@@ -24,17 +24,23 @@ inline constexpr double particle_cost_in_pairs = 8.0;
 /// Cells are given by their coordinates along the order's axes (up to 3; unused ones 0).
 using Cell = std::array<Index, 3>;
 
-/// The bisection tree: each inner node cuts a box of cells along one axis, the cells below `cut`
-/// going to the first `split` - first ranks of its range, the others to the rest.
+/// The bisection tree: each inner node cuts a region of cells along one axis through the layer
+/// `cut`: the cells below it, and the first `split` cells of the layer itself (in the order of
+/// the region's bounding box `box`, the other axes lexicographic, the highest slowest), go to the
+/// lower half of its ranks, the others to the rest. Cutting through a layer balances the parts
+/// to a cell's load; the regions are then boxes with a step on the faces cut so.
 struct Partition {
     struct Node {
         int axis = -1;    ///< -1: a leaf, the part of rank `rank`
         Index cut = 0;
+        Index split = 0;
+        std::array<Cell, 2> box{};
         int below = -1, above = -1;  ///< child nodes
         int rank = -1;
     };
     std::vector<Node> nodes;  ///< nodes[0] is the root
-    /// Each rank's box of cells, [lo, hi) per axis.
+    /// Each rank's bounding box of cells, [lo, hi) per axis (neighbouring parts share the layer
+    /// a cut goes through).
     std::vector<std::array<Cell, 2>> boxes;
     int ranks() const { return static_cast<int>(boxes.size()); }
     /// The rank owning a cell (inside the grid).
@@ -46,10 +52,10 @@ using RankSum = std::function<void(std::span<std::int64_t>)>;
 
 /// Collective: the bisection of the grid of `dims` cells (per axis; D of them) into `ranks` parts
 /// of near-equal load, every rank passing the cells and loads of the particles it holds (each
-/// particle on one rank). Each box is cut along its longest axis at the layer of cells that
-/// brings its lower part nearest its share (the lower half of its ranks' count); the result
-/// depends on the loads alone, the same on every rank. Throws std::invalid_argument when a box
-/// holds fewer layers than it needs parts, or a part would get no particle.
+/// particle on one rank). Each region is cut across its bounding box's longest axis where its
+/// lower part's load comes nearest its share (the lower half of its ranks' count), to a cell
+/// (two sums over the ranks per level); the result depends on the loads alone, the same on every
+/// rank. Throws std::invalid_argument when a part would get no particle.
 Partition bisect(int D, const std::array<Index, 3>& dims, std::span<const Cell> cells, std::span<const std::int64_t> loads,
                  int ranks, const RankSum& sum);
 
