@@ -72,17 +72,13 @@ int run(const comm::Communicator& world, const SceneConfig& config, std::int64_t
     world.barrier();
     const auto s0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();
-    const Index total = build_scene<D>(config, ParticleFilter<D>([](Index, const Vec<D>&) { return false; })).total;
-    const Index b = total * world.rank() / world.size(), e = total * (world.rank() + 1) / world.size();
-    SceneSetup<D> share = build_scene<D>(config, ParticleFilter<D>([b, e](Index k, const Vec<D>&) { return k >= b && k < e; }));
-    const comm::ShareSource<D> boxes = [&config](const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& body,
-                                                 std::vector<Index>& index) {
+    const comm::ShareSource<D> builder = [&config](const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& body,
+                                                   std::vector<Index>& index) {
         SceneSetup<D> part = build_scene<D>(config, ParticleFilter<D>(keep));
         body = std::move(part.body);
         index = std::move(part.index);
     };
-    comm::DistributedSolver<D> s(share.body, std::move(share.index), config.settings, world, threads, boxes);
-    share = SceneSetup<D>{};
+    comm::DistributedSolver<D> s(builder, config.settings, world, threads);
     const double setup_wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
     const double setup_cpu = cpu_seconds() - cpu0, setup_peak = peak_rss_bytes();
     s.advance(2);  // warm: the force stage's records, first-touch pages

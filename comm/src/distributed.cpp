@@ -29,6 +29,18 @@ void release_free_memory() {
 #endif
 }
 
+/// Blocks of a megabyte and more are mapped on their own (glibc), so that freeing one returns it
+/// to the system. glibc otherwise raises that threshold to the largest block freed so far: the
+/// set-up's transient lists and particles (tens of MB) would then make every later large array
+/// come from the heap, where the solver's own transients stay resident after they are freed and
+/// add to the rank's peak (measured: 84 MB against 79 MB on the largest of 4 ranks of the 128k
+/// cylinder). Steps allocate no arrays that large, so the speed is unchanged. Process-wide.
+void map_large_blocks() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
+#endif
+}
+
 double cpu_seconds() {
     timespec t{};
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
@@ -137,6 +149,21 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& share, std::vector<Index>
     setup(share, std::move(index), threads, source);
 }
 
+template <int D>
+DistributedSolver<D>::DistributedSolver(const ShareSource<D>& source, const Settings& settings, Communicator comm,
+                                        int threads)
+    : settings_(settings), dist_(std::make_unique<MpiDistribution>(comm)), impl_(std::make_unique<Impl>()) {
+    // The body's size: its builder enumerates every particle, keeping none.
+    Index total = 0;
+    Body<D> share;
+    std::vector<Index> index;
+    source([&total](Index k, const Vec<D>&) { total = std::max(total, k + 1); return false; }, share, index);
+    const Index r = comm.rank(), R = comm.size();
+    const Index b = total * r / R, e = total * (r + 1) / R;
+    source([b, e](Index k, const Vec<D>&) { return k >= b && k < e; }, share, index);
+    setup(share, std::move(index), threads, source, &share);
+}
+
 namespace {
 
 /// A share's particles, each with what it carries (its owner `me` for now).
@@ -161,9 +188,11 @@ detail::Particles<D> particles_of(const Body<D>& share, std::vector<Index> index
 }  // namespace
 
 template <int D>
-void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index, int threads, const ShareSource<D>& source) {
+void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index, int threads, const ShareSource<D>& source,
+                                 Body<D>* spent) {
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();
+    map_large_blocks();
     const Communicator& comm = dist_->communicator();
     settings_.validate();
     if (const std::string why = why_not(settings_); !why.empty()) throw std::invalid_argument("distributed runs: " + why);
@@ -189,6 +218,7 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
     const int me = comm.rank();
     const std::size_t m = share.position.size();
     detail::Particles<D> mine = particles_of(share, std::move(index), settings_.material.density, me);
+    if (spent) *spent = Body<D>{};  // `share` is empty from here on
     for (Index k : mine.index)
         if (k < 0 || k >= n_)
             throw std::invalid_argument("distributed runs: body index " + std::to_string(k) + " outside 0.." +
@@ -297,7 +327,7 @@ void DistributedSolver<D>::install(bool at_update) {
     }
     if (!at_update) {
         part.held = detail::Particles<D>{};  // what the body does not give is for re-partitions only
-        solver_ = std::make_unique<Solver<D>>(part.body, settings_, impl_->threads, std::move(part.info));
+        solver_ = std::make_unique<Solver<D>>(std::move(part.body), settings_, impl_->threads, std::move(part.info));
         return;
     }
     const detail::Particles<D>& h = part.held;

@@ -7,25 +7,21 @@
 namespace ulsph::comm {
 namespace {
 
-/// The runner's group over a DistributedSolver: each rank builds a slice of the scene's body (by
-/// index, every particle enumerated and the others skipped) for the first cut, then its part's
-/// box and the ghosts' surroundings (the scene by sub-box).
+/// The runner's group over a DistributedSolver built from the scene's generator: each rank builds
+/// a slice of the body (by index, every particle enumerated and the others skipped) for the
+/// first cut, then its part's box and the ghosts' surroundings (the scene by sub-box).
 template <int D>
 class MpiSolverGroup final : public SolverGroup<D> {
 public:
     MpiSolverGroup(const BodySource<D>& source, const Settings& settings, Communicator comm, int threads) : comm_(comm) {
-        total_ = source([](Index, const Vec<D>&) { return false; }).total;
-        const Index r = comm.rank(), R = comm.size();
-        const Index b = total_ * r / R, e = total_ * (r + 1) / R;
-        SceneSetup<D> share = source([b, e](Index k, const Vec<D>&) { return k >= b && k < e; });
-        // After the first cut, each rank builds its own box of the body (the scene by sub-box).
-        const ShareSource<D> boxes = [&source](const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& body,
-                                               std::vector<Index>& index) {
+        const ShareSource<D> builder = [&source](const std::function<bool(Index, const Vec<D>&)>& keep, Body<D>& body,
+                                                 std::vector<Index>& index) {
             SceneSetup<D> s = source(keep);
             body = std::move(s.body);
             index = std::move(s.index);
         };
-        solver_ = std::make_unique<DistributedSolver<D>>(share.body, std::move(share.index), settings, comm, threads, boxes);
+        solver_ = std::make_unique<DistributedSolver<D>>(builder, settings, comm, threads);
+        total_ = solver_->size();
     }
     Solver<D>& stepper() override { return solver_->local(); }
     void evaluate() override { solver_->evaluate(); }

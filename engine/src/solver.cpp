@@ -20,12 +20,12 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, Executor& execu
     : Solver(body, settings, std::make_unique<ThreadPool>(executor), nullptr) {}
 
 template <int D>
-Solver<D>::Solver(const Body<D>& part_body, const Settings& settings, int threads, BodyPart<D> part)
-    : Solver(part_body, settings, std::make_unique<ThreadPool>(threads), &part) {}
+Solver<D>::Solver(Body<D> part_body, const Settings& settings, int threads, BodyPart<D> part)
+    : Solver(part_body, settings, std::make_unique<ThreadPool>(threads), &part, &part_body) {}
 
 template <int D>
 Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool,
-                  BodyPart<D>* part)
+                  BodyPart<D>* part, Body<D>* spent)
     : settings_(settings),
       material_(make_material(settings.material)),
       pool_(std::move(pool)),
@@ -53,6 +53,12 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     bound_.reset(cfl_step());
 
     build_pipeline(body);
+    if (spent) {  // loaded, and its sets are the constraints' now
+        std::vector<Vec<D>>().swap(spent->position);
+        std::vector<Vec<D>>().swap(spent->velocity);
+        std::vector<double>().swap(spent->volume);
+        std::vector<double>().swap(spent->mass);
+    }
     if (part) {
         pipeline_.place_exchanges();
         state_.ghost_rows = pipeline_.gathers_pairs();
@@ -95,11 +101,11 @@ void Solver<D>::check_part(const BodyPart<D>& part, Index n, const char* who) {
 }
 
 template <int D>
-void Solver<D>::take_part(const BodyPart<D>& part, Index n, const char* who) {
+void Solver<D>::take_part(BodyPart<D>& part, Index n, const char* who) {
     check_part(part, n, who);
-    state_.original_id = part.body_index;
+    state_.original_id = std::move(part.body_index);
     state_.set_owned(part.owned);
-    state_.order_key = part.order_key;
+    state_.order_key = std::move(part.order_key);
     distribution_ = part.distribution;
     internal_of_original_.clear();  // a part's particles are in its own (the engine's) order already
 }

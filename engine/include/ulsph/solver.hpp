@@ -45,8 +45,10 @@ public:
     Solver(const Body<D>& body, const Settings& settings, Executor& executor);
     /// One process's part of a distributed body (BodyPart): every stage computes the process's
     /// own particles only and every reduction is combined over the processes in the one-process
-    /// order, so a part's particles get the bits one process would give them.
-    Solver(const Body<D>& part_body, const Settings& settings, int threads, BodyPart<D> part);
+    /// order, so a part's particles get the bits one process would give them. The part's body
+    /// and indices are taken (their per-particle arrays freed once loaded, before the set-up
+    /// allocates its lists: a rank's peak memory is its solver's).
+    Solver(Body<D> part_body, const Settings& settings, int threads, BodyPart<D> part);
     ~Solver();
 
     // Driving the run. Each returns with the state evaluated at the new time; a failure (J <= 0,
@@ -190,10 +192,12 @@ public:
     ThreadPool& pool() { return *pool_; }
 
 private:
-    Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool, BodyPart<D>* part);
+    /// `spent`: the body itself, whose per-particle arrays go once loaded (a part's).
+    Solver(const Body<D>& body, const Settings& settings, std::unique_ptr<ThreadPool> pool, BodyPart<D>* part,
+           Body<D>* spent = nullptr);
     /// Takes a body part's indices, own particles and distribution (`who` names the caller in
     /// the error for an inconsistent part).
-    void take_part(const BodyPart<D>& part, Index n, const char* who);
+    void take_part(BodyPart<D>& part, Index n, const char* who);
     static void check_part(const BodyPart<D>& part, Index n, const char* who);
     /// The external_force stage before the kick and its field (set_external_force, repart).
     void add_external_force_stage();
