@@ -77,7 +77,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp and cluster.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -85,9 +85,10 @@ add_library(ulsph_engine
   engine/src/settings.cpp
   engine/src/pipeline.cpp
   engine/src/stages.cpp
-  engine/src/correction.cpp
-  engine/src/stabilized.cpp
-  engine/src/quadratic.cpp
+  engine/src/kernel_correction.cpp
+  engine/src/reference_update.cpp
+  engine/src/stabilized_stages.cpp
+  engine/src/quadratic_stages.cpp
   engine/src/filtered_reference.cpp
   engine/src/contact.cpp
   engine/src/body.cpp
@@ -99,7 +100,7 @@ add_library(ulsph_engine
   kernels/src/total_lagrangian.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
-  kernels/src/cluster.cpp
+  kernels/src/quadratic.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)
@@ -239,6 +240,10 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake
   DESTINATION ${ULSPH_CMAKE_DIR})
 
+# Kernels measured and not used (bench/experiments): for the benchmarks and their tests.
+if(ULSPH_BUILD_TESTS OR ULSPH_BUILD_BENCH)
+  add_subdirectory(bench/experiments)
+endif()
 if(ULSPH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

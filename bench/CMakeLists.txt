@@ -19,7 +19,7 @@ target_compile_options(bench_roofline PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 # Microbenchmarks of the kernels of kernels/ from plain arrays built in the benchmark (no scene
 # file), 1 and 2 threads, with bytes and flops per pair as counters.
 add_executable(bench_kernels bench_kernels.cpp)
-target_link_libraries(bench_kernels PRIVATE ulsph::engine benchmark::benchmark xsimd ulsph_warnings)
+target_link_libraries(bench_kernels PRIVATE ulsph::engine ulsph_experiments benchmark::benchmark xsimd ulsph_warnings)
 target_compile_options(bench_kernels PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 
 # The thread pool's cost per loop (empty bodies), 1 and 2 threads.

@@ -9,7 +9,7 @@
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
 // bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak. The
 // stabilized passes (BM_Stabilized*) run on the same lattice with random Hessian inputs.
-#include "ulsph/kernels/cluster.hpp"
+#include "experiments/cluster.hpp"
 #include "ulsph/kernels/correction.hpp"
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/radial_simd.hpp"

@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels quadratic_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -27,6 +27,8 @@ foreach(name IN LISTS ULSPH_TESTS)
     endif()
   endif()
 endforeach()
+# The cluster kernels are an experiment of bench/experiments, outside the engine.
+target_link_libraries(test_cluster_kernels PRIVATE ulsph_experiments)
 # The pair kernels' other SIMD forms: the same tests compiled with the kernels for AVX2 + FMA
 # (x86-64-v3, when this machine runs it) and without either (x86-64-v2, the portable loops).
 include(CheckCXXSourceRuns)
@@ -41,9 +43,9 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
     string(REPLACE "-" "_" tag ${isa})
     add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp test_cluster_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp)
+      ${PROJECT_SOURCE_DIR}/bench/experiments/cluster.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
-      ${PROJECT_SOURCE_DIR}/kernels/reference)
+      ${PROJECT_SOURCE_DIR}/kernels/reference ${PROJECT_SOURCE_DIR}/bench)
     target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen xsimd ulsph_test_main ulsph_warnings)
     target_compile_options(test_pair_kernels_${tag} PRIVATE -march=${isa})
     target_compile_features(test_pair_kernels_${tag} PRIVATE cxx_std_20)

@@ -1,10 +1,13 @@
-// The pair kernels' test problem (test_pair_kernels.cpp, test_cluster_kernels.cpp): a jittered
-// lattice with brute-force neighbour lists and random particle fields, from plain arrays.
+// The pair kernels' test problems (test_pair_kernels.cpp, test_stabilized_kernels.cpp,
+// test_quadratic_kernels.cpp, test_correction_kernels.cpp, test_cluster_kernels.cpp): jittered
+// lattices with brute-force neighbour lists and random particle fields, from plain arrays.
 #pragma once
 
 #include "ulsph/kernels/total_lagrangian.hpp"
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <random>
@@ -24,6 +27,39 @@ struct Aligned {
     double* p;
 };
 
+/// Brute-force neighbour lists of the n points X (D component arrays): the j != i closer than
+/// `radius`, ascending, appended to CSR offsets (holding {0}) and indices.
+template <int D>
+void brute_force_lists(const std::vector<std::vector<double>>& X, std::int64_t n, double radius,
+                       std::vector<std::int64_t>& offsets, std::vector<std::uint32_t>& indices) {
+    for (std::int64_t i = 0; i < n; ++i) {
+        for (std::int64_t j = 0; j < n; ++j) {
+            double r2 = 0.0;
+            for (int a = 0; a < D; ++a) r2 += (X[a][i] - X[a][j]) * (X[a][i] - X[a][j]);
+            if (j != i && r2 < radius * radius) indices.push_back(static_cast<std::uint32_t>(j));
+        }
+        offsets.push_back(static_cast<std::int64_t>(indices.size()));
+    }
+}
+
+/// Fills X (D component arrays) with the side^D points origin + spacing (k + jitter u) of a
+/// lattice, k in [0, side)^D (axis 0 fastest), u uniform in [-1, 1) per coordinate, calling
+/// after_point() after each point (for more random values of it); returns the count.
+template <int D, class After>
+std::int64_t jittered_lattice(int side, double origin, double spacing, double jitter, std::mt19937& rng,
+                              std::vector<std::vector<double>>& X, After&& after_point) {
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::int64_t n = 1;
+    for (int a = 0; a < D; ++a) n *= side;
+    for (std::int64_t i = 0; i < n; ++i) {
+        std::int64_t k = i;
+        for (int a = 0; a < D; ++a, k /= side)
+            X[a].push_back(origin + spacing * (static_cast<double>(k % side) + jitter * u(rng)));
+        after_point();
+    }
+    return n;
+}
+
 /// Random particles on a jittered lattice with brute-force neighbour lists (r < 2.1 spacing,
 /// self excluded), random pair weights and random particle fields.
 template <int D>
@@ -38,26 +74,9 @@ struct Problem {
     explicit Problem(int side, unsigned seed) {
         std::mt19937 rng(seed);
         std::uniform_real_distribution<double> u(-1.0, 1.0);
-        n = 1;
-        for (int a = 0; a < D; ++a) n *= side;
-        for (std::int64_t i = 0; i < n; ++i) {
-            std::int64_t k = i;
-            for (int a = 0; a < D; ++a) {
-                X[a].push_back(0.37 + static_cast<double>(k % side) + 0.2 * u(rng));
-                k /= side;
-            }
-        }
-        for (std::int64_t i = 0; i < n; ++i) {
-            for (std::int64_t j = 0; j < n; ++j) {
-                double r2 = 0.0;
-                for (int a = 0; a < D; ++a) r2 += (X[a][i] - X[a][j]) * (X[a][i] - X[a][j]);
-                if (j != i && r2 < 2.1 * 2.1) {
-                    indices.push_back(static_cast<std::uint32_t>(j));
-                    w.push_back(-0.5 + 0.3 * u(rng));
-                }
-            }
-            offsets.push_back(static_cast<std::int64_t>(indices.size()));
-        }
+        n = jittered_lattice<D>(side, 0.37, 1.0, 0.2, rng, X, [] {});
+        brute_force_lists<D>(X, n, 2.1, offsets, indices);
+        for (std::size_t p = 0; p < indices.size(); ++p) w.push_back(-0.5 + 0.3 * u(rng));
         for (std::int64_t i = 0; i < n; ++i) {
             for (int a = 0; a < D; ++a) {
                 x[a].push_back(X[a][i] * (1.0 + 0.1 * a) + 0.05 * u(rng));
@@ -83,6 +102,51 @@ struct Problem {
         return r;
     }
 };
+
+/// A jittered lattice (spacing dx, jitter 0.2 dx) with brute-force lists within 2h, h = 1.3 dx,
+/// and random volumes near dx^D.
+template <int D>
+struct Lattice {
+    static constexpr double dx = 0.01;
+    double h = 1.3 * dx;
+    std::int64_t n = 0;
+    std::vector<std::int64_t> offsets{0};
+    std::vector<std::uint32_t> indices;
+    std::vector<std::vector<double>> X{D};
+    std::vector<double> V;
+
+    Lattice(int side, unsigned seed) {
+        std::mt19937 rng(seed);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        n = jittered_lattice<D>(side, 0.3, dx, 0.2, rng, X, [&] { V.push_back(std::pow(dx, D) * (1.0 + 0.1 * u(rng))); });
+        brute_force_lists<D>(X, n, 2.0 * h, offsets, indices);
+    }
+    PairLists pairs() const { return {offsets.data(), indices.data()}; }
+    VecIn<D> positions() const {
+        VecIn<D> r{};
+        for (int a = 0; a < D; ++a) r[a] = X[a].data();
+        return r;
+    }
+};
+
+using Fields = std::vector<std::vector<double>>;
+
+/// K component arrays of n zeros in v, and their pointers (a kernel's output spans).
+template <int K>
+std::array<double*, K> zeroed(Fields& v, std::size_t n) {
+    std::array<double*, K> r{};
+    v.assign(K, std::vector<double>(n, 0.0));
+    for (int a = 0; a < K; ++a) r[a] = v[a].data();
+    return r;
+}
+
+/// Calls kernel(range, 0) on the whole of [0, n), then kernel(range, 1) on uneven pieces of it:
+/// a kernel whose results do not depend on the ranges writes the same bits both times.
+template <class Kernel>
+void whole_and_pieces(std::int64_t n, std::int64_t piece, Kernel&& kernel) {
+    kernel(ParticleRange{0, n}, 0);
+    for (std::int64_t b = 0; b < n; b += piece) kernel(ParticleRange{b, std::min(n, b + piece)}, 1);
+}
 
 template <int D>
 MatOut<D> out(std::vector<std::vector<double>>& v, std::int64_t n) {

@@ -2,7 +2,7 @@
 // total_lagrangian_reference.hpp, on the jittered lattices of pair_problem.hpp (particle counts
 // not multiples of 8), 2-D and 3-D, each weight source: the lists hold the CSR pairs, the
 // results match the references and do not depend on how the clusters are split into ranges.
-#include "ulsph/kernels/cluster.hpp"
+#include "experiments/cluster.hpp"
 #include "ulsph/kernels/total_lagrangian_reference.hpp"
 #include "pair_problem.hpp"
 

@@ -4,6 +4,8 @@
 #include "ulsph/kernels/correction.hpp"
 #include "ulsph/kernels/correction_reference.hpp"
 
+#include "pair_problem.hpp"
+
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -12,51 +14,9 @@
 #include <vector>
 
 using namespace ulsph::kernels;
+using namespace ulsph::kernels::test;
 
 namespace {
-
-/// A jittered lattice (spacing dx, jitter 0.2 dx) with brute-force lists within 2h, h = 1.3 dx,
-/// and random volumes near dx^D.
-template <int D>
-struct Lattice {
-    static constexpr double dx = 0.01;
-    double h = 1.3 * dx;
-    std::int64_t n = 0;
-    std::vector<std::int64_t> offsets{0};
-    std::vector<std::uint32_t> indices;
-    std::vector<std::vector<double>> X{D};
-    std::vector<double> V;
-
-    Lattice(int side, unsigned seed) {
-        std::mt19937 rng(seed);
-        std::uniform_real_distribution<double> u(-1.0, 1.0);
-        n = 1;
-        for (int a = 0; a < D; ++a) n *= side;
-        for (std::int64_t i = 0; i < n; ++i) {
-            std::int64_t k = i;
-            for (int a = 0; a < D; ++a) {
-                X[a].push_back(0.3 + dx * (static_cast<double>(k % side) + 0.2 * u(rng)));
-                k /= side;
-            }
-            V.push_back(std::pow(dx, D) * (1.0 + 0.1 * u(rng)));
-        }
-        const double R = 2.0 * h;
-        for (std::int64_t i = 0; i < n; ++i) {
-            for (std::int64_t j = 0; j < n; ++j) {
-                double r2 = 0.0;
-                for (int a = 0; a < D; ++a) r2 += (X[a][i] - X[a][j]) * (X[a][i] - X[a][j]);
-                if (j != i && r2 < R * R) indices.push_back(static_cast<std::uint32_t>(j));
-            }
-            offsets.push_back(static_cast<std::int64_t>(indices.size()));
-        }
-    }
-    PairLists pairs() const { return {offsets.data(), indices.data()}; }
-    VecIn<D> positions() const {
-        VecIn<D> r{};
-        for (int a = 0; a < D; ++a) r[a] = X[a].data();
-        return r;
-    }
-};
 
 /// Every output array of one correction call.
 template <int D>

@@ -5,6 +5,8 @@
 #include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/stabilized_reference.hpp"
 
+#include "pair_problem.hpp"
+
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -14,22 +16,11 @@
 #include <vector>
 
 using namespace ulsph::kernels;
+using ulsph::kernels::test::Aligned;
+using ulsph::kernels::test::Fields;
+using ulsph::kernels::test::whole_and_pieces;
 
 namespace {
-
-/// A 64-byte aligned, zeroed array of doubles.
-struct Aligned {
-    explicit Aligned(std::size_t n)
-        : p(static_cast<double*>(std::aligned_alloc(64, (n * sizeof(double) + 63) / 64 * 64))) {
-        std::fill(p, p + n, 0.0);
-    }
-    ~Aligned() { std::free(p); }
-    Aligned(const Aligned&) = delete;
-    Aligned& operator=(const Aligned&) = delete;
-    double* p;
-};
-
-using Fields = std::vector<std::vector<double>>;
 
 /// Random particles on a jittered lattice with brute-force neighbour lists (r < 2.1 spacing, self
 /// excluded), random pair weights w and wa and random particle fields of order one.
@@ -45,22 +36,11 @@ struct Problem {
     Problem(int side, unsigned seed) {
         std::mt19937 rng(seed);
         std::uniform_real_distribution<double> u(-1.0, 1.0);
-        for (int a = 0; a < D; ++a) n *= side;
-        for (std::int64_t i = 0; i < n; ++i) {
-            std::int64_t k = i;
-            for (int a = 0; a < D; ++a, k /= side) Xr[a].push_back(0.37 + double(k % side) + 0.2 * u(rng));
-        }
-        for (std::int64_t i = 0; i < n; ++i) {
-            for (std::int64_t j = 0; j < n; ++j) {
-                double r2 = 0.0;
-                for (int a = 0; a < D; ++a) r2 += (Xr[a][i] - Xr[a][j]) * (Xr[a][i] - Xr[a][j]);
-                if (j != i && r2 < 2.1 * 2.1) {
-                    indices.push_back(std::uint32_t(j));
-                    w.push_back(-0.5 + 0.3 * u(rng));
-                    wa.push_back(0.4 * u(rng));
-                }
-            }
-            offsets.push_back(std::int64_t(indices.size()));
+        n = test::jittered_lattice<D>(side, 0.37, 1.0, 0.2, rng, Xr, [] {});
+        test::brute_force_lists<D>(Xr, n, 2.1, offsets, indices);
+        for (std::size_t p = 0; p < indices.size(); ++p) {
+            w.push_back(-0.5 + 0.3 * u(rng));
+            wa.push_back(0.4 * u(rng));
         }
         for (std::int64_t i = 0; i < n; ++i) {
             for (int a = 0; a < D; ++a) {
@@ -93,21 +73,6 @@ struct Problem {
     }
 };
 
-template <int K>
-std::array<double*, K> out(Fields& v, std::int64_t n) {
-    std::array<double*, K> r{};
-    v.assign(K, std::vector<double>(std::size_t(n), 0.0));
-    for (int a = 0; a < K; ++a) r[a] = v[a].data();
-    return r;
-}
-
-/// Calls kernel(range) on the whole range, then on uneven pieces of it: the same bits.
-template <class Kernel>
-void whole_and_pieces(std::int64_t n, std::int64_t piece, Kernel&& kernel) {
-    kernel(ParticleRange{0, n}, 0);
-    for (std::int64_t b = 0; b < n; b += piece) kernel(ParticleRange{b, std::min(n, b + piece)}, 1);
-}
-
 template <int D>
 void check_gradient() {
     const Problem<D> pb(D == 3 ? 7 : 16, 21);
@@ -117,7 +82,7 @@ void check_gradient() {
     sr::pack_positions<D>(pb.template in<D>(pb.x), {0, pb.n}, rec.p);
     sr::pack_increment<D>(pb.template in<D * D>(pb.f0), {0, pb.n}, rec.p);
     Fields F[2];
-    MatOut<D> o[2] = {out<D * D>(F[0], pb.n), out<D * D>(F[1], pb.n)};
+    MatOut<D> o[2] = {test::zeroed<D * D>(F[0], std::size_t(pb.n)), test::zeroed<D * D>(F[1], std::size_t(pb.n))};
     whole_and_pieces(pb.n, 37, [&](ParticleRange r, int k) {
         stabilized_gradient<D>(pb.pairs(), pb.w.data(), pb.wa.data(), rec.p, pb.template in<D>(pb.l),
                                pb.template in<D * D>(pb.Ah), pb.template in<D * D>(pb.Fr), pb.eta, pb.hc, r, o[k]);
@@ -176,7 +141,7 @@ void check_stress_factor_and_force() {
     CHECK(worst_g < 1e-13);
     // The second pass, from the records the Q pass wrote.
     Fields f[2];
-    VecOut<D> o[2] = {out<D>(f[0], pb.n), out<D>(f[1], pb.n)};
+    VecOut<D> o[2] = {test::zeroed<D>(f[0], std::size_t(pb.n)), test::zeroed<D>(f[1], std::size_t(pb.n))};
     whole_and_pieces(pb.n, 31, [&](ParticleRange r, int k) {
         stabilized_force<D>(pb.pairs(), pb.w.data(), pb.wa.data(), frec.p, pb.template in<D>(pb.beta),
                             pb.template in<D>(pb.self), pb.Vr.data(), pb.eta, pb.hc, r, o[k]);
@@ -214,8 +179,9 @@ TEST_CASE("the stress kernel writes P into the Q-pass records when asked") {
     qr::pack_reference<3>(pb.in<3>(pb.Xr), pb.in<3>(pb.l), {0, pb.n}, rec2.p);
     Fields Lam, P;
     const ReferenceState<3> ref{pb.in<9>(pb.Fr), pb.Vr.data(), pb.Vr.data()};
-    CHECK(stress<3>(law, pb.in<9>(pb.f0), pb.in<9>(pb.L), ref, {0, pb.n}, out<9>(Lam, pb.n), out<9>(P, pb.n), rec.p,
-                    StressRecord::Piola) == -1);
+    const std::size_t n = std::size_t(pb.n);
+    CHECK(stress<3>(law, pb.in<9>(pb.f0), pb.in<9>(pb.L), ref, {0, pb.n}, test::zeroed<9>(Lam, n), test::zeroed<9>(P, n),
+                    rec.p, StressRecord::Piola) == -1);
     qr::pack_stress<3>(pb.in<9>(P), {0, pb.n}, rec2.p);
     for (std::int64_t k = 0; k < qr::stride * pb.n; ++k) REQUIRE(rec.p[k] == rec2.p[k]);
     CHECK(P[0][0] != 0.0);

@@ -5,7 +5,7 @@
 /// do not depend on the ranges. The scalar references the tests compare them with are in
 /// kernels/reference/ (test-only, not installed).
 ///
-/// Notation (engine/src/stabilized.cpp): in the reference configuration x^r, V^r, for the pair
+/// Notation (engine/src/stabilized_stages.cpp): in the reference configuration x^r, V^r, for the pair
 /// (i, j): dX_ij = x^r_i - x^r_j, w_ij = V_j W'/r, wa_ij = V_j (W'' - W'/r)/r^2; per particle
 /// l_i = L_i h, Ah_i = A_i h, beta_i = sum_j w_ij dX_ij and the self term Hself_i = Hhat_i(x_i) h;
 /// h = hc (1, ..., 1) (hc = Settings::stabilization_component()), so dX . h = hc sum_a dX_a.

@@ -1,5 +1,5 @@
 /// Scalar references of the pair kernels of stabilized.hpp, written straight from the formulas
-/// (those of the former engine loops in stabilized.cpp) pair by pair over the plain SoA arrays: no
+/// (those of the engine's stabilized stages before the kernels) pair by pair over the plain SoA arrays: no
 /// gather records, Eigen arithmetic. For the tests that check the SIMD forms; test-only, not
 /// installed.
 #pragma once

@@ -4,6 +4,7 @@
 #pragma once
 
 #include "ulsph/kernels/material.hpp"
+#include "ulsph/kernels/soa.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include <Eigen/Core>
@@ -16,16 +17,11 @@ template <int D> using M = Eigen::Matrix<double, D, D>;
 
 template <int D>
 V<D> get(VecIn<D> v, std::int64_t i) {
-    V<D> r;
-    for (int a = 0; a < D; ++a) r[a] = v[a][i];
-    return r;
+    return load<V<D>, D>(v, i);
 }
 template <int D>
 M<D> get(MatIn<D> m, std::int64_t i) {
-    M<D> r;
-    for (int a = 0; a < D; ++a)
-        for (int c = 0; c < D; ++c) r(a, c) = m[D * a + c][i];
-    return r;
+    return load<M<D>, D>(m, i);
 }
 
 /// F_i = [sum_j w_ij (x_j - x_i) (x) (X_i - X_j)] L_i (F^r_i).

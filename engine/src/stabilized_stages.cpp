@@ -1,5 +1,6 @@
-// Updated Lagrangian reference handling (METHOD.md section 5) and the Hessian-difference
-// stabilized F and forces (section 6; paper eq. 17-20). Notation as in stages.hpp, with the
+// The stages of the stabilized updated Lagrangian's Hessian difference in the paper's form: the
+// stabilized F and forces (METHOD.md section 6; paper eq. 17-20), in two passes each, handing
+// particle ranges to the kernels of kernels/stabilized.hpp. Notation as in stages.hpp, with the
 // reference configuration x^r, V^r: dX_ij = x^r_i - x^r_j, w_ij = V_j W'/r,
 // wa_ij = V_j (W'' - W'/r)/r^2, l_i = L_i h, Ah_i = A_i h, so that
 //   g_j(x_i) = L_i w_ij dX_ij,
@@ -9,49 +10,9 @@
 #include "loop_helpers.hpp"
 #include "ulsph/kernels/stabilized.hpp"
 
-#include <sstream>
 #include <utility>
 
 namespace ulsph {
-
-template <int D>
-void ReferenceInit<D>::run(StepContext<D>& ctx) {
-    auto& ps = ctx.state.particles;
-    const auto X = std::as_const(ps).vec(Field::InitialPosition);
-    const double* V = std::as_const(ps).scalar(Field::Volume);
-    const auto xr = ps.vec(Field::RefPosition);
-    const auto Fr = ps.mat(Field::RefDefGrad);
-    double* Vr = ps.scalar(Field::RefVolume);
-    for (Index i = 0; i < ctx.state.n; ++i) {
-        xr.set(i, X.get(i));
-        Fr.set(i, Mat<D>::Identity());
-        Vr[i] = V[i];
-    }
-    ++ctx.state.reference_generation;
-    ctx.state.positions_at_reference = true;
-}
-
-template <int D>
-void ReferenceUpdate<D>::run(StepContext<D>& ctx) {
-    auto& s = ctx.state;
-    auto& ps = s.particles;
-    const auto x = std::as_const(ps).vec(Field::Position);
-    const auto F = std::as_const(ps).mat(Field::DefGrad);
-    const double* V = std::as_const(ps).scalar(Field::Volume);
-    const auto xr = ps.vec(Field::RefPosition);
-    const auto Fr = ps.mat(Field::RefDefGrad);
-    double* Vr = ps.scalar(Field::RefVolume);
-    ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            const Mat<D> Fi = F.get(i);
-            xr.set(i, x.get(i));
-            Fr.set(i, Fi);
-            Vr[i] = Fi.determinant() * V[i];
-        }
-    });
-    ++s.reference_generation;
-    s.positions_at_reference = true;
-}
 
 template <int D>
 void StabilizedIncrement<D>::run(StepContext<D>& ctx) {
@@ -182,10 +143,6 @@ void StabilizedForce<D>::run(StepContext<D>& ctx) {
     });
 }
 
-template class ReferenceInit<2>;
-template class ReferenceInit<3>;
-template class ReferenceUpdate<2>;
-template class ReferenceUpdate<3>;
 template class StabilizedIncrement<2>;
 template class StabilizedIncrement<3>;
 template class StabilizedDeformationGradient<2>;

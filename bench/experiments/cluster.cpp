@@ -3,7 +3,7 @@
 // 8 / W lane groups one after the other), j's scalars are broadcast from its gather record (one
 // or two lines; from the SoA arrays 6 to 12 lines per j), the i-cluster's come from the 8 records. j rows without a pair in
 // the group are skipped (they would add zeros), so a lane's sum runs over its j ascending.
-#include "ulsph/kernels/cluster.hpp"
+#include "experiments/cluster.hpp"
 
 #include "ulsph/kernels/radial_simd.hpp"
 
