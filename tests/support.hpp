@@ -59,14 +59,15 @@ inline Body<3> spinning_block(std::array<int, 3> n, double dx, unsigned seed) {
     return body;
 }
 
-/// Linear and angular momentum of a solver's particles, with the scales sum m |v| and
-/// sum m |x| |v| that make their changes relative.
+/// Linear and angular momentum of a state's particles, with the scales sum m |v| and
+/// sum m |x| |v| that make their changes relative. From the state's x and v: after a leap-frog
+/// step these are x^{n+1} and v^{n+1/2}, for which sum m x (x) v is conserved exactly by a force
+/// set with zero net force and zero net torque.
 struct Momenta {
     Vec<3> linear = Vec<3>::Zero(), angular = Vec<3>::Zero();
     double linear_scale = 0.0, angular_scale = 0.0;
 };
-inline Momenta momenta(const Solver<3>& solver) {
-    const auto& st = solver.state();
+inline Momenta momenta(const State<3>& st) {
     const auto x = st.particles.vec(Field::Position);
     const auto v = st.particles.vec(Field::Velocity);
     const double* m = st.particles.scalar(Field::Mass);
@@ -79,6 +80,7 @@ inline Momenta momenta(const Solver<3>& solver) {
     }
     return out;
 }
+inline Momenta momenta(const Solver<3>& solver) { return momenta(solver.state()); }
 /// Relative changes (linear, angular) from a to b.
 inline std::pair<double, double> momentum_change(const Momenta& a, const Momenta& b) {
     return {(b.linear - a.linear).norm() / a.linear_scale, (b.angular - a.angular).norm() / a.angular_scale};

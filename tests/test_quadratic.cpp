@@ -1,12 +1,12 @@
-// The quadratic-exact Hessian difference (METHOD.md section 6.2), and the forces of every
-// formulation as the derivative of the discrete energy.
+// The quadratic-exact Hessian difference (METHOD.md section 6.2) through the stages: its weights
+// against the full least-squares reference, the bracket on quadratic fields, the modes it sees,
+// momentum through updates. Its kernels alone: test_quadratic_kernels.cpp.
 #include "support.hpp"
 
 #include "reference/reference.hpp"
 
 #include <doctest/doctest.h>
 
-#include <random>
 
 using namespace ulsph;
 
@@ -139,66 +139,6 @@ TEST_CASE("quadratic form: zig-zags and the checkerboard are seen, where the pap
     for (double v : quad) CHECK(v > 0.3);
     CHECK(paper[0] > 0.1);
     CHECK(quad[2] > 10.0 * paper[2]);
-}
-
-namespace {
-
-/// Force = -dE/dx by central differences of the strain energy, E = sum_i V0_i Psi(F_i), at a
-/// jittered, smoothly deformed state with particle noise (the reference is the initial one).
-template <int D>
-double force_vs_energy_derivative(Settings s, std::array<int, D> n) {
-    const double dx = s.spacing;
-    Solver<D> solver(test::block<D>(n, dx, 0.2), s, 1);
-    std::mt19937 rng(3);
-    std::uniform_real_distribution<double> u(-0.03 * dx, 0.03 * dx);
-    test::deform<D>(solver.mutable_state(), [&](const Vec<D>& X) {
-        Vec<D> y = X;
-        y[0] += 0.08 * X[D - 1] + 3.0 * X[0] * X[1];
-        y[1] -= 0.05 * X[0];
-        for (int a = 0; a < D; ++a) y[a] += u(rng);
-        return y;
-    });
-    solver.evaluate();
-    std::vector<Vec<D>> force;  // a copy: every evaluate() below overwrites the field
-    double worst = 0.0, scale = 0.0;
-    for (Index i = 0; i < solver.size(); ++i) {
-        force.push_back(solver.state().particles.vec(Field::Force).get(i));
-        scale = std::max(scale, force.back().norm());
-    }
-    const double delta = 1e-5 * dx;
-    for (Index i = 0; i < solver.size(); i += 5) {
-        for (int a = 0; a < D; ++a) {
-            const double f = force[static_cast<std::size_t>(i)][a];
-            double e[2];
-            for (int side = 0; side < 2; ++side) {
-                solver.mutable_state().particles.vec(Field::Position).c[a][i] += side ? -2.0 * delta : delta;
-                solver.evaluate();
-                e[side] = solver.energies().strain;
-            }
-            solver.mutable_state().particles.vec(Field::Position).c[a][i] += delta;
-            worst = std::max(worst, std::abs(f + (e[0] - e[1]) / (2.0 * delta)) / scale);
-        }
-    }
-    return worst;
-}
-
-}  // namespace
-
-TEST_CASE("forces are minus the derivative of the discrete strain energy (every formulation and form)") {
-    const double dx = 0.01;
-    Settings tl = test::settings(dx);
-    Settings ul = test::settings(dx, Formulation::Updated);
-    Settings paper = test::settings(dx, Formulation::Stabilized);
-    Settings quad = quadratic_settings(dx);
-    for (const Settings* s : {&tl, &ul, &paper, &quad}) {
-        const double e2 = force_vs_energy_derivative<2>(*s, {9, 8});
-        const double e3 = force_vs_energy_derivative<3>(*s, {5, 5, 4});
-        const std::string name = std::string(formulation_name(s->formulation)) + " (" + hessian_name(s->hessian) + ")";
-        MESSAGE(name << ": |force + dE/dx| / max |force| "
-                                                 << e2 << " (2-D), " << e3 << " (3-D)");
-        CHECK(e2 < 1e-8);  // observed 1e-10 to 3e-10: the O(delta^2) error of the differences
-        CHECK(e3 < 1e-8);
-    }
 }
 
 TEST_CASE("quadratic form: linear and angular momentum are conserved through updates") {

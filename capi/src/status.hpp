@@ -71,6 +71,19 @@ inline void require(const void* p, const char* name) {
     if (!p) bad_argument(std::string(name) + " is NULL");
 }
 
+/// The checks of a create call's common arguments (ulsph_create, ulsph_mpi_create): dim 2 or 3, at
+/// least one particle (`where`: "" or " on every rank"), x, volume and options given, threads 0 or
+/// a count.
+inline void check_create(int dim, long n, const void* x, const void* volume, const char* options, int threads,
+                         const char* where = "") {
+    if (dim != 2 && dim != 3) bad_argument("dim is " + std::to_string(dim) + " (expected 2 or 3)");
+    if (n < 1) bad_argument("n is " + std::to_string(n) + " (expected at least one particle" + where + ")");
+    require(x, "x");
+    require(volume, "volume");
+    require(options, "options");
+    if (threads < 0) bad_argument("threads is " + std::to_string(threads) + " (expected 0: all, or a count)");
+}
+
 inline std::size_t count_of(long n, int per_particle) {
     return static_cast<std::size_t>(n) * static_cast<std::size_t>(per_particle);
 }

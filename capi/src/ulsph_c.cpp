@@ -83,12 +83,7 @@ ulsph_solver* ulsph_create(int dim, long n, const double* x, const double* v, co
                            const char* options, int threads) {
     ulsph_solver* out = nullptr;
     guarded("ulsph_create", [&] {
-        if (dim != 2 && dim != 3) bad_argument("dim is " + std::to_string(dim) + " (expected 2 or 3)");
-        if (n < 1) bad_argument("n is " + std::to_string(n) + " (expected at least one particle)");
-        require(x, "x");
-        require(volume, "volume");
-        require(options, "options");
-        if (threads < 0) bad_argument("threads is " + std::to_string(threads) + " (expected 0: all, or a count)");
+        ulsph::capi::check_create(dim, n, x, volume, options, threads);
         const ulsph::Settings settings = ulsph::parse_settings(options, "options");
         const std::span<const double> xs(x, count_of(n, dim)), vols(volume, count_of(n, 1));
         const std::span<const double> vs = v ? std::span<const double>(v, count_of(n, dim)) : std::span<const double>();

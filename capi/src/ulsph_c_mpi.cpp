@@ -180,14 +180,9 @@ ulsph_mpi_solver* ulsph_mpi_create(MPI_Fint comm, int dim, long n, const double*
     ulsph::Settings settings;
     std::variant<std::monostate, ulsph::Body<2>, ulsph::Body<3>> body;
     const Failure local = ulsph::capi::attempt([&] {
-        if (dim != 2 && dim != 3) bad_argument("dim is " + std::to_string(dim) + " (expected 2 or 3)");
-        if (n < 1) bad_argument("n is " + std::to_string(n) + " (expected at least one particle on every rank)");
-        require(x, "x");
-        require(volume, "volume");
-        require(options, "options");
+        ulsph::capi::check_create(dim, n, x, volume, options, threads, " on every rank");
         if (n_fixed < 0) bad_argument("n_fixed is " + std::to_string(n_fixed) + " (expected 0 or more)");
         if (n_fixed > 0) require(fixed, "fixed");
-        if (threads < 0) bad_argument("threads is " + std::to_string(threads) + " (expected 0: all, or a count)");
         settings = ulsph::parse_settings(options, "options");
         if (dim == 2)
             body = body_of<2>(n, x, v, volume, fixed, n_fixed);

@@ -5,13 +5,27 @@
 #include <Eigen/LU>
 
 namespace ulsph::reference {
+namespace {
+
+/// What the references read: the smoothing kernel, the positions and volumes of the configuration
+/// asked for, the neighbour lists.
+template <int D>
+struct Around {
+    Around(const State<D>& s, const Settings& settings, Field position, Field volume)
+        : kernel(settings.kernel, settings.smoothing_length()), x(s.particles.vec(position)),
+          V(s.particles.scalar(volume)), nl(s.neighbours) {}
+    kernels::Kernel<D> kernel;
+    VecView<D, const double> x;
+    const double* V;
+    const NeighbourList& nl;
+};
+
+}  // namespace
 
 template <int D>
 Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const auto& nl = s.neighbours;
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     Mat<D> M = Mat<D>::Zero();
     std::vector<Vec<D>> grads;
     for (Index p = nl.begin(i); p < nl.end(i); ++p) {
@@ -34,10 +48,8 @@ Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, 
 
 template <int D>
 Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const auto& nl = s.neighbours;
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     // Sums over k include k = i (r = 0: HW = W''(0) I, x_k - x_i = 0).
     std::vector<Index> ks{i};
     for (Index p = nl.begin(i); p < nl.end(i); ++p) ks.push_back(nl.indices[static_cast<std::size_t>(p)]);
@@ -80,10 +92,8 @@ Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, I
 template <int D>
 QuadraticWeights<D> quadratic_weights(const State<D>& s, const Settings& settings, Index i, Field position,
                                       Field volume) {
-    const auto& nl = s.neighbours;
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     constexpr int m = D + D * (D + 1) / 2;
     auto basis = [m](const Vec<D>& d) {
         Eigen::VectorXd p(m);
