@@ -1,16 +1,23 @@
-"""Shared helpers of the study tools: where the ulsph binary is, the machine a figure was measured
-on, cached `ulsph run` invocations with an optional wall limit, and the measurements of a history.
+"""What the tools share: where the repository and the ulsph binary are, the machine a figure was
+measured on, the outputs of a run (history, summary), `ulsph run` invocations with a wall limit
+and a cache, the measurements of a history, and matplotlib for files.
 
-Used by tools/study, tools/fe_reference and tools/results. Debian's /usr/bin/python3 with numpy (tools/setup).
+Every tool of tools/ imports it (`import runlib`: a tool's own folder is on Python's path), as do
+the checks of tests/. Debian's /usr/bin/python3 with numpy (tools/setup); matplotlib only for
+pyplot().
 """
+import collections
 import csv
 import datetime
 import json
 import os
+import platform
 import re
 import resource
 import signal
 import subprocess
+import sys
+import time
 
 import numpy as np
 
@@ -23,15 +30,34 @@ def ulsph():
     return os.environ.get("ULSPH", os.path.join(ROOT, "build", "release", "ulsph"))
 
 
-def cpu_model():
-    """The CPU's model name as lscpu gives it (/proc/cpuinfo if lscpu is missing)."""
+def shown_path(path):
+    """A path as a report names it: relative to the repository when inside it, else only its file
+    name, so that committed reports never point outside the repository."""
+    full = os.path.abspath(path)
+    if full == ROOT or full.startswith(ROOT + os.sep):
+        return os.path.relpath(full, ROOT)
+    return "<outside the repository>/" + os.path.basename(full)
+
+
+def lscpu():
+    """lscpu's fields ("Model name", "Flags", ...) as a dict; empty when lscpu is missing."""
     try:
         out = subprocess.run(["lscpu"], text=True, capture_output=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
     except OSError:
-        pass
+        return {}
+    fields = {}
+    for line in out.splitlines():
+        key, colon, value = line.partition(":")
+        if colon:
+            fields[key.strip()] = value.strip()
+    return fields
+
+
+def cpu_model():
+    """The CPU's model name as lscpu gives it (/proc/cpuinfo if lscpu is missing)."""
+    model = lscpu().get("Model name")
+    if model:
+        return model
     try:
         for line in open("/proc/cpuinfo"):
             if line.startswith("model name"):
@@ -41,19 +67,57 @@ def cpu_model():
     return "unknown CPU"
 
 
-def machine():
-    """CPU, cores, load average, UTC date and time, and the repository's commit."""
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], text=True,
-                            capture_output=True).stdout.strip() or "unknown"
-    return {"cpu": cpu_model(), "cores": os.cpu_count(), "load": os.getloadavg(),
+def commit():
+    """The repository's commit (short), or "unknown" outside a git checkout."""
+    return subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], text=True,
+                          capture_output=True).stdout.strip() or "unknown"
+
+
+def machine(**extra):
+    """The machine a figure was measured on, for the record beside it: CPU model (lscpu), cores,
+    the system, the UTC date and time, the repository's commit and the 1-minute load average now
+    (the machine is shared: timings under load are slower); `extra` keys added."""
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "system": platform.platform(),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "commit": commit}
+            "commit": commit(), "load": os.getloadavg()[0], **extra}
+
+
+def emit(text, out=None):
+    """A report's text to standard output, and to the file `out` when one is given."""
+    sys.stdout.write(text)
+    if out:
+        with open(out, "w") as f:
+            f.write(text)
+
+
+def pyplot():
+    """matplotlib.pyplot drawing to files (the Agg backend: no display needed)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def read_history(path):
     """history.csv as a dict of numpy columns (empty dict for a file without rows)."""
     rows = list(csv.DictReader(open(path)))
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+
+
+def history(folder):
+    """The history of the run in `folder` (its --out) as read_history gives it; {} when the run
+    wrote none."""
+    path = os.path.join(folder, "history.csv")
+    return read_history(path) if os.path.exists(path) else {}
+
+
+def summary(folder):
+    """The run's summary.json as a dict; {} when it is missing or unreadable."""
+    try:
+        with open(os.path.join(folder, "summary.json")) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return {}
 
 
 def first_peak(t, y, drop=0.03):
@@ -107,6 +171,37 @@ def estimate_seconds(cmd):
     return None, p.stderr.strip() or f"exit code {p.returncode}"
 
 
+Finished = collections.namedtuple("Finished", "code stdout stderr limited cpu_seconds wall_seconds")
+
+
+def run_limited(cmd, wall_limit=None):
+    """Runs `cmd` (an `ulsph run` command), giving it SIGINT after wall_limit seconds if one is
+    set: the engine then ends the run as 'interrupted', its outputs complete up to there.
+    Returns Finished: the exit code, standard output and error, whether the limit stopped it, the
+    run's CPU seconds (user + system: with one thread, the wall time it takes on an idle core)
+    and its wall seconds."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.time()
+    p = subprocess.Popen(cmd, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        out, err = p.communicate(timeout=wall_limit)
+        limited = False
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate()
+        limited = True
+    wall = time.time() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # only this child was reaped since `before`
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return Finished(p.returncode, out, err, limited, cpu, wall)
+
+
+def last_line(err, default=""):
+    """The last non-blank line of a run's standard error (the engine's message), or default."""
+    lines = [ln.strip() for ln in err.splitlines() if ln.strip()]
+    return lines[-1] if lines else default
+
+
 def cached_run(cmd, out, wall_limit=None):
     """Runs `cmd` (an `ulsph run ... --out out` command) unless out/ holds a run of the same
     command (the binary's path aside) that ended by itself, or that a wall limit at least as large
@@ -129,20 +224,10 @@ def cached_run(cmd, out, wall_limit=None):
         if os.path.exists(os.path.join(out, old)):
             os.remove(os.path.join(out, old))
     load = os.getloadavg()[0]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    p = subprocess.Popen(cmd, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        _, err = p.communicate(timeout=wall_limit)
-        limited = False
-    except subprocess.TimeoutExpired:
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate()
-        limited = True
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # only this child was reaped since `before`
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    lines = [l for l in err.strip().splitlines() if l.strip()]
-    rec = {"command": stamp, "exit_code": p.returncode, "wall_limit": wall_limit if limited else None,
-           "stderr": lines[-1] if lines else "", "cpu_seconds": cpu, "load_at_start": load, "load_at_end": os.getloadavg()[0]}
+    r = run_limited(cmd, wall_limit)
+    rec = {"command": stamp, "exit_code": r.code, "wall_limit": wall_limit if r.limited else None,
+           "stderr": last_line(r.stderr), "cpu_seconds": r.cpu_seconds, "load_at_start": load,
+           "load_at_end": os.getloadavg()[0]}
     with open(record_path, "w") as f:
         json.dump(rec, f, indent=1)
     return True, rec
