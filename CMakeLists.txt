@@ -123,6 +123,7 @@ add_library(ulsph_io
   io/src/scenes.cpp
   io/src/output.cpp
   io/src/runner.cpp
+  io/src/describe.cpp
 )
 add_library(ulsph::io ALIAS ulsph_io)
 set_target_properties(ulsph_io PROPERTIES EXPORT_NAME io OUTPUT_NAME ulsph_io)

@@ -1,9 +1,12 @@
 // ulsph: the command-line program. `ulsph run SCENE [--set section.key=value]... [--threads N]
-// [--out DIR] [--max-memory SIZE] [--max-hours H]`. Exit codes (README, "Exit codes"):
+// [--out DIR] [--max-memory SIZE] [--max-hours H]`; `ulsph describe SCENE [--set ...] [--all]
+// [--json]` prints the stages the scene's formulation (or every one) runs, phase by phase, with
+// their declared reads and writes. Exit codes (README, "Exit codes"):
 // 0 completed; 1 internal error; 2 bad scene, key or argument, or a run refused before it
 // starts; 3 the run went unstable (outputs so far are kept); 4 an output could not be written;
 // 5 out of memory; 128 + N interrupted by signal N (130 SIGINT, 143 SIGTERM), outputs complete.
 #include "ulsph/config.hpp"
+#include "ulsph/describe.hpp"
 #include "ulsph/runner.hpp"
 #include "ulsph/scene.hpp"
 #ifdef ULSPH_WITH_MPI
@@ -90,12 +93,37 @@ int main(int argc, char** argv) {
         ->transform(CLI::AsSizeValue(false));
     run->add_option("--max-hours", max_hours, "refuse a run whose estimated wall time exceeds this (default 24)")
         ->check(CLI::PositiveNumber);
+    auto* describe = app.add_subcommand("describe", "print the stages a scene runs, phase by phase, with the fields "
+                                                    "each reads and writes (nothing is run)");
+    bool every_formulation = false, json = false;
+    describe->add_option("scene", scene, "scene file (TOML)")->required();
+    describe->add_option("--set", sets, "override a scalar scene key: --set section.key=value (repeatable)");
+    describe->add_flag("--all", every_formulation,
+                       "every formulation on the scene's body (total, updated, stabilized with each Hessian form, "
+                       "the filtered reference), not only the scene's own");
+    describe->add_flag("--json", json, "JSON for tools (tools/architecture) instead of text");
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
         // --help and --version exit 0; every other parse error is a bad argument.
         const int code = app.exit(e);
         return code == 0 ? 0 : 2;
+    }
+
+    if (describe->parsed()) {
+        try {
+            std::vector<ulsph::Override> overrides;
+            for (const auto& s : sets) overrides.push_back(ulsph::parse_override(s));
+            const ulsph::SceneDescription d = ulsph::describe_scene(ulsph::load_scene(scene, overrides), every_formulation);
+            std::cout << (json ? d.json() : d.text());
+            return 0;
+        } catch (const ulsph::SceneError& e) {
+            std::fprintf(stderr, "ulsph: %s\n", e.what());
+            return 2;
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "ulsph: internal error: %s\n", e.what());
+            return 1;
+        }
     }
 
     int rank = 0;

@@ -344,6 +344,20 @@ set_tests_properties("tools: linear_stability's stress-point model holds its che
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
 
+# ARCHITECTURE.md's stage tables are generated from the pipelines the engine builds (`ulsph
+# describe`): they fail here when the code changes and the document does not (tools/architecture
+# rewrites them).
+if(TARGET ulsph)
+  add_test(NAME "docs: ARCHITECTURE.md's stage tables are those ulsph describe gives for the shipped scenes"
+    COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/architecture --check --ulsph $<TARGET_FILE:ulsph>)
+  # The describe command itself: every formulation's phases, a stage with its reads and writes.
+  ulsph_cli_test("describe prints each formulation's stages with their reads and writes" 0
+    "stabilized updated Lagrangian, hessian = quadratic, reference = current.*evaluate:.*quadratic_stabilized_internal_force: reads [a-z_, ]*quadratic_gradient_weight[a-z_, ]*. writes force"
+    describe ${cylinder} --all)
+  ulsph_cli_test("describe of a bad scene key is exit 2 naming the key" 2 "formulation.kind"
+    describe ${cylinder} --set formulation.kind=nonsense)
+endif()
+
 # The committed CalculiX reference of the plate (tools/fe_reference; the test reads only
 # docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"

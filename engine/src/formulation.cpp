@@ -1,6 +1,11 @@
 #include "formulation.hpp"
 
+#include "body_state.hpp"
+#include "ulsph/solver.hpp"
+
+#include <algorithm>
 #include <memory>
+#include <numeric>
 #include <utility>
 
 namespace ulsph {
@@ -14,10 +19,14 @@ public:
     std::string name() const override { return stages_.back()->name(); }
     Access access() const override {
         Access a;
+        auto add = [](std::vector<Field>& to, const std::vector<Field>& from) {
+            for (Field f : from)
+                if (std::find(to.begin(), to.end(), f) == to.end()) to.push_back(f);
+        };
         for (const auto& s : stages_) {
             const Access b = s->access();
-            a.reads.insert(a.reads.end(), b.reads.begin(), b.reads.end());
-            a.writes.insert(a.writes.end(), b.writes.begin(), b.writes.end());
+            add(a.reads, b.reads);
+            add(a.writes, b.writes);
         }
         return a;
     }
@@ -151,6 +160,21 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
     return advance(pipeline, body, internal_of_original);
 }
 
+template <int D>
+Pipeline<D> describe_pipeline(const Body<D>& body, const Settings& settings) {
+    settings.validate();
+    body.validate();
+    Pipeline<D> p({body_fields.begin(), body_fields.end()});
+    std::vector<Index> identity(static_cast<std::size_t>(body.size()));
+    std::iota(identity.begin(), identity.end(), Index(0));
+    add_formulation_stages(p, settings, make_material(settings.material), body, identity);
+    State<D> empty;  // no particles: assemble() checks the order and allocates nothing of size
+    p.assemble(empty);
+    return p;
+}
+
+template Pipeline<2> describe_pipeline<2>(const Body<2>&, const Settings&);
+template Pipeline<3> describe_pipeline<3>(const Body<3>&, const Settings&);
 template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, const Material&, const Body<2>&,
                                              const std::vector<Index>&);
 template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, const Material&, const Body<3>&,

@@ -249,6 +249,24 @@ std::vector<std::string> Pipeline<D>::stage_names() const {
     return out;
 }
 
+const char* phase_name(Phase phase) {
+    switch (phase) {
+    case Phase::Setup: return "setup";
+    case Phase::Update: return "update";
+    case Phase::Evaluate: return "evaluate";
+    case Phase::Advance: return "advance";
+    }
+    return "?";
+}
+
+template <int D>
+std::vector<StageDescription> Pipeline<D>::describe() const {
+    std::vector<StageDescription> out;
+    for (int k = 0; k < phase_count; ++k)
+        for (const auto& e : stages_[k]) out.push_back({static_cast<Phase>(k), e.stage->name(), e.stage->access()});
+    return out;
+}
+
 template <int D>
 std::vector<Field> Pipeline<D>::fields() const {
     std::vector<Field> out = provided_;

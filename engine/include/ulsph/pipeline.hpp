@@ -22,6 +22,16 @@ enum class Phase {
 };
 inline constexpr int phase_count = 4;
 
+/// The phase's name as `ulsph describe` and ARCHITECTURE.md give it: "setup", "update", "evaluate", "advance".
+const char* phase_name(Phase phase);
+
+/// A stage as the pipeline holds it: its phase, name and declared reads and writes.
+struct StageDescription {
+    Phase phase;
+    std::string name;
+    Access access;
+};
+
 struct StageTiming {
     std::string name;
     double seconds = 0.0;
@@ -78,6 +88,10 @@ public:
     std::vector<std::string> stage_names(Phase phase) const;
     /// Every stage's name, phase by phase (Setup, Update, Evaluate, Advance), as summary.json lists them.
     std::vector<std::string> stage_names() const;
+    /// Every stage, phase by phase in order, with its declared access (what `ulsph describe` prints).
+    std::vector<StageDescription> describe() const;
+    /// The fields the pipeline has before any stage runs (the body's, and the host's: provide()).
+    const std::vector<Field>& provided() const { return provided_; }
     /// Every field some stage reads or writes, and the body's.
     std::vector<Field> fields() const;
 

@@ -251,4 +251,12 @@ private:
     double max_incremental_strain_ = 0.0;
 };
 
+/// The pipeline a Solver<D>(body, settings) assembles (its formulation's stages for the body's
+/// constraints and rigid shapes), built and order-checked without running any stage: no
+/// neighbours, no set-up. Its describe() lists each stage phase by phase with its declared reads
+/// and writes: `ulsph describe` prints it, and ARCHITECTURE.md's stage tables are generated from
+/// it (tools/architecture). Throws SettingError or std::invalid_argument as the solver would.
+template <int D>
+Pipeline<D> describe_pipeline(const Body<D>& body, const Settings& settings);
+
 }  // namespace ulsph
