@@ -1,7 +1,7 @@
 // ulsph: the command-line program. `ulsph run SCENE [--set section.key=value]... [--threads N]
 // [--out DIR] [--max-memory SIZE] [--max-hours H]`; `ulsph describe SCENE [--set ...] [--all]
 // [--json]` prints the stages the scene's formulation (or every one) runs, phase by phase, with
-// their declared reads and writes. Exit codes (README, "Exit codes"):
+// their declared reads and writes. Exit codes (docs/running.md, "Exit codes"):
 // 0 completed; 1 internal error; 2 bad scene, key or argument, or a run refused before it
 // starts; 3 the run went unstable (outputs so far are kept); 4 an output could not be written;
 // 5 out of memory; 128 + N interrupted by signal N (130 SIGINT, 143 SIGTERM), outputs complete.

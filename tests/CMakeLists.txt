@@ -72,7 +72,7 @@ add_test(NAME "cmake: an unknown ULSPH_ISA is refused with the accepted values"
     "-DARGS=-S|${PROJECT_SOURCE_DIR}|-B|${CMAKE_CURRENT_BINARY_DIR}/isa_refused|-DULSPH_ISA=x86-64-v9"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 
-# The command-line program's errors and exit codes (README, "Exit codes"):
+# The command-line program's errors and exit codes (docs/running.md, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
 set(cylinder ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml)
 function(ulsph_cli_test name code regex)
@@ -215,7 +215,7 @@ add_test(NAME "suite: every TEST_CASE name reaches ctest"
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
 
 # The installed package as users get it: one install and one configure of tests/installed, which
-# builds examples/ and the snippets of docs/embedding.md and README.md against find_package(ulsph)
+# builds examples/ and the snippets of docs/embedding.md, docs/mpi.md and README.md against find_package(ulsph)
 # (a Debug project against the Release engine); then each host runs.
 set(installed ${CMAKE_CURRENT_BINARY_DIR}/installed)
 set(python_preload "")
@@ -231,7 +231,7 @@ endif()
 add_test(NAME "examples: install the package, build the examples and the documentation's snippets against it"
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/installed
     -DWORK_DIR=${installed} -DCONFIG=$<CONFIG> -DEXAMPLES_DIR=${PROJECT_SOURCE_DIR}/examples
-    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/README.md"
+    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/docs/mpi.md|${PROJECT_SOURCE_DIR}/README.md"
     "-DSNIPPET_ARGS=${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml"
     "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${sanitized}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/installed/run.cmake)
@@ -255,11 +255,11 @@ add_test(NAME "examples: a Python ctypes host from arrays matches the command li
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/python_host.py ${installed}/prefix/lib/libulsph_c.so
     ${installed}/prefix/bin/ulsph ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml ${installed}/python_host
     discretization.spacing=0.08 scene.end_time=0.05 output.frames=false)
-add_test(NAME "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs"
+add_test(NAME "docs: every C, C++ and Python block of README.md, docs/embedding.md and docs/mpi.md compiles and runs"
   COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${installed}/build -L snippet --output-on-failure)
 set(installed_tests ${cpp_cantilever} ${c_cantilever}
   "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
-  "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs")
+  "docs: every C, C++ and Python block of README.md, docs/embedding.md and docs/mpi.md compiles and runs")
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   # The numbers of a Debug host against the Release engine are in docs/embedding.md; here it only

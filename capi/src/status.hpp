@@ -106,7 +106,7 @@ thread_local int last_status = 0;
     return f.status;
 }
 
-/// Runs body, mapping what it throws to a status code (README, "Exit codes", as the CLI does).
+/// Runs body, mapping what it throws to a status code (docs/running.md, "Exit codes", as the CLI does).
 template <class Body>
 int guarded(const char* function, Body&& body) noexcept {
     const Failure f = attempt(std::forward<Body>(body));

@@ -167,7 +167,7 @@ const char* kernel_name_of(kernels::KernelKind k) { return kernels::kernel_name(
 kernels::KernelKind kernel_of(const std::string& n) { return kernels::kernel_from_name(n); }
 
 const std::vector<Entry>& entries() {
-    // The scene files' [discretization], [material] and [formulation] keys (README, "Scene keys").
+    // The scene files' [discretization], [material] and [formulation] keys (docs/scenes.md).
     static const std::vector<Entry> table{
         number("discretization.spacing", "a positive number", positive, [](Settings& s) -> double& { return s.spacing; }, true),
         choice("discretization.kernel", {"cubic_spline", "wendland_c2"}, kernel_of, kernel_name_of,

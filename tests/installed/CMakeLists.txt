@@ -1,5 +1,5 @@
 # Everything a user builds against the installed package, in one project configured once: the
-# hosts of examples/ and every C, C++ and Python block of docs/embedding.md and README.md (each a
+# hosts of examples/ and every C, C++ and Python block of docs/embedding.md, docs/mpi.md and README.md (each a
 # complete translation unit: compiled, and run when it has a main; Python byte-compiled and run).
 # A block of the MPI part (ulsph::comm, ulsph::c_mpi) is built when the package has it and run on
 # 2 ranks; a package without MPI skips it.

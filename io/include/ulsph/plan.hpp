@@ -23,7 +23,7 @@ struct RunLimits {
     double available_memory = -1.0;  ///< bytes; negative: available_memory_bytes() of this host
 };
 
-/// Thresholds of the warnings a finished run gives (README, "Warnings").
+/// Thresholds of the warnings a finished run gives (docs/running.md, "Warnings").
 struct WarningThresholds {
     /// mode_indicator_max above this: somewhere the neighbours depart from the local affine map
     /// by more than their own distance (zero-energy modes or a distorted lattice).
