@@ -1,6 +1,7 @@
 // The pair kernels of quadratic.hpp: plain loops over each particle's pairs with Eigen
 // fixed-size arithmetic (the form the engine's quadratic stages ran before they moved here), the
-// moment matrix solved by LDLT once per particle and reference.
+// moment matrix solved by LDLT once per particle and reference. Every result is a value (Vec,
+// Mat) before it is stored, as the engine's field views took them.
 #include "ulsph/kernels/quadratic.hpp"
 #include "ulsph/kernels/soa.hpp"
 
@@ -13,24 +14,6 @@ namespace {
 
 template <int D> using Vec = Eigen::Matrix<double, D, 1, Eigen::ColMajor | Eigen::DontAlign>;
 template <int D> using Mat = Eigen::Matrix<double, D, D, Eigen::ColMajor | Eigen::DontAlign>;
-
-template <int D>
-Vec<D> get(VecIn<D> v, std::int64_t i) {
-    return load<Vec<D>, D>(v, i);
-}
-template <int D>
-Mat<D> get(MatIn<D> m, std::int64_t i) {
-    return load<Mat<D>, D>(m, i);
-}
-// Values, not expressions: a product is evaluated once, as the engine's field views did.
-template <int D>
-void set(VecOut<D> v, std::int64_t i, const Vec<D>& x) {
-    store<D, Vec<D>>(v, i, x);
-}
-template <int D>
-void set(MatOut<D> m, std::int64_t i, const Mat<D>& x) {
-    store<D, Mat<D>>(m, i, x);
-}
 
 /// lambda_min / lambda_max of the symmetric moment matrix, or -1 when lambda_max <= 0. One
 /// dynamic-size solver for both dimensions: the fixed-size 5x5 and 9x9 forms doubled this
@@ -62,12 +45,12 @@ void quadratic_weights(const Kernel<D>& kernel, PairLists pl, VecIn<D> Xr, const
     };
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
-        set<D>(l, i, get<D>(L, i) * hv);
-        const Vec<D> xi = get<D>(Xr, i);
+        store(l, i, Vec<D>(load<Mat<D>>(L, i) * hv));
+        const Vec<D> xi = load<Vec<D>>(Xr, i);
         MatM M = MatM::Zero();
         for (std::int64_t p = b; p < e; ++p) {
             const std::int64_t j = pl.indices[p];
-            const Vec<D> d = get<D>(Xr, j) - xi;
+            const Vec<D> d = load<Vec<D>>(Xr, j) - xi;
             const VecM q = basis_of(d / h);
             M.noalias() += Vr[j] * kernel.value(d.norm()) * q * q.transpose();
         }
@@ -75,15 +58,15 @@ void quadratic_weights(const Kernel<D>& kernel, PairLists pl, VecIn<D> Xr, const
         condition[i] = ratio;
         if (!(ratio > min_ratio)) {
             for (std::int64_t p = b; p < e; ++p) {
-                set<D>(G2, p, Vec<D>::Zero());
-                set<D>(H2h, p, Vec<D>::Zero());
+                store(G2, p, Vec<D>(Vec<D>::Zero()));
+                store(H2h, p, Vec<D>(Vec<D>::Zero()));
             }
             continue;
         }
         const Eigen::LDLT<MatM> solve(M);
         for (std::int64_t p = b; p < e; ++p) {
             const std::int64_t j = pl.indices[p];
-            const Vec<D> d = get<D>(Xr, j) - xi;
+            const Vec<D> d = load<Vec<D>>(Xr, j) - xi;
             const VecM a = solve.solve(basis_of(d / h)) * (Vr[j] * kernel.value(d.norm()));
             Vec<D> g;
             Mat<D> H;
@@ -91,8 +74,8 @@ void quadratic_weights(const Kernel<D>& kernel, PairLists pl, VecIn<D> Xr, const
             for (int u = 0; u < D; ++u) g[u] = a[u] / h;
             for (int u = 0; u < D; ++u)
                 for (int v = u; v < D; ++v) H(u, v) = H(v, u) = a[k++] / (h * h);
-            set<D>(G2, p, g);
-            set<D>(H2h, p, H * hv);
+            store(G2, p, g);
+            store(H2h, p, Vec<D>(H * hv));
         }
     }
 }
@@ -100,13 +83,13 @@ void quadratic_weights(const Kernel<D>& kernel, PairLists pl, VecIn<D> Xr, const
 template <int D>
 void quadratic_increment(PairLists pl, VecIn<D> G2, VecIn<D> x, ParticleRange r, MatOut<D> f2) {
     for (std::int64_t i = r.begin; i < r.end; ++i) {
-        const Vec<D> xi = get<D>(x, i);
+        const Vec<D> xi = load<Vec<D>>(x, i);
         Mat<D> acc = Mat<D>::Zero();
         for (std::int64_t p = pl.offsets[i]; p < pl.offsets[i + 1]; ++p) {
             const std::int64_t j = pl.indices[p];
-            acc.noalias() += (get<D>(x, j) - xi) * get<D>(G2, p).transpose();
+            acc.noalias() += (load<Vec<D>>(x, j) - xi) * load<Vec<D>>(G2, p).transpose();
         }
-        set<D>(f2, i, acc);
+        store(f2, i, acc);
     }
 }
 
@@ -114,16 +97,16 @@ template <int D>
 void quadratic_gradient(PairLists pl, const double* w, VecIn<D> H2h, VecIn<D> x, VecIn<D> Xr, VecIn<D> l,
                         MatIn<D> f0, MatIn<D> f2, MatIn<D> Fr, double eta, ParticleRange r, MatOut<D> F) {
     for (std::int64_t i = r.begin; i < r.end; ++i) {
-        const Vec<D> xi = get<D>(x, i), Xi = get<D>(Xr, i), li = get<D>(l, i);
-        const Mat<D> f2i = get<D>(f2, i);
+        const Vec<D> xi = load<Vec<D>>(x, i), Xi = load<Vec<D>>(Xr, i), li = load<Vec<D>>(l, i);
+        const Mat<D> f2i = load<Mat<D>>(f2, i);
         Mat<D> acc = Mat<D>::Zero();
         for (std::int64_t p = pl.offsets[i]; p < pl.offsets[i + 1]; ++p) {
             const std::int64_t j = pl.indices[p];
-            const double gh = w[p] * (Xi - get<D>(Xr, j)).dot(li);
-            acc.noalias() += (get<D>(x, j) - xi) * get<D>(H2h, p).transpose();
-            acc -= gh * (get<D>(f2, j) - f2i);
+            const double gh = w[p] * (Xi - load<Vec<D>>(Xr, j)).dot(li);
+            acc.noalias() += (load<Vec<D>>(x, j) - xi) * load<Vec<D>>(H2h, p).transpose();
+            acc -= gh * (load<Mat<D>>(f2, j) - f2i);
         }
-        set<D>(F, i, (get<D>(f0, i) + eta * acc) * get<D>(Fr, i));
+        store(F, i, Mat<D>((load<Mat<D>>(f0, i) + eta * acc) * load<Mat<D>>(Fr, i)));
     }
 }
 
@@ -131,11 +114,11 @@ template <int D>
 void quadratic_stress_factor(PairLists pl, const double* w, VecIn<D> Xr, const double* Vr, MatIn<D> P, VecIn<D> l,
                              VecIn<D> beta, ParticleRange r, double* Q) {
     for (std::int64_t k = r.begin; k < r.end; ++k) {
-        const Vec<D> Xk = get<D>(Xr, k);
-        Mat<D> acc = get<D>(beta, k).dot(get<D>(l, k)) * get<D>(P, k);
+        const Vec<D> Xk = load<Vec<D>>(Xr, k);
+        Mat<D> acc = load<Vec<D>>(beta, k).dot(load<Vec<D>>(l, k)) * load<Mat<D>>(P, k);
         for (std::int64_t p = pl.offsets[k]; p < pl.offsets[k + 1]; ++p) {
             const std::int64_t i = pl.indices[p];
-            acc += (w[p] * (Xk - get<D>(Xr, i)).dot(get<D>(l, i))) * get<D>(P, i);
+            acc += (w[p] * (Xk - load<Vec<D>>(Xr, i)).dot(load<Vec<D>>(l, i))) * load<Mat<D>>(P, i);
         }
         Eigen::Map<Eigen::Matrix<double, D, D, Eigen::RowMajor>>(Q + D * D * k) = -Vr[k] * acc;
     }
@@ -149,19 +132,19 @@ void quadratic_force(PairLists pl, const std::int64_t* reverse, const double* w,
         return Eigen::Map<const Eigen::Matrix<double, D, D, Eigen::RowMajor>>(Q + D * D * i);
     };
     for (std::int64_t j = r.begin; j < r.end; ++j) {
-        const Vec<D> Xj = get<D>(Xr, j);
-        const Mat<D> Pj = get<D>(P, j), Qj = Qof(j);
+        const Vec<D> Xj = load<Vec<D>>(Xr, j);
+        const Mat<D> Pj = load<Mat<D>>(P, j), Qj = Qof(j);
         Vec<D> plain = Vec<D>::Zero(), stab = Vec<D>::Zero();
         for (std::int64_t p = pl.offsets[j]; p < pl.offsets[j + 1]; ++p) {
             const std::int64_t l = pl.indices[p];
             const std::int64_t q = reverse[p];  // the pair (l, j)
-            const Mat<D> Pl = get<D>(P, l);
-            plain += w[p] * (Pl * get<D>(L, l)) * (Xj - get<D>(Xr, l));
-            stab += Vr[l] * Pl * get<D>(H2h, q) - Qof(l) * get<D>(G2, q);
-            stab -= Vr[j] * Pj * get<D>(H2h, p) - Qj * get<D>(G2, p);
+            const Mat<D> Pl = load<Mat<D>>(P, l);
+            plain += w[p] * (Pl * load<Mat<D>>(L, l)) * (Xj - load<Vec<D>>(Xr, l));
+            stab += Vr[l] * Pl * load<Vec<D>>(H2h, q) - Qof(l) * load<Vec<D>>(G2, q);
+            stab -= Vr[j] * Pj * load<Vec<D>>(H2h, p) - Qj * load<Vec<D>>(G2, p);
         }
-        plain += Pj * get<D>(L, j) * get<D>(beta, j);
-        set<D>(f, j, Vr[j] * plain - eta * stab);
+        plain += Pj * load<Mat<D>>(L, j) * load<Vec<D>>(beta, j);
+        store(f, j, Vec<D>(Vr[j] * plain - eta * stab));
     }
 }
 

@@ -1,34 +1,39 @@
 /// One entry of the SoA component spans of total_lagrangian.hpp as an Eigen value and back: a
 /// particle's (or a pair's) vector, or matrix (row-major spans: c[D*a + b] holds entry (a, b)). R
-/// is the Eigen type the caller computes in, aligned or not; D is given (a matrix span does not
-/// name it): load<Vec, D>(v, i), store<D>(m, i, x).
+/// is the Eigen type the caller computes in, aligned or not; whether it is a vector or a matrix
+/// says how the span is read: load<Vec>(x, i), load<Mat>(F, i), store(F, i, value).
 #pragma once
 
-#include "ulsph/kernels/total_lagrangian.hpp"
+#include <array>
+#include <cstddef>
+#include <cstdint>
 
 namespace ulsph::kernels {
 
-template <class R, int D>
-R load(VecIn<D> v, std::int64_t i) {
+template <class R, class P, std::size_t N>
+R load(const std::array<P, N>& span, std::int64_t i) {
     R r;
-    for (int a = 0; a < D; ++a) r[a] = v[a][i];
+    if constexpr (R::ColsAtCompileTime == 1) {
+        static_assert(R::RowsAtCompileTime == static_cast<int>(N));
+        for (int a = 0; a < R::RowsAtCompileTime; ++a) r[a] = span[a][i];
+    } else {
+        static_assert(R::RowsAtCompileTime * R::ColsAtCompileTime == static_cast<int>(N));
+        for (int a = 0; a < R::RowsAtCompileTime; ++a)
+            for (int c = 0; c < R::ColsAtCompileTime; ++c) r(a, c) = span[R::ColsAtCompileTime * a + c][i];
+    }
     return r;
 }
-template <class R, int D>
-R load(MatIn<D> m, std::int64_t i) {
-    R r;
-    for (int a = 0; a < D; ++a)
-        for (int c = 0; c < D; ++c) r(a, c) = m[D * a + c][i];
-    return r;
-}
-template <int D, class R>
-void store(VecOut<D> v, std::int64_t i, const R& x) {
-    for (int a = 0; a < D; ++a) v[a][i] = x[a];
-}
-template <int D, class R>
-void store(MatOut<D> m, std::int64_t i, const R& x) {
-    for (int a = 0; a < D; ++a)
-        for (int c = 0; c < D; ++c) m[D * a + c][i] = x(a, c);
+
+template <class R, std::size_t N>
+void store(const std::array<double*, N>& span, std::int64_t i, const R& x) {
+    if constexpr (R::ColsAtCompileTime == 1) {
+        static_assert(R::RowsAtCompileTime == static_cast<int>(N));
+        for (int a = 0; a < R::RowsAtCompileTime; ++a) span[a][i] = x[a];
+    } else {
+        static_assert(R::RowsAtCompileTime * R::ColsAtCompileTime == static_cast<int>(N));
+        for (int a = 0; a < R::RowsAtCompileTime; ++a)
+            for (int c = 0; c < R::ColsAtCompileTime; ++c) span[R::ColsAtCompileTime * a + c][i] = x(a, c);
+    }
 }
 
 }  // namespace ulsph::kernels

@@ -17,11 +17,11 @@ template <int D> using M = Eigen::Matrix<double, D, D>;
 
 template <int D>
 V<D> get(VecIn<D> v, std::int64_t i) {
-    return load<V<D>, D>(v, i);
+    return load<V<D>>(v, i);
 }
 template <int D>
 M<D> get(MatIn<D> m, std::int64_t i) {
-    return load<M<D>, D>(m, i);
+    return load<M<D>>(m, i);
 }
 
 /// F_i = [sum_j w_ij (x_j - x_i) (x) (X_i - X_j)] L_i (F^r_i).
