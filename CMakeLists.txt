@@ -101,6 +101,8 @@ add_library(ulsph_engine
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/quadratic.cpp
+  kernels/src/mode_indicator.cpp
+  kernels/src/reference_filter.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

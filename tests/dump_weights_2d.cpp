@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
     }
     for (Index i = 0; i < st.n; ++i) {
         const Index oi = st.original_id[static_cast<std::size_t>(i)];
-        const auto g = corrected_weights<2>(st, i);
+        const auto g = reference::stored_weights<2>(st, i);
         const auto H = reference::corrected_hessian<2>(st, s, i, Field::RefPosition, Field::RefVolume);
         const Mat<2> Ah = st.particles.mat(Field::HessianA).get(i);
         Vec<2> gself = Vec<2>::Zero();

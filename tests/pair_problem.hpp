@@ -131,6 +131,34 @@ struct Lattice {
 
 using Fields = std::vector<std::vector<double>>;
 
+/// Motions of a Lattice's points for the kernels that look at x against X: an affine map
+/// x = A X + c (A = I + 0.2 u, u uniform in [-1, 1), c_a = 0.1 a) and a zig-zag of
+/// +-amplitude along axis 0, its sign alternating from one lattice column to the next.
+template <int D>
+struct Motion {
+    double A[D][D];
+    Motion(unsigned seed) {
+        std::mt19937 rng(seed);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        for (int a = 0; a < D; ++a)
+            for (int c = 0; c < D; ++c) A[a][c] = (a == c ? 1.0 : 0.0) + 0.2 * u(rng);
+    }
+    /// A X + c.
+    Fields affine(const Fields& X) const {
+        Fields x(D, std::vector<double>(X[0].size()));
+        for (std::size_t i = 0; i < X[0].size(); ++i)
+            for (int a = 0; a < D; ++a) {
+                x[a][i] = 0.1 * a;
+                for (int c = 0; c < D; ++c) x[a][i] += A[a][c] * X[c][i];
+            }
+        return x;
+    }
+    /// The zig-zag's value at point i of a lattice of spacing dx (axis 0's column parity).
+    static double zig(const Fields& X, std::size_t i, double dx, double amplitude) {
+        return std::lround(X[0][i] / dx) % 2 ? amplitude : -amplitude;
+    }
+};
+
 /// K component arrays of n zeros in v, and their pointers (a kernel's output spans).
 template <int K>
 std::array<double*, K> zeroed(Fields& v, std::size_t n) {

@@ -182,7 +182,7 @@ TEST_CASE("a zig-zag field has zero corrected gradient and a clearly non-zero st
         const Vec<2> x = X.get(i);
         if (x[0] < 3 * dx || x[0] > (n - 4) * dx || x[1] < 3 * dx || x[1] > (n - 4) * dx) continue;
         ++interior;
-        plain = std::max(plain, corrected_gradient<2>(st, i, psi.data()).norm());
+        plain = std::max(plain, reference::stored_gradient<2>(st, i, psi.data()).norm());
         Vec<2> s = Vec<2>::Zero();
         for (const auto& [j, sj] : reference::stabilized_weights<2>(st, solver.settings(), i, Xr, Vr))
             s += psi[static_cast<std::size_t>(j)] * sj;

@@ -1,5 +1,8 @@
 #include "diagnostics.hpp"
 
+#include "loop_helpers.hpp"
+#include "ulsph/kernels/mode_indicator.hpp"
+
 #include <algorithm>
 #include <variant>
 
@@ -75,24 +78,12 @@ template <int D>
 std::vector<double> mode_indicator(const State<D>& s, const NeighbourList& nl, const Settings& settings,
                                    ThreadPool& pool) {
     const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(Field::Position);
-    const auto X = s.particles.vec(Field::InitialPosition);
-    const auto F = s.particles.mat(Field::DefGrad);
+    const auto x = detail::in<D>(s.particles.vec(Field::Position));
+    const auto X = detail::in<D>(s.particles.vec(Field::InitialPosition));
+    const auto F = detail::in<D>(s.particles.mat(Field::DefGrad));
+    const auto pl = detail::pair_lists(nl);
     std::vector<double> e(static_cast<std::size_t>(s.n), 0.0);
-    pool.for_ranges(s.n, [&](Index b, Index end) {
-        for (Index i = b; i < end; ++i) {
-            const Mat<D> Fi = F.get(i);
-            double num = 0.0, den = 0.0;
-            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-                const Index j = nl.indices[static_cast<std::size_t>(p)];
-                const Vec<D> dX = X.get(j) - X.get(i);
-                const double W = kernel.value(dX.norm());
-                num += W * (x.get(j) - x.get(i) - Fi * dX).norm();
-                den += W * dX.norm();
-            }
-            e[static_cast<std::size_t>(i)] = den > 0.0 ? num / den : 0.0;
-        }
-    });
+    pool.for_ranges(s.n, [&](Index b, Index end) { kernels::mode_indicator<D>(kernel, pl, x, X, F, {b, end}, e.data()); });
     return e;
 }
 

@@ -7,6 +7,7 @@
 #include "ulsph/stages.hpp"
 
 #include "loop_helpers.hpp"
+#include "ulsph/kernels/reference_filter.hpp"
 
 #include <Eigen/LU>
 #include <sstream>
@@ -25,45 +26,15 @@ void FilteredReferenceUpdate<D>::run(StepContext<D>& ctx) {
     const auto xr = std::as_const(ps).vec(Field::RefPosition);
     const double* Vr = std::as_const(ps).scalar(Field::RefVolume);
     const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());
-    const double w0 = kernel.value(0.0);
     for (auto& c : filtered_) c.resize(static_cast<std::size_t>(s.n));
+    kernels::VecOut<D> out;
+    for (int k = 0; k < D; ++k) out[k] = filtered_[k].data();
+    // The filter of the current positions over the old reference (kernels/reference_filter.hpp); a
+    // particle whose old neighbours do not span the space keeps its position, and the corrections
+    // on the new reference then report it if it is still isolated.
+    const auto pl = detail::pair_lists(nl);
     ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
-        for (Index i = b; i < e; ++i) {
-            // Moments of omega_j = V_j W_ij over the old reference, self included (d_i = 0).
-            const Vec<D> xri = xr.get(i), xi = x.get(i);
-            double m0 = Vr[i] * w0;
-            Vec<D> m1 = Vec<D>::Zero();
-            Mat<D> M2 = Mat<D>::Zero();
-            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-                const Index j = nl.indices[static_cast<std::size_t>(p)];
-                const Vec<D> d = xr.get(j) - xri;
-                const double w = Vr[j] * kernel.value(d.norm());
-                m0 += w;
-                m1 += w * d;
-                M2 += w * d * d.transpose();
-            }
-            // phi_j = omega_j a (1 + c . d_j), c = -M2^-1 m1, a = 1 / (m0 + c . m1).
-            Vec<D> out = xi;
-            bool ok = false;
-            const Eigen::FullPivLU<Mat<D>> lu(M2);
-            if (lu.isInvertible()) {
-                const Vec<D> c = -lu.solve(m1);
-                const double a = 1.0 / (m0 + c.dot(m1));
-                if (std::isfinite(a)) {
-                    ok = true;
-                    for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-                        const Index j = nl.indices[static_cast<std::size_t>(p)];
-                        const Vec<D> d = xr.get(j) - xri;
-                        const double phi = Vr[j] * kernel.value(d.norm()) * a * (1.0 + c.dot(d));
-                        out += phi * (x.get(j) - xi);
-                    }
-                }
-            }
-            // A particle whose old neighbours do not span the space keeps its position; the
-            // corrections on the new reference then report it if it is still isolated.
-            if (!ok) out = xi;
-            for (int k = 0; k < D; ++k) filtered_[k][static_cast<std::size_t>(i)] = out[k];
-        }
+        kernels::reference_filter<D>(kernel, pl, detail::in<D>(x), detail::in<D>(xr), Vr, {b, e}, out);
     });
     const auto xr_out = ps.vec(Field::RefPosition);
     const auto Fr = ps.mat(Field::RefDefGrad);

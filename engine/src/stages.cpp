@@ -217,32 +217,8 @@ void SymmetryConstraint<D>::remap(const std::vector<Index>& internal_of_original
     std::sort(particles_.begin(), particles_.end());
 }
 
-template <int D>
-std::vector<Vec<D>> corrected_weights(const State<D>& s, Index i) {
-    const auto X = s.particles.vec(s.particles.has(Field::RefPosition) ? Field::RefPosition : Field::InitialPosition);
-    const Mat<D> L = s.particles.mat(Field::Correction).get(i);
-    const double* w = s.pairs.scalar(Field::PairWeight);
-    std::vector<Vec<D>> g;
-    for (Index p = s.neighbours.begin(i); p < s.neighbours.end(i); ++p)
-        g.push_back(L * (w[p] * (X.get(i) - X.get(s.neighbours.indices[static_cast<std::size_t>(p)]))));
-    return g;
-}
-
-template <int D>
-Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi) {
-    const auto g = corrected_weights<D>(s, i);
-    Vec<D> grad = Vec<D>::Zero(), self = Vec<D>::Zero();
-    for (std::size_t k = 0; k < g.size(); ++k) {
-        grad += psi[s.neighbours.indices[static_cast<std::size_t>(s.neighbours.begin(i)) + k]] * g[k];
-        self -= g[k];
-    }
-    return grad + psi[i] * self;
-}
-
 #define ULSPH_INSTANTIATE(D)                  \
     template void incremental_gradient<D>(StepContext<D>&, Field, bool, MatView<D>, AlignedBuffer&); \
-    template Vec<D> corrected_gradient<D>(const State<D>&, Index, const double*); \
-    template std::vector<Vec<D>> corrected_weights<D>(const State<D>&, Index); \
     template class NeighbourSearch<D>;        \
     template class DeformationGradient<D>;    \
     template class StressUpdate<D>;           \

@@ -178,11 +178,35 @@ std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& se
     return out;
 }
 
+template <int D>
+std::vector<Vec<D>> stored_weights(const State<D>& s, Index i) {
+    const auto X = s.particles.vec(s.particles.has(Field::RefPosition) ? Field::RefPosition : Field::InitialPosition);
+    const Mat<D> L = s.particles.mat(Field::Correction).get(i);
+    const double* w = s.pairs.scalar(Field::PairWeight);
+    std::vector<Vec<D>> g;
+    for (Index p = s.neighbours.begin(i); p < s.neighbours.end(i); ++p)
+        g.push_back(L * (w[p] * (X.get(i) - X.get(s.neighbours.indices[static_cast<std::size_t>(p)]))));
+    return g;
+}
+
+template <int D>
+Vec<D> stored_gradient(const State<D>& s, Index i, const double* psi) {
+    const auto g = stored_weights<D>(s, i);
+    Vec<D> grad = Vec<D>::Zero(), self = Vec<D>::Zero();
+    for (std::size_t k = 0; k < g.size(); ++k) {
+        grad += psi[s.neighbours.indices[static_cast<std::size_t>(s.neighbours.begin(i)) + k]] * g[k];
+        self -= g[k];
+    }
+    return grad + psi[i] * self;
+}
+
 #define ULSPH_INSTANTIATE(D)                                                                                   \
     template Weights<Vec<D>> corrected_gradient<D>(const State<D>&, const Settings&, Index, Field, Field);     \
     template Weights<Mat<D>> corrected_hessian<D>(const State<D>&, const Settings&, Index, Field, Field);      \
     template QuadraticWeights<D> quadratic_weights<D>(const State<D>&, const Settings&, Index, Field, Field); \
-    template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field);
+    template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field); \
+    template std::vector<Vec<D>> stored_weights<D>(const State<D>&, Index);                                      \
+    template Vec<D> stored_gradient<D>(const State<D>&, Index, const double*);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE

@@ -42,4 +42,15 @@ template <int D>
 std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& settings, Index i, Field position,
                                            Field volume);
 
+/// The corrected weights g_j(X_i) = L_i w_ij dX_ij the state holds for particle i's neighbours
+/// (CSR order, no self weight), from its correction L and pair weights w, in its reference
+/// configuration (x^r if it has one, else X).
+template <int D>
+std::vector<Vec<D>> stored_weights(const State<D>& s, Index i);
+
+/// The corrected gradient of a field psi given per particle (internal order) with the state's
+/// weights: sum_k psi_k g_k(X_i), self weight included.
+template <int D>
+Vec<D> stored_gradient(const State<D>& s, Index i, const double* psi);
+
 }  // namespace ulsph::reference

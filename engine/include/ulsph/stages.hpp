@@ -470,17 +470,3 @@ private:
 };
 
 }  // namespace ulsph
-
-namespace ulsph {
-
-/// Scalar reference of the corrected gradient (METHOD.md section 3) of a field psi given per
-/// particle (internal order): sum_k psi_k g_k(X_i), self weight included. For tests and
-/// diagnostics; stages use the factored loops above.
-template <int D>
-Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi);
-
-/// The corrected weights g_j(X_i) of particle i's neighbours (CSR order), without the self weight.
-template <int D>
-std::vector<Vec<D>> corrected_weights(const State<D>& s, Index i);
-
-}  // namespace ulsph
