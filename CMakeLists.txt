@@ -95,11 +95,14 @@ add_library(ulsph_engine
   engine/src/time_step.cpp
   engine/src/diagnostics.cpp
   engine/src/updates.cpp
+  engine/src/lattice.cpp
+  engine/src/lattice_stages.cpp
   engine/src/solver.cpp
   kernels/src/total_lagrangian.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/cluster.cpp
+  kernels/src/stencil.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -22,6 +22,12 @@ add_executable(bench_kernels bench_kernels.cpp)
 target_link_libraries(bench_kernels PRIVATE ulsph::engine benchmark::benchmark xsimd ulsph_warnings)
 target_compile_options(bench_kernels PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 
+# The lattice-stencil kernels on a perfect 125k-particle cube, 1 and 2 threads, with bytes and flops
+# per particle as counters.
+add_executable(bench_stencil bench_stencil.cpp)
+target_link_libraries(bench_stencil PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
+target_compile_options(bench_stencil PRIVATE -O3 ${ULSPH_ISA_FLAGS})
+
 # The thread pool's cost per loop (empty bodies), 1 and 2 threads.
 add_executable(bench_pool bench_pool.cpp)
 target_link_libraries(bench_pool PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)

@@ -20,6 +20,8 @@
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
 
+#include "bench_support.hpp"
+
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -55,18 +57,9 @@ struct Lattice {
     k::PairLists pairs() const { return {offsets.data(), indices.data()}; }
 };
 
-template <int K>
-std::array<const double*, K> in(const std::vector<AlignedBuffer>& v) {
-    std::array<const double*, K> a{};
-    for (int c = 0; c < K; ++c) a[c] = v[c].data();
-    return a;
-}
-template <int K>
-std::array<double*, K> out(std::vector<AlignedBuffer>& v) {
-    std::array<double*, K> a{};
-    for (int c = 0; c < K; ++c) a[c] = v[c].data();
-    return a;
-}
+using bench::in;
+using bench::out;
+using bench::pool;
 
 const Lattice& lattice() {
     static const std::unique_ptr<Lattice> lat = [] {
@@ -169,13 +162,6 @@ const Lattice& lattice() {
         return p;
     }();
     return *lat;
-}
-
-ThreadPool& pool(int threads) {
-    static std::map<int, std::unique_ptr<ThreadPool>> pools;
-    auto& p = pools[threads];
-    if (!p) p = std::make_unique<ThreadPool>(threads);
-    return *p;
 }
 
 Lattice& mutable_lattice() { return const_cast<Lattice&>(lattice()); }

@@ -58,12 +58,13 @@ void measure(const SceneConfig& c, const std::vector<int>& thread_counts, int st
                     "\"particles\": %lld, \"neighbors_mean\": %.2f, \"threads\": %d, \"steps\": %d, "
                     "\"reference_updates\": %lld, \"seconds\": %.4f, \"particle_steps_per_second\": %.6g, "
                     "\"solver_seconds\": %.4f, \"evaluate_calls_per_step\": %.4f, \"gradient_calls_per_step\": %.4f, "
-                    "\"bytes_per_particle\": %.1f, \"stages\": [%s]}\n",
+                    "\"bytes_per_particle\": %.1f, \"pair_loops\": \"%s\", \"stages\": [%s]}\n",
                     c.name.c_str(), formulation_name(c.settings.formulation), c.settings.update_every,
-                    c.settings.spacing, static_cast<long long>(sv.size()), sv.state().neighbours.mean_neighbours(),
+                    c.settings.spacing, static_cast<long long>(sv.size()), sv.mean_neighbours(),
                     threads, steps, static_cast<long long>(sv.reference_updates() - updates_before), s,
                     double(sv.size()) * steps / s, s - staged, double(sv.evaluations() - evaluations_before) / steps,
-                    double(sv.gradient_evaluations() - gradients_before) / steps, sv.bytes_per_particle(), stages.c_str());
+                    double(sv.gradient_evaluations() - gradients_before) / steps, sv.bytes_per_particle(),
+                    pair_loops_name(sv.pair_loops()), stages.c_str());
         std::fflush(stdout);
     }
 }

@@ -48,16 +48,22 @@ ulsph::Solver<3>& solver(int threads) {
     return *s;
 }
 
-/// The engine's internal-force stage (ulsph/stages.hpp), run on the solver's evaluated state.
+/// The engine's internal-force stage (ulsph/stages.hpp), run on the solver's evaluated state: the
+/// lattice stencil's on this cube (the solver's pair loops), the CSR lists' on any other body.
 void BM_InternalForce(benchmark::State& bs) {
     ulsph::Solver<3>& sv = solver(static_cast<int>(bs.range(0)));
-    ulsph::InternalForce<3> force;
+    std::unique_ptr<ulsph::Stage<3>> force;
+    if (sv.pair_loops() == ulsph::PairLoops::Stencil)
+        force = std::make_unique<ulsph::StencilInternalForce<3>>();
+    else
+        force = std::make_unique<ulsph::InternalForce<3>>();
     ulsph::StepContext<3> ctx{sv.mutable_state(), sv.pool(), sv.settings()};
-    force.run(ctx);  // the stage's gather cache is allocated here, not in the timed loop
+    force->run(ctx);  // the stage's grid or gather cache is allocated here, not in the timed loop
     for (auto _ : bs) {
-        force.run(ctx);
+        force->run(ctx);
         benchmark::ClobberMemory();
     }
+    bs.SetLabel(ulsph::pair_loops_name(sv.pair_loops()));
     bs.SetItemsProcessed(static_cast<std::int64_t>(bs.iterations()) * sv.size());
     bs.counters["particles"] = static_cast<double>(sv.size());
 }

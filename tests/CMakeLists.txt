@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels stencil_kernels stencil neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -40,8 +40,10 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   foreach(isa IN LISTS ulsph_kernel_isas)
     string(REPLACE "-" "_" tag ${isa})
     add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp test_cluster_kernels.cpp
+      test_stencil_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp)
+      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stencil.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/correction.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
       ${PROJECT_SOURCE_DIR}/kernels/reference)
     target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen xsimd ulsph_test_main ulsph_warnings)
@@ -151,7 +153,7 @@ if(TARGET ulsph)
   # address space and aborts instead of throwing.
   add_test(NAME "cli: out of memory exits 5"
     COMMAND ${CMAKE_COMMAND} -DPROGRAM=/bin/sh -DEXPECT_CODE=5 "-DEXPECT_TEXT=out of memory"
-      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.016 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
+      "-DARGS=-c|ulimit -v 400000 && exec $<TARGET_FILE:ulsph> run ${cylinder} --set discretization.spacing=0.011 --set scene.end_time=0.001 --max-memory 100GB --out ${out}/cli_oom"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties("cli: out of memory exits 5" PROPERTIES LABELS no_sanitize)
   # A full disk, as a file-size limit of 16 blocks (8 or 16 kB as the shell counts them; the coarse

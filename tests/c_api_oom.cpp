@@ -8,7 +8,7 @@
 
 int main(int argc, char** argv) {
     if (argc < 2) return 2;
-    const char* overrides[] = {"discretization.spacing=0.016", "output.frames=false"};
+    const char* overrides[] = {"discretization.spacing=0.011", "output.frames=false"};
     ulsph_solver* s = ulsph_create_from_scene(argv[1], overrides, 2, 1);
     const char* message = ulsph_last_error();
     std::printf("status %d: %s\n", ulsph_last_status(), message);

@@ -90,10 +90,14 @@ TEST_CASE("an unstable time step stops the run with a named particle, step and t
     std::filesystem::remove_all(out);
 }
 
-TEST_CASE("a NaN position is reported with the particle, never propagated") {
+TEST_CASE("a NaN position is reported with the particle, never propagated (CSR and stencil loops)") {
     const double dx = 0.01;
     const auto body = test::block<3>({6, 6, 6}, dx);
-    Solver<3> solver(body, test::settings(dx), 2);
+    for (PairLoops loops : {PairLoops::Csr, PairLoops::Stencil}) {
+    INFO(pair_loops_name(loops));
+    Settings settings = test::settings(dx);
+    settings.pair_loops = loops;
+    Solver<3> solver(body, settings, 2);
     solver.step();
     const Index victim = solver.internal(100);
     solver.mutable_state().particles.vec(Field::Position).c[1][victim] = std::numeric_limits<double>::quiet_NaN();
@@ -103,7 +107,8 @@ TEST_CASE("a NaN position is reported with the particle, never propagated") {
     } catch (const SimulationFailure& f) {
         // The NaN reaches F of the victim and of its neighbours; the lowest internal index among
         // them is reported, by its body index.
-        const auto& nl = solver.state().neighbours;
+        const NeighbourList nl = brute_force_neighbours<3>(solver.state().particles.vec(Field::InitialPosition),
+                                                           solver.size(), settings.support_radius());
         Index first = victim;
         for (Index p = nl.begin(victim); p < nl.end(victim); ++p)
             first = std::min(first, static_cast<Index>(nl.indices[static_cast<std::size_t>(p)]));
@@ -113,6 +118,7 @@ TEST_CASE("a NaN position is reported with the particle, never propagated") {
         CHECK(f.step() == 1);
         CHECK(std::string(f.what()).find("not finite") != std::string::npos);
         CHECK(std::string(f.what()).find("step 1, t = ") != std::string::npos);
+    }
     }
 }
 

@@ -35,7 +35,11 @@ TEST_CASE("a total Lagrangian run allocates no updated-Lagrangian fields and not
     const double dx = 0.01;
     auto body = test::block<3>({6, 6, 6}, dx);
     for (const auto& x : body.position) body.velocity.push_back(Vec<3>(x[1], 0.0, 0.0) * 10.0);
-    Solver<3> solver(body, test::settings(dx), 2);
+    for (PairLoops loops : {PairLoops::Csr, PairLoops::Stencil}) {
+    INFO(pair_loops_name(loops));
+    Settings settings = test::settings(dx);
+    settings.pair_loops = loops;
+    Solver<3> solver(body, settings, 2);
     const auto fields = solver.state().particles.allocated();
     CHECK(!contains(fields, Field::RefPosition));
     CHECK(!contains(fields, Field::RefVolume));
@@ -43,7 +47,10 @@ TEST_CASE("a total Lagrangian run allocates no updated-Lagrangian fields and not
     CHECK(contains(fields, Field::DefGrad));
     CHECK(solver.pipeline().empty(Phase::Update));
     const auto setup = solver.pipeline().stage_names(Phase::Setup);
-    CHECK(setup == std::vector<std::string>{"neighbour_search", "kernel_correction"});
+    // The lattice stencil: one set-up stage and no pair data.
+    CHECK(setup == (loops == PairLoops::Csr ? std::vector<std::string>{"neighbour_search", "kernel_correction"}
+                                            : std::vector<std::string>{"lattice_correction"}));
+    if (loops == PairLoops::Stencil) CHECK(solver.state().pairs.allocated().empty());
     // No fixed or symmetry particles: no constraint stages.
     CHECK(solver.pipeline().stage_names(Phase::Advance) == std::vector<std::string>{"kick", "drift"});
     solver.step();
@@ -56,7 +63,9 @@ TEST_CASE("a total Lagrangian run allocates no updated-Lagrangian fields and not
     CHECK(solver.state().neighbours.indices.data() == idx);
     // The neighbour search and the corrections ran once.
     for (const auto& t : solver.pipeline().timings())
-        if (t.name == "neighbour_search" || t.name == "kernel_correction") CHECK(t.calls == 1);
+        if (t.name == "neighbour_search" || t.name == "kernel_correction" || t.name == "lattice_correction")
+            CHECK(t.calls == 1);
+    }
 }
 
 TEST_CASE("fixed particles get a constraint stage and stay at X") {

@@ -182,7 +182,10 @@ TEST_CASE("the wall-time estimate is pairs x steps x the model's cost per pair-s
 }
 
 TEST_CASE("a distributed run's estimate is per rank: its particles with ghosts, memory against a limit per rank, its work") {
-    const SceneConfig c = scene("bending_cylinder", {{"discretization.spacing", "0.03"}});
+    // The CSR loops: with the lattice stencil (no pair data) one process's run is smaller than a
+    // rank's set-up, which still builds the whole body's neighbour list for the halo.
+    const SceneConfig c = scene("bending_cylinder", {{"discretization.spacing", "0.03"},
+                                                     {"discretization.pair_loops", "\"csr\""}});
     RunLimits one;
     one.threads = 1;
     one.available_memory = 8e9;

@@ -310,7 +310,12 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     FieldStore<D> X;
     X.allocate(Field::Position, n_);
     for (Index i = 0; i < n_; ++i) X.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
-    order_ = spatial_order<D>(std::as_const(X).vec(Field::Position), n_, settings.support_radius());
+    // The engine's order and pair loops for the whole body: every part runs the one-process choice.
+    LatticeCells<D> cells;
+    settings_.pair_loops =
+        resolve_pair_loops<D>(settings, std::as_const(X).vec(Field::Position), body.volume.data(), n_, cells);
+    order_ = particle_order<D>(settings_.pair_loops, cells, std::as_const(X).vec(Field::Position), n_,
+                               settings.support_radius());
     inverse_.assign(static_cast<std::size_t>(n_), 0);
     for (Index k = 0; k < n_; ++k) inverse_[static_cast<std::size_t>(order_[static_cast<std::size_t>(k)])] = k;
     Dynamic now;
@@ -340,7 +345,7 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
         build_neighbours<D>(std::as_const(Xo).vec(Field::Position), n_, wide_radius(), pool, wide);
         make_part(wide, now, part, info);
     }
-    solver_ = std::make_unique<Solver<D>>(part, settings, threads, std::move(info));
+    solver_ = std::make_unique<Solver<D>>(part, settings_, threads, std::move(info));
     if (settings.formulation == Formulation::Total) {
         // TL never makes its part again: the whole body's lists and copy go (the set-up's peak stays).
         initial_ = NeighbourList{};

@@ -97,6 +97,24 @@ std::vector<double> mode_indicator(const State<D>& s, const NeighbourList& nl, c
 }
 
 template <int D>
+std::vector<double> mode_indicator(const State<D>& s, const LatticeStencil<D>& lattice, const Settings& settings,
+                                   ThreadPool& pool) {
+    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const kernels::Stencil<D> st = lattice.view();
+    kernels::VecIn<D> x;
+    kernels::MatIn<D> F;
+    const auto xv = s.particles.vec(Field::Position);
+    const auto Fv = s.particles.mat(Field::DefGrad);
+    for (int a = 0; a < D; ++a) x[a] = xv.c[a];
+    for (int k = 0; k < D * D; ++k) F[k] = Fv.c[k];
+    std::vector<double> e(static_cast<std::size_t>(s.n), 0.0);
+    pool.for_ranges(s.n, [&](Index b, Index end) {
+        kernels::stencil_mode_indicator<D>(st, lattice.particle_of_cell(), kernel, x, F, {b, end}, e.data());
+    });
+    return e;
+}
+
+template <int D>
 double max_incremental_strain(StepContext<D>& ctx) {
     const auto F = ctx.state.particles.mat(Field::DefGrad);
     const auto Fr = ctx.state.particles.mat(Field::RefDefGrad);
@@ -116,6 +134,8 @@ double max_incremental_strain(StepContext<D>& ctx) {
     template Eigen::Matrix3d cauchy_stress<D>(const Material&, const Mat<D>&);                                      \
     template Energies energies<D>(StepContext<D>&, const Material&, const std::vector<Vec<D>>&, bool);              \
     template std::vector<double> mode_indicator<D>(const State<D>&, const NeighbourList&, const Settings&,          \
+                                                   ThreadPool&);                                                    \
+    template std::vector<double> mode_indicator<D>(const State<D>&, const LatticeStencil<D>&, const Settings&,       \
                                                    ThreadPool&);                                                    \
     template double max_incremental_strain<D>(StepContext<D>&);
 ULSPH_DIAGNOSTICS(2)

@@ -31,6 +31,11 @@ template <int D>
 std::vector<double> mode_indicator(const State<D>& s, const NeighbourList& initial, const Settings& settings,
                                    ThreadPool& pool);
 
+/// The same over a lattice body's stencil (kernels::stencil_mode_indicator).
+template <int D>
+std::vector<double> mode_indicator(const State<D>& s, const LatticeStencil<D>& lattice, const Settings& settings,
+                                   ThreadPool& pool);
+
 /// max_i |f_i - I| (Frobenius), f_i = F_i (F^r_i)^-1, over the own particles.
 template <int D>
 double max_incremental_strain(StepContext<D>& ctx);

@@ -46,6 +46,16 @@ void total_lagrangian(Pipeline<D>& p, const Material& material) {
     p.template emplace<InternalForce<D>>(Phase::Evaluate);
 }
 
+/// Total Lagrangian on a lattice body: the same sums as stencils over the lattice's offsets,
+/// with no neighbour lists or pair weights (ARCHITECTURE.md, "Lattice stencils").
+template <int D>
+void total_lagrangian_stencil(Pipeline<D>& p, const Material& material) {
+    p.template emplace<LatticeSetup<D>>(Phase::Setup);
+    p.template emplace<StencilDeformationGradient<D>>(Phase::Evaluate);
+    p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
+    p.template emplace<StencilInternalForce<D>>(Phase::Evaluate);
+}
+
 /// The updated family's Setup and Update phases (section 5): the neighbour and correction
 /// stages in the reference configuration, built at set-up and rebuilt at every update, the
 /// paper's Hessian correction with `hessian`, the quadratic form's own with `quadratic`.
@@ -136,10 +146,16 @@ Recipe<D> advance(Pipeline<D>& p, const Body<D>& body, const std::vector<Index>&
 }  // namespace
 
 template <int D>
-Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, const Material& material,
-                                 const Body<D>& body, const std::vector<Index>& internal_of_original) {
+Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, PairLoops loops,
+                                 const Material& material, const Body<D>& body,
+                                 const std::vector<Index>& internal_of_original) {
     switch (settings.formulation) {
-    case Formulation::Total: total_lagrangian(pipeline, material); break;
+    case Formulation::Total:
+        if (loops == PairLoops::Stencil)
+            total_lagrangian_stencil(pipeline, material);
+        else
+            total_lagrangian(pipeline, material);
+        break;
     case Formulation::Updated: updated_lagrangian(pipeline, settings, material); break;
     case Formulation::Stabilized:
         if (settings.hessian == HessianForm::Quadratic)
@@ -151,9 +167,9 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
     return advance(pipeline, body, internal_of_original);
 }
 
-template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, const Material&, const Body<2>&,
-                                             const std::vector<Index>&);
-template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, const Material&, const Body<3>&,
-                                             const std::vector<Index>&);
+template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, PairLoops, const Material&,
+                                             const Body<2>&, const std::vector<Index>&);
+template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, PairLoops, const Material&,
+                                             const Body<3>&, const std::vector<Index>&);
 
 }  // namespace ulsph

@@ -17,11 +17,13 @@ struct Recipe {
     Contact<D>* contact = nullptr;            ///< the contact stage of a body with rigid shapes
 };
 
-/// Places the stages of settings.formulation (METHOD.md sections 4-6) in `pipeline`, then the
-/// Advance phase for the body (kick, its constraints, drift, contact); internal_of_original maps
-/// the body's constraint indices to the engine's order.
+/// Places the stages of settings.formulation (METHOD.md sections 4-6) in `pipeline`, with the pair
+/// loops `loops` (Stencil or Csr, resolve_pair_loops), then the Advance phase for the body (kick,
+/// its constraints, drift, contact); internal_of_original maps the body's constraint indices to
+/// the engine's order.
 template <int D>
-Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, const Material& material,
-                                 const Body<D>& body, const std::vector<Index>& internal_of_original);
+Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, PairLoops loops,
+                                 const Material& material, const Body<D>& body,
+                                 const std::vector<Index>& internal_of_original);
 
 }  // namespace ulsph

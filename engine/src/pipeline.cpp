@@ -42,6 +42,14 @@ void Pipeline<D>::provide(Field f) {
 }
 
 template <int D>
+std::size_t Pipeline<D>::bytes() const {
+    std::size_t b = 0;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) b += e.stage->bytes();
+    return b;
+}
+
+template <int D>
 std::vector<Field> Pipeline<D>::writes(Phase phase) const {
     std::vector<Field> out;
     for (const auto& e : stages_[static_cast<int>(phase)])
@@ -72,7 +80,7 @@ void Pipeline<D>::assemble(State<D>& state) const {
                                            field_info(f).name + "', which no earlier stage writes");
             for (Field f : acc.writes) {
                 available[static_cast<std::size_t>(f)] = true;
-                if (f == Field::Neighbours) continue;
+                if (is_structure(f)) continue;
                 const bool pair = field_info(f).location == Location::Pair;
                 // Pair fields are sized by the stage that builds the neighbour lists.
                 if (!pair && !state.particles.has(f)) state.particles.allocate(f, state.n);

@@ -46,6 +46,21 @@ TimeStepControl time_step_control_from_name(const std::string& name) {
 }
 const char* time_step_control_name(TimeStepControl c) { return c == TimeStepControl::Cfl ? "cfl" : "operator"; }
 
+PairLoops pair_loops_from_name(const std::string& name) {
+    if (name == "auto") return PairLoops::Auto;
+    if (name == "stencil") return PairLoops::Stencil;
+    if (name == "csr") return PairLoops::Csr;
+    throw std::invalid_argument("unknown pair loops '" + name + "'");
+}
+const char* pair_loops_name(PairLoops p) {
+    switch (p) {
+    case PairLoops::Auto: return "auto";
+    case PairLoops::Stencil: return "stencil";
+    case PairLoops::Csr: return "csr";
+    }
+    return "?";
+}
+
 MaterialModel material_from_name(const std::string& name) {
     if (name == "neo_hookean") return MaterialModel::NeoHookean;
     if (name == "compressible_neo_hookean") return MaterialModel::CompressibleNeoHookean;
@@ -178,6 +193,8 @@ const std::vector<Entry>& entries() {
                [](Settings& s) -> std::optional<double>& { return s.dt; }),
         choice("discretization.dt_control", {"operator", "cfl"}, time_step_control_from_name, time_step_control_name,
                [](Settings& s) -> TimeStepControl& { return s.dt_control; }),
+        choice("discretization.pair_loops", {"auto", "stencil", "csr"}, pair_loops_from_name, pair_loops_name,
+               [](Settings& s) -> PairLoops& { return s.pair_loops; }),
         number("discretization.dt_safety", "a fraction of the stability limit in (0, 1]", up_to_one,
                [](Settings& s) -> double& { return s.dt_safety; }),
         number("discretization.dt_min_factor", "a fraction of the CFL step in [0, 1)", below_one,

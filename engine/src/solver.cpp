@@ -34,14 +34,18 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     body.validate();
     const Index n = body.size();
     state_.n = n;
+    FieldStore<D> tmp;
+    tmp.allocate(Field::Position, n);
+    for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
+    LatticeCells<D> cells;
+    pair_loops_ = resolve_pair_loops<D>(settings_, std::as_const(tmp).vec(Field::Position), body.volume.data(), n, cells);
     if (part) {
         take_part(*part, n, "Solver");  // a process's part of a distributed body: in the engine's order already
     } else {
-        // Reorder by cell so that neighbours are close in memory (random order costs ~3.5x).
-        FieldStore<D> tmp;
-        tmp.allocate(Field::Position, n);
-        for (Index i = 0; i < n; ++i) tmp.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
-        state_.original_id = spatial_order<D>(std::as_const(tmp).vec(Field::Position), n, settings_.support_radius());
+        // Reorder so that neighbours are close in memory (random order costs ~3.5x): by cell, or
+        // as the lattice for the stencil loops.
+        state_.original_id = particle_order<D>(pair_loops_, cells, std::as_const(tmp).vec(Field::Position), n,
+                                               settings_.support_radius());
         internal_of_original_.assign(static_cast<std::size_t>(n), 0);
         for (Index k = 0; k < n; ++k)
             internal_of_original_[static_cast<std::size_t>(state_.original_id[static_cast<std::size_t>(k)])] = k;
@@ -100,7 +104,7 @@ void Solver<D>::take_part(const BodyPart<D>& part, Index n, const char* who) {
 
 template <int D>
 void Solver<D>::build_pipeline(const Body<D>& body) {
-    Recipe<D> recipe = add_formulation_stages(pipeline_, settings_, material_, body, internal_of_original_);
+    Recipe<D> recipe = add_formulation_stages(pipeline_, settings_, pair_loops_, material_, body, internal_of_original_);
     constraints_ = std::move(recipe.constraints);
     contact_ = recipe.contact;
 }
@@ -310,6 +314,7 @@ std::vector<double> Solver<D>::mode_indicator() const {
         build_neighbours<D>(state_.particles.vec(Field::InitialPosition), state_.n, settings_.support_radius(), *pool_,
                             *initial_neighbours_);
     }
+    if (pair_loops_ == PairLoops::Stencil) return diagnostics::mode_indicator(state_, state_.lattice, settings_, *pool_);
     const NeighbourList& nl = initial_neighbours_ ? *initial_neighbours_ : state_.neighbours;
     return diagnostics::mode_indicator(state_, nl, settings_, *pool_);
 }
@@ -384,9 +389,16 @@ Energies Solver<D>::energies() const {
 }
 
 template <int D>
+double Solver<D>::mean_neighbours() const {
+    return pair_loops_ == PairLoops::Stencil ? state_.lattice.mean_neighbours() : state_.neighbours.mean_neighbours();
+}
+
+template <int D>
 std::size_t Solver<D>::bytes() const {
-    return state_.particles.bytes() + state_.pairs.bytes() + state_.neighbours.bytes() +
-           (initial_neighbours_ ? initial_neighbours_->bytes() : 0) + state_.original_id.capacity() * sizeof(Index) * 2;
+    // Fields, pair data, lists and the stages' own buffers (gather records, the stencil's grids).
+    return state_.particles.bytes() + state_.pairs.bytes() + state_.neighbours.bytes() + state_.lattice.bytes() +
+           (initial_neighbours_ ? initial_neighbours_->bytes() : 0) + state_.original_id.capacity() * sizeof(Index) * 2 +
+           state_.stress_record.bytes() + state_.gradient_record.bytes() + state_.force_record.bytes() + pipeline_.bytes();
 }
 
 template class Solver<2>;

@@ -19,7 +19,7 @@ public:
         : store_(store), pool_(pool) {
         std::size_t k = 0;
         for (Field f : fields) {
-            if (f == Field::Neighbours) continue;
+            if (is_structure(f)) continue;
             const bool pair = field_info(f).location == Location::Pair;
             const FieldStore<D>& fs = pair ? s.pairs : s.particles;
             if (!fs.has(f)) continue;

@@ -84,9 +84,17 @@ struct MemoryModel {
     double per_pair = 0.0;
 };
 
-MemoryModel memory_model(int D, Formulation f) {
+/// A total Lagrangian run on a lattice (the stencil loops) stores no pair data: its per-particle
+/// figure holds the fields, the stencil's grids (the bounding box's cells with a margin: 1.6 per
+/// particle for the cylinder) and the frame buffers, measured on the cylinder (dx = 0.02 and
+/// 0.03 m: 1010 and 880 bytes above the base) and the punch (dx = 0.05 mm: 620).
+MemoryModel memory_model(int D, Formulation f, bool stencil) {
     MemoryModel m;
     const bool total = f == Formulation::Total;
+    if (total && stencil) {
+        m.per_particle = D == 3 ? 1200.0 : 800.0;
+        return m;
+    }
     m.per_pair = total ? 48.0 : 180.0;
     if (D == 3) m.per_particle = total ? 1500.0 : f == Formulation::Updated ? 3400.0 : 4200.0;
     else m.per_particle = total ? 600.0 : 1300.0;
@@ -302,7 +310,14 @@ RunEstimate plan_run(const SceneConfig& c, const RunLimits& limits, const Warnin
                          num(std::max(k.axis, e.particles)) +
                          " particles, more than the 2^31 - 1 that 32-bit neighbour indices address; raise it");
     e.pairs = e.particles * e.neighbours;
-    const MemoryModel m = memory_model(D, s.formulation);
+    // The scene builders lay out lattices, so the stencil runs unless the positions are jittered
+    // (resolve_pair_loops decides on the body itself).
+    if (s.pair_loops == PairLoops::Stencil && c.jitter > 0.0)
+        throw SceneError(where(c, "discretization.pair_loops") +
+                         ": \"stencil\" needs the particles on the lattice, and discretization.jitter = " +
+                         num(c.jitter) + " moves them off it (use \"auto\" or \"csr\")");
+    e.stencil = stencil_formulation(s) && s.pair_loops != PairLoops::Csr && c.jitter == 0.0;
+    const MemoryModel m = memory_model(D, s.formulation, e.stencil);
     e.bytes = m.base + e.particles * m.per_particle + e.pairs * m.per_pair;
     e.processes = std::max(1, limits.processes);
     const bool distributed = e.processes > 1;

@@ -84,6 +84,7 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("dt_control", time_step_control_name(c.settings.dt_control))
         .add("dt_safety", c.settings.dt_safety)
         .add("dt_min_factor", c.settings.dt_min_factor)
+        .add("pair_loops", pair_loops_name(c.settings.pair_loops))
         .add("kernel", kernels::kernel_name(c.settings.kernel))
         .add("spacing", c.settings.spacing)
         .add("h_over_dx", c.settings.h_over_dx)
@@ -219,7 +220,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         auto& sv = *solver;
         sum.threads = sv.threads();
         sum.dt = sv.dt();
-        sum.neighbors_mean = sv.state().neighbours.mean_neighbours();
+        sum.neighbors_mean = sv.mean_neighbours();
         sum.bytes_per_particle = sv.bytes_per_particle();  // what the API reports
 
         std::vector<std::string> cols{"time", "kinetic_energy", "strain_energy", "total_energy"};
@@ -263,7 +264,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
             const Solver<D>* out = !due ? nullptr : group ? group->gather() : &sv;  // gather: every process
             if (out && writer) {
                 const Solver<D>& osv = *out;  // the whole body (one process's, or gathered on process 0)
-                if (group && table.rows.empty()) sum.neighbors_mean = osv.state().neighbours.mean_neighbours();
+                if (group && table.rows.empty()) sum.neighbors_mean = osv.mean_neighbours();
                 const Energies e = osv.energies();
                 std::vector<double> row{sv.time(), e.kinetic, e.strain, e.total()};
                 for (const auto& p : setup.probes) row.push_back(p.eval(osv));
@@ -347,7 +348,8 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
     if (solver) {
         const auto& sv = *solver;
         const auto finite_or_null = [](double v) { return std::isfinite(v) ? v : -1.0; };
-        j.add("dt_cfl", sv.cfl_time_step())
+        j.add("pair_loops_used", pair_loops_name(sv.pair_loops()))
+            .add("dt_cfl", sv.cfl_time_step())
             .add("dt_final", sv.dt())
             .add("dt_factor_min", sv.dt_factor_min())
             .add("dt_stable_min", finite_or_null(sv.stable_time_step_min()))

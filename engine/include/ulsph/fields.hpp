@@ -29,6 +29,7 @@ enum class Field : int {
     StressCorrection, ///< Lambda = P L, the per-particle factor of the force sum
     PairWeight,       ///< per pair: w_ij = V_j W'(r_ij) / r_ij in the reference configuration
     Neighbours,       ///< the CSR neighbour lists (a structure, not an array of values)
+    Lattice,          ///< a lattice body's stencil: runs, grid and taps (State::lattice; a structure)
     // Stabilized updated Lagrangian only (METHOD.md section 6):
     HessianPairWeight,  ///< per pair: V_j (W''(r) - W'(r)/r) / r^2, the radial part of V_j HW
     HessianA,           ///< Ah_ps = sum_q A_pqs h_q, the third-order correction contracted with h
@@ -70,6 +71,7 @@ inline const FieldInfo& field_info(Field f) {
         {"stress_correction", Shape::Matrix, Location::Particle},
         {"pair_weight", Shape::Scalar, Location::Pair},
         {"neighbour_lists", Shape::Scalar, Location::Pair},
+        {"lattice_stencil", Shape::Scalar, Location::Particle},
         {"hessian_pair_weight", Shape::Scalar, Location::Pair},
         {"hessian_a_h", Shape::Matrix, Location::Particle},
         {"correction_h", Shape::Vector, Location::Particle},
@@ -88,6 +90,10 @@ template <int D>
 constexpr int component_count(Shape s) {
     return s == Shape::Scalar ? 1 : s == Shape::Vector ? D : D * D;
 }
+
+/// Fields that name a structure of the state (the neighbour lists, the lattice stencil), not arrays
+/// of the field stores: stages declare them, nothing allocates them.
+inline bool is_structure(Field f) { return f == Field::Neighbours || f == Field::Lattice; }
 
 /// View of a D-vector field: component arrays c[0..D).
 template <int D, class T = double>

@@ -65,6 +65,8 @@ public:
     const std::string& update_inputs() const { return update_inputs_; }
     bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
 
+    /// Memory the stages keep between runs (Stage::bytes).
+    std::size_t bytes() const;
     /// The fields the stages of a phase write, in stage order, each once.
     std::vector<Field> writes(Phase phase) const;
 

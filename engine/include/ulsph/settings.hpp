@@ -27,6 +27,14 @@ enum class TimeStepControl { Cfl, Operator };
 TimeStepControl time_step_control_from_name(const std::string& name);
 const char* time_step_control_name(TimeStepControl c);
 
+/// The per-step pair loops of the total Lagrangian form (METHOD.md section 4): stencils over the
+/// offsets of a lattice (a body on a lattice with equal volumes; ARCHITECTURE.md, "Lattice
+/// stencils"), or the CSR neighbour lists that serve every body. Auto takes the stencil where it
+/// applies.
+enum class PairLoops { Auto, Stencil, Csr };
+PairLoops pair_loops_from_name(const std::string& name);
+const char* pair_loops_name(PairLoops p);
+
 /// What a reference update takes as the new reference positions: the current ones (METHOD.md
 /// section 5), or their linear-MLS filter on the old reference, with F^r rebased (METHOD_STUDY.md).
 enum class ReferenceKind { Current, Filtered };
@@ -91,6 +99,7 @@ struct Settings {
     bool update_energy = false;
     /// Operator: dt <= dt_safety * 2 / omega_max of the operator in use (METHOD.md 6.3).
     TimeStepControl dt_control = TimeStepControl::Operator;
+    PairLoops pair_loops = PairLoops::Auto;  ///< discretization.pair_loops
     double dt_safety = 0.5;     ///< fraction of the leap-frog limit 2 / omega_max
     /// The run stops when the operator's bound asks for dt below this fraction of the CFL step:
     /// the reference has degenerated somewhere (its highest mode is named), and the run would
@@ -124,5 +133,9 @@ struct Settings {
     /// SettingError naming the first wrong key.
     void validate() const;
 };
+
+/// Whether the lattice stencil loops (discretization.pair_loops) apply to the formulation: total
+/// Lagrangian, whose reference never moves.
+inline bool stencil_formulation(const Settings& s) { return s.formulation == Formulation::Total; }
 
 }  // namespace ulsph

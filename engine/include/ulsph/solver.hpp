@@ -184,7 +184,12 @@ public:
     /// (empty before the first bound).
     const std::array<std::vector<double>, D>& power_vector() const { return bound_.vector(); }
 
+    /// Memory the solver holds: fields, pair data and lists, the stages' buffers.
     std::size_t bytes() const;
+    /// The pair loops that run (discretization.pair_loops resolved for the body): Stencil or Csr.
+    PairLoops pair_loops() const { return pair_loops_; }
+    /// Neighbours per particle of the reference configuration (the lists' or the lattice's).
+    double mean_neighbours() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
     const Contact<D>* contact() const { return contact_; }
     Contact<D>* contact() { return contact_; }
@@ -240,6 +245,7 @@ private:
     }
     mutable std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     TimeStepBound<D> bound_;
+    PairLoops pair_loops_ = PairLoops::Csr;
 
     std::int64_t last_update_step_ = 0;
     bool evaluated_ = false;

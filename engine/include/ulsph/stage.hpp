@@ -22,6 +22,8 @@ public:
     virtual std::string name() const = 0;
     virtual Access access() const = 0;
     virtual void run(StepContext<D>& ctx) = 0;
+    /// Memory the stage keeps between runs (gather records, grids), for Solver::bytes().
+    virtual std::size_t bytes() const { return 0; }
 
     /// A stage whose work on particle i reads and writes particle i's data only (no neighbours,
     /// no sums over particles) may say so and do that work by ranges. The pipeline then runs

@@ -147,6 +147,56 @@ private:
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
 };
 
+/// The total Lagrangian set-up on a lattice body (ARCHITECTURE.md, "Lattice stencils"), in place of
+/// NeighbourSearch and KernelCorrection: the lattice's stencil (State::lattice, lattice.hpp) and
+/// the kernel correction L_i, beta_i over its offsets (METHOD.md section 3), by
+/// kernels::stencil_correction. No neighbour lists or pair weights are stored. Fails, naming the
+/// particle, on an ill-conditioned moment matrix as KernelCorrection does.
+template <int D>
+class LatticeSetup final : public Stage<D> {
+public:
+    std::string name() const override { return "lattice_correction"; }
+    Access access() const override {
+        return {{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// DeformationGradient on a lattice body (total Lagrangian, paper eq. 9):
+/// F_i = I + [sum_o u_(i+o) (x) c_o - u_i (x) beta_i] L_i (u = x - X) by
+/// kernels::stencil_deformation_gradient, the displacements copied into the stencil's grid first.
+template <int D>
+class StencilDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum},
+                {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D> grid_;  ///< u = x - X by component on the stencil's grid
+};
+
+/// InternalForce on a lattice body (total Lagrangian, eqs. 10-11):
+/// -T_i = V [sum_o Lambda_(i+o) c_o + Lambda_i beta_i] by kernels::stencil_internal_force, Lambda
+/// copied into the stencil's grid first.
+template <int D>
+class StencilInternalForce final : public Stage<D> {
+public:
+    std::string name() const override { return "internal_force"; }
+    Access access() const override {
+        return {{Field::StressCorrection, Field::Lattice, Field::GradSum, Field::Volume}, {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D * D> grid_;  ///< Lambda by component on the stencil's grid
+};
+
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
 template <int D>
 class ReferenceInit final : public Stage<D> {

@@ -3,6 +3,7 @@
 
 #include "ulsph/distribution.hpp"
 #include "ulsph/fields.hpp"
+#include "ulsph/lattice.hpp"
 #include "ulsph/neighbours.hpp"
 #include "ulsph/settings.hpp"
 #include "ulsph/thread_pool.hpp"
@@ -21,6 +22,7 @@ struct State {
     FieldStore<D> particles;          ///< per-particle fields, internal (spatially sorted) order
     FieldStore<D> pairs;              ///< per-pair fields, indexed like neighbours.indices
     NeighbourList neighbours;
+    LatticeStencil<D> lattice;        ///< a lattice body's stencil (the lattice stages; empty otherwise)
     std::vector<Index> original_id;   ///< original_id[internal] = index in the body as given
     double time = 0.0;
     double dt = 0.0;        ///< the step from t^n to t^{n+1}

@@ -40,6 +40,7 @@ struct RunEstimate {
     double particles = 0.0;
     double neighbours = 0.0;      ///< per particle in the lattice interior (the mean is lower at surfaces)
     double pairs = 0.0;
+    bool stencil = false;         ///< the lattice stencil loops will run (no pair data stored)
     double bytes = 0.0;           ///< peak resident memory, from a measured model (plan.cpp)
     double memory_limit = 0.0;    ///< bytes
     std::string memory_limit_source;

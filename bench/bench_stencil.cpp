@@ -1,0 +1,155 @@
+// Microbenchmarks of the lattice-stencil kernels (kernels/stencil.hpp) from plain arrays: a 3-D
+// cube of ULSPH_BENCH_SIDE^3 particles (default 50^3 = 125k) on a perfect lattice in lattice order,
+// the cubic spline at h = 1.3 spacing (80 neighbours, 40 half-stencil taps), its stencil built by
+// the engine's LatticeStencil, and a small smooth deformation. Ranges go to the engine's thread pool
+// as the stages hand them ("threads" = pool size). Items are particles. Counters per particle: the
+// streamed bytes (the grid's cells once each, the particle arrays read and written: each grid value
+// is reused by the taps from cache), the flops, and their rates bytes_per_second and flops, to set
+// against bench_roofline's triad and FMA peak; taps and nonzero components of c_o.
+#include "ulsph/kernels/stencil.hpp"
+#include "ulsph/lattice.hpp"
+#include "ulsph/thread_pool.hpp"
+#include "ulsph/types.hpp"
+
+#include "bench_support.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <vector>
+
+using namespace ulsph;
+namespace k = ulsph::kernels;
+
+namespace {
+
+constexpr int D = 3;
+
+struct Cube {
+    Index n = 0;
+    LatticeStencil<D> stencil;
+    std::vector<AlignedBuffer> x, X, beta, L, F, Lambda, f, ugrid, lgrid;
+    AlignedBuffer V;
+    double cells_per_particle = 0.0;
+};
+
+using bench::in;
+using bench::out;
+using bench::pool;
+
+Cube& cube() {
+    static const std::unique_ptr<Cube> c = [] {
+        auto p = std::make_unique<Cube>();
+        Cube& t = *p;
+        const char* e = std::getenv("ULSPH_BENCH_SIDE");
+        const int side = e ? std::atoi(e) : 50;
+        const double dx = 1.0;
+        t.n = Index(side) * side * side;
+        auto field = [&](int comps, Index n) { return std::vector<AlignedBuffer>(comps, AlignedBuffer(n)); };
+        t.x = field(D, t.n), t.X = field(D, t.n), t.beta = field(D, t.n), t.L = field(D * D, t.n);
+        t.F = field(D * D, t.n), t.Lambda = field(D * D, t.n), t.f = field(D, t.n);
+        t.V.resize(t.n);
+        for (Index i = 0; i < t.n; ++i) {
+            const Index c3[3] = {i % side, (i / side) % side, i / (Index(side) * side)};
+            for (int a = 0; a < D; ++a) {
+                t.X[a][i] = dx * double(c3[a]);
+                t.x[a][i] = t.X[a][i] * (1.0 + 0.01 * a) + 0.01 * dx * std::sin(0.3 * double(i) + a);
+            }
+            for (int a = 0; a < D * D; ++a) t.Lambda[a][i] = 1e5 * (1.0 + 0.1 * std::sin(0.7 * double(i) + a));
+            t.V[i] = dx * dx * dx;
+        }
+        Settings s;
+        s.spacing = dx;
+        s.h_over_dx = 1.3;
+        VecView<D, const double> Xv;
+        for (int a = 0; a < D; ++a) Xv.c[a] = t.X[a].data();
+        t.stencil.build(Xv, t.V.data(), t.n, s);
+        const k::Stencil<D> st = t.stencil.view();
+        t.ugrid = field(D, st.cells);
+        t.lgrid = field(D * D, st.cells);
+        t.cells_per_particle = double(st.cells) / double(t.n);
+        k::CorrectionOutputs<D> o;
+        o.L = out<D * D>(t.L);
+        o.beta = out<D>(t.beta);
+        std::vector<double> cond(std::size_t(t.n));
+        o.condition = cond.data();
+        k::stencil_correction<D>(st, t.stencil.particle_of_cell(), k::CorrectionOptions{}, {0, t.n}, o, nullptr);
+        k::stencil_pack<D>(st, in<D>(t.x).data(), in<D>(t.X).data(), D, {0, t.n}, out<D>(t.ugrid).data());
+        k::stencil_pack<D>(st, in<D * D>(t.Lambda).data(), nullptr, D * D, {0, t.n}, out<D * D>(t.lgrid).data());
+        return p;
+    }();
+    return *c;
+}
+
+template <class Body>
+void run(benchmark::State& bs, double bytes_per_particle, double flops_per_particle, Body&& body) {
+    Cube& t = cube();
+    ThreadPool& tp = pool(int(bs.range(0)));
+    for (auto _ : bs) {
+        tp.for_ranges(t.n, [&](Index b, Index e) { body(b, e); });
+        benchmark::ClobberMemory();
+    }
+    const double n = double(t.n);
+    bs.SetItemsProcessed(std::int64_t(bs.iterations()) * t.n);
+    bs.counters["taps"] = double(t.stencil.taps());
+    bs.counters["neighbours_per_particle"] = t.stencil.mean_neighbours() > 0 ? t.stencil.mean_neighbours() : 2.0 * double(t.stencil.taps());
+    bs.counters["cells_per_particle"] = t.cells_per_particle;
+    bs.counters["bytes_per_particle"] = bytes_per_particle;
+    bs.counters["flops_per_particle"] = flops_per_particle;
+    bs.counters["bytes_per_second"] = benchmark::Counter(double(bs.iterations()) * n * bytes_per_particle, benchmark::Counter::kIsRate);
+    bs.counters["flops"] = benchmark::Counter(double(bs.iterations()) * n * flops_per_particle, benchmark::Counter::kIsRate);
+}
+
+double nonzero() { return double(cube().stencil.nonzero_components()); }
+double taps() { return double(cube().stencil.taps()); }
+
+void BM_StencilPackDisplacement(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // x and X read, u written (a cell per particle in the grid).
+    run(bs, 8.0 * 3 * D, D, [&](Index b, Index e) {
+        k::stencil_pack<D>(st, in<D>(t.x).data(), in<D>(t.X).data(), D, {b, e}, out<D>(t.ugrid).data());
+    });
+}
+void BM_StencilDeformationGradient(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // The grid of u (its cells), beta and L read, F written; per half-tap D differences and 2 flops
+    // per nonzero component and row, then A = acc - u beta^T and F = I + A L.
+    const double bytes = 8.0 * (D * t.cells_per_particle + D + D * D + D * D);
+    const double flops = D * taps() + 2.0 * D * nonzero() + 2.0 * D * D + 2.0 * D * D * D;
+    run(bs, bytes, flops, [&](Index b, Index e) {
+        k::stencil_deformation_gradient<D>(st, in<D>(t.ugrid), in<D>(t.beta), in<D * D>(t.L), {}, {b, e},
+                                           out<D * D>(t.F));
+    });
+}
+void BM_StencilPackStress(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    run(bs, 8.0 * 2 * D * D, 0.0, [&](Index b, Index e) {
+        k::stencil_pack<D>(st, in<D * D>(t.Lambda).data(), nullptr, D * D, {b, e}, out<D * D>(t.lgrid).data());
+    });
+}
+void BM_StencilInternalForce(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // Lambda's grid, beta and V read, f written; per half-tap and nonzero component D differences
+    // and FMAs, then the sums, the self term and V.
+    const double bytes = 8.0 * (D * D * t.cells_per_particle + D + 1 + D);
+    const double flops = 3.0 * D * nonzero() + 2.0 * D * D + 2.0 * D;
+    run(bs, bytes, flops, [&](Index b, Index e) {
+        k::stencil_internal_force<D>(st, in<D * D>(t.lgrid), in<D>(t.beta), t.V.data(), {b, e}, out<D>(t.f));
+    });
+}
+
+}  // namespace
+
+#define ULSPH_BENCH(name) BENCHMARK(name)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()
+ULSPH_BENCH(BM_StencilPackDisplacement);
+ULSPH_BENCH(BM_StencilDeformationGradient);
+ULSPH_BENCH(BM_StencilPackStress);
+ULSPH_BENCH(BM_StencilInternalForce);
+BENCHMARK_MAIN();

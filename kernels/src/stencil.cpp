@@ -1,0 +1,309 @@
+// The lattice-stencil kernels of stencil.hpp on xsimd batches (8 lanes with AVX-512, 4 with AVX2).
+// A range of particles is cut at the runs; a run of at least one register's width is covered by
+// whole registers, the last one ending at the run's end (it overlaps the one before and writes
+// the same bits again), so every load and store of particle data stays inside the run. A shorter
+// run goes through a register-sized copy of its inputs and outputs. Each tap class is a loop of its
+// own with its nonzero components fixed at compile time, so no FMA is spent on a zero of c_o.
+#include "ulsph/kernels/stencil.hpp"
+
+#include <xsimd/xsimd.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+namespace ulsph::kernels {
+
+namespace {
+
+using B = xsimd::batch<double>;
+constexpr std::int64_t W = static_cast<std::int64_t>(B::size);
+
+/// The runs' parts inside r, each as (run, first particle, past the last).
+template <class Body>
+void for_run_parts(const StencilRun* runs, std::int64_t count, ParticleRange r, Body&& body) {
+    // The first run that ends after r.begin.
+    const StencilRun* first =
+        std::upper_bound(runs, runs + count, r.begin, [](std::int64_t p, const StencilRun& run) { return p < run.particle + run.length; });
+    for (const StencilRun* run = first; run != runs + count && run->particle < r.end; ++run) {
+        const std::int64_t b = std::max(r.begin, run->particle), e = std::min(r.end, run->particle + run->length);
+        if (b < e) body(*run, b, e);
+    }
+}
+
+/// Registers over particles [b, e) of `run`: body(first particle, its cell, whole) for every
+/// register-sized block, with whole = false for one block of e - b < W particles (the caller
+/// then works on copies of W values).
+template <class Body>
+void for_blocks(const StencilRun& run, std::int64_t b, std::int64_t e, Body&& body) {
+    const std::int64_t to_cell = run.cell - run.particle;
+    if (e - b < W) {
+        body(b, b + to_cell, false);
+        return;
+    }
+    for (std::int64_t p = b;; p += W) {
+        const std::int64_t q = std::min(p, e - W);
+        body(q, q + to_cell, true);
+        if (q == e - W) break;
+    }
+}
+
+/// Pointers to the W values of particle p (whole) or to copies of the e - p valid ones, zero-padded.
+template <std::size_t N>
+struct Lanes {
+    alignas(64) double copy[N][W];
+    std::array<const double*, N> in;
+    void gather(const std::array<const double*, N>& src, std::int64_t p, std::int64_t count, bool whole) {
+        for (std::size_t k = 0; k < N; ++k) {
+            if (whole) {
+                in[k] = src[k] + p;
+                continue;
+            }
+            for (std::int64_t l = 0; l < W; ++l) copy[k][l] = l < count ? src[k][p + l] : 0.0;
+            in[k] = copy[k];
+        }
+    }
+};
+
+template <std::size_t N>
+void store(const std::array<double*, N>& dst, std::int64_t p, std::int64_t count, bool whole, const B (&v)[N]) {
+    for (std::size_t k = 0; k < N; ++k) {
+        if (whole) {
+            v[k].store_unaligned(dst[k] + p);
+            continue;
+        }
+        alignas(64) double t[W];
+        v[k].store_aligned(t);
+        for (std::int64_t l = 0; l < count; ++l) dst[k][p + l] = t[l];
+    }
+}
+
+inline B at(const double* grid, std::int64_t cell) { return B::load_unaligned(grid + cell); }
+
+/// Every register of the particles of r: body(p, g, in, count, whole) with p the register's first
+/// particle and g its cell, `in` the W values of the N particle arrays `src` there (or copies of
+/// the count = e - p valid ones, whole = false), acc zeroed for the taps' sums.
+template <int D, std::size_t N, class Body>
+void for_registers(const Stencil<D>& st, ParticleRange r, const std::array<const double*, N>& src, Body&& body) {
+    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t e) {
+        for_blocks(run, b, e, [&](std::int64_t p, std::int64_t g, bool whole) {
+            Lanes<N> in;
+            in.gather(src, p, e - p, whole);
+            B acc[D][D];
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) acc[a][c] = B(0.0);
+            body(p, g, in, e - p, whole, acc);
+        });
+    });
+}
+
+/// acc[a][c] += (x_a(i+o) - x_a(i-o)) c_o[c] over the taps of class Mask.
+template <int D, unsigned Mask>
+inline void gradient_class(const Stencil<D>& st, VecIn<D> xg, std::int64_t g, B (&acc)[D][D]) {
+    for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
+        const std::int64_t d = st.delta[t];
+        B diff[D];
+        for (int a = 0; a < D; ++a) diff[a] = at(xg[a], g + d) - at(xg[a], g - d);
+        for (int c = 0; c < D; ++c) {
+            if (!((Mask >> c) & 1u)) continue;
+            const B cc(st.c[c][t]);
+            for (int a = 0; a < D; ++a) acc[a][c] = xsimd::fma(diff[a], cc, acc[a][c]);
+        }
+    }
+}
+
+/// acc[a][c] += (Lambda_ac(i+o) - Lambda_ac(i-o)) c_o[c] over the taps of class Mask.
+template <int D, unsigned Mask>
+inline void force_class(const Stencil<D>& st, MatIn<D> Lg, std::int64_t g, B (&acc)[D][D]) {
+    for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
+        const std::int64_t d = st.delta[t];
+        for (int c = 0; c < D; ++c) {
+            if (!((Mask >> c) & 1u)) continue;
+            const B cc(st.c[c][t]);
+            for (int a = 0; a < D; ++a)
+                acc[a][c] = xsimd::fma(at(Lg[D * a + c], g + d) - at(Lg[D * a + c], g - d), cc, acc[a][c]);
+        }
+    }
+}
+
+template <int D, template <int, unsigned> class Class, class... Args>
+inline void every_class(Args&&... args) {
+    [&]<unsigned... M>(std::integer_sequence<unsigned, M...>) { (Class<D, M + 1>::run(args...), ...); }
+    (std::make_integer_sequence<unsigned, (1u << D) - 1>{});
+}
+
+template <int D, unsigned Mask>
+struct GradientClass {
+    static void run(const Stencil<D>& st, VecIn<D> xg, std::int64_t g, B (&acc)[D][D]) { gradient_class<D, Mask>(st, xg, g, acc); }
+};
+template <int D, unsigned Mask>
+struct ForceClass {
+    static void run(const Stencil<D>& st, MatIn<D> Lg, std::int64_t g, B (&acc)[D][D]) { force_class<D, Mask>(st, Lg, g, acc); }
+};
+
+}  // namespace
+
+template <int D>
+void stencil_pack(const Stencil<D>& st, const double* const* particles, const double* const* minus, int count,
+                  ParticleRange r, double* const* grid) {
+    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t e) {
+        const std::int64_t cell = run.cell + (b - run.particle);
+        for (int k = 0; k < count; ++k) {
+            if (!minus) {
+                std::copy(particles[k] + b, particles[k] + e, grid[k] + cell);
+                continue;
+            }
+            const double* p = particles[k];
+            const double* m = minus[k];
+            double* g = grid[k] + cell - b;
+            for (std::int64_t i = b; i < e; ++i) g[i] = p[i] - m[i];
+        }
+    });
+}
+
+template <int D>
+void stencil_deformation_gradient(const Stencil<D>& st, VecIn<D> ug, VecIn<D> beta, MatIn<D> L, MatIn<D> Fr,
+                                  ParticleRange r, MatOut<D> F) {
+    constexpr std::size_t nin = D + D * D;
+    std::array<const double*, nin> src{};
+    for (int a = 0; a < D; ++a) src[a] = beta[a];
+    for (int k = 0; k < D * D; ++k) src[D + k] = L[k];
+    std::array<const double*, D * D> frs{};
+    const bool updated = Fr[0] != nullptr;
+    for (int k = 0; k < D * D; ++k) frs[k] = Fr[k];
+    std::array<double*, D * D> dst{};
+    for (int k = 0; k < D * D; ++k) dst[k] = F[k];
+    for_registers<D>(st, r, src, [&](std::int64_t p, std::int64_t g, const Lanes<nin>& in, std::int64_t count, bool whole,
+                                     B (&acc)[D][D]) {
+            every_class<D, GradientClass>(st, ug, g, acc);
+            // A = sum_o u_(i+o) (x) c_o - u_i (x) beta_i, then F = I + A L (times F^r).
+            B A[D][D];
+            for (int a = 0; a < D; ++a) {
+                const B ui = at(ug[a], g);
+                for (int c = 0; c < D; ++c) A[a][c] = xsimd::fnma(ui, B::load_unaligned(in.in[c]), acc[a][c]);
+            }
+            B out[D * D];
+            for (int a = 0; a < D; ++a)
+                for (int c = 0; c < D; ++c) {
+                    B v(a == c ? 1.0 : 0.0);
+                    for (int k = 0; k < D; ++k) v = xsimd::fma(A[a][k], B::load_unaligned(in.in[D + D * k + c]), v);
+                    out[D * a + c] = v;
+                }
+            if (updated) {
+                Lanes<D * D> fr;
+                fr.gather(frs, p, count, whole);
+                B f[D * D];
+                for (int k = 0; k < D * D; ++k) f[k] = out[k];
+                for (int a = 0; a < D; ++a)
+                    for (int c = 0; c < D; ++c) {
+                        B v = f[D * a] * B::load_unaligned(fr.in[c]);
+                        for (int k = 1; k < D; ++k) v = xsimd::fma(f[D * a + k], B::load_unaligned(fr.in[D * k + c]), v);
+                        out[D * a + c] = v;
+                    }
+            }
+            store<D * D>(dst, p, count, whole, out);
+    });
+}
+
+template <int D>
+void stencil_internal_force(const Stencil<D>& st, MatIn<D> Lg, VecIn<D> beta, const double* V, ParticleRange r,
+                            VecOut<D> f) {
+    constexpr std::size_t nin = D + 1;
+    std::array<const double*, nin> src{};
+    for (int a = 0; a < D; ++a) src[a] = beta[a];
+    src[D] = V;
+    std::array<double*, D> dst{};
+    for (int a = 0; a < D; ++a) dst[a] = f[a];
+    for_registers<D>(st, r, src, [&](std::int64_t p, std::int64_t g, const Lanes<nin>& in, std::int64_t count, bool whole,
+                                     B (&acc)[D][D]) {
+            every_class<D, ForceClass>(st, Lg, g, acc);
+            B out[D];
+            const B Vi = B::load_unaligned(in.in[D]);
+            for (int a = 0; a < D; ++a) {
+                B sum = acc[a][0], self = at(Lg[D * a], g) * B::load_unaligned(in.in[0]);
+                for (int c = 1; c < D; ++c) {
+                    sum = sum + acc[a][c];
+                    self = xsimd::fma(at(Lg[D * a + c], g), B::load_unaligned(in.in[c]), self);
+                }
+                out[a] = Vi * (sum + self);
+            }
+            store<D>(dst, p, count, whole, out);
+    });
+}
+
+/// f(j, sign, t) for the lattice neighbours j of the particle at cell g: the tap t (sign +1: j at
+/// k + o, dX_ij = dX_o) and its opposite (sign -1), both halves in tap order.
+template <int D, class F>
+void for_neighbours(const Stencil<D>& st, const std::int32_t* particle_of_cell, std::int64_t g, F&& f) {
+    const std::int64_t taps = st.taps();
+    for (int side = 0; side < 2; ++side)
+        for (std::int64_t t = 0; t < taps; ++t) {
+            const std::int32_t j = particle_of_cell[g + (side == 0 ? st.delta[t] : -st.delta[t])];
+            if (j >= 0) f(j, side == 0 ? 1.0 : -1.0, t);
+        }
+}
+
+template <int D>
+void stencil_correction(const Stencil<D>& st, const std::int32_t* particle_of_cell, const CorrectionOptions& o,
+                        ParticleRange r, const CorrectionOutputs<D>& out, std::int32_t* neighbours) {
+    constexpr Sym<D> sym;
+    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t e) {
+        for (std::int64_t i = b; i < e; ++i) {
+            CorrectionMoments<D> m;
+            std::int32_t count = 0;
+            for_neighbours<D>(st, particle_of_cell, run.cell + (i - run.particle), [&](std::int32_t, double sign, std::int64_t t) {
+                ++count;
+                double dX[D];
+                for (int a = 0; a < D; ++a) dX[a] = sign * st.dX[a][t];
+                for (int k = 0; k < Sym<D>::n2; ++k) {
+                    const auto [pa, qa] = sym.two[static_cast<std::size_t>(k)];
+                    m.M2[static_cast<std::size_t>(k)] += st.w[t] * dX[pa] * dX[qa];
+                }
+                for (int a = 0; a < D; ++a) m.beta[static_cast<std::size_t>(a)] += st.w[t] * dX[a];
+                m.sw += st.w[t];
+            });
+            finish_correction<D>(m, 0.0, 0.0, o, i, out);
+            if (neighbours) neighbours[i] = count;
+        }
+    });
+}
+
+template <int D>
+void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_of_cell, const Kernel<D>& kernel,
+                            VecIn<D> x, MatIn<D> F, ParticleRange r, double* e) {
+    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t end) {
+        for (std::int64_t i = b; i < end; ++i) {
+            double num = 0.0, den = 0.0;
+            for_neighbours<D>(st, particle_of_cell, run.cell + (i - run.particle), [&](std::int32_t j, double sign, std::int64_t t) {
+                // X_j - X_i = -sign dX_o.
+                const double W = kernel.value(st.r[t]);
+                double err2 = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    double v = x[a][j] - x[a][i];
+                    for (int c = 0; c < D; ++c) v += F[D * a + c][i] * sign * st.dX[c][t];
+                    err2 += v * v;
+                }
+                num += W * std::sqrt(err2);
+                den += W * st.r[t];
+            });
+            e[i] = den > 0.0 ? num / den : 0.0;
+        }
+    });
+}
+
+#define ULSPH_INSTANTIATE(D)                                                                                          \
+    template void stencil_pack<D>(const Stencil<D>&, const double* const*, const double* const*, int, ParticleRange,  \
+                                  double* const*);                                                                   \
+    template void stencil_deformation_gradient<D>(const Stencil<D>&, VecIn<D>, VecIn<D>, MatIn<D>, MatIn<D>,         \
+                                                  ParticleRange, MatOut<D>);                                         \
+    template void stencil_internal_force<D>(const Stencil<D>&, MatIn<D>, VecIn<D>, const double*, ParticleRange,     \
+                                            VecOut<D>);                                                              \
+    template void stencil_correction<D>(const Stencil<D>&, const std::int32_t*, const CorrectionOptions&,            \
+                                        ParticleRange, const CorrectionOutputs<D>&, std::int32_t*);                  \
+    template void stencil_mode_indicator<D>(const Stencil<D>&, const std::int32_t*, const Kernel<D>&, VecIn<D>,      \
+                                            MatIn<D>, ParticleRange, double*);
+ULSPH_INSTANTIATE(2)
+ULSPH_INSTANTIATE(3)
+#undef ULSPH_INSTANTIATE
+
+}  // namespace ulsph::kernels
