@@ -99,6 +99,7 @@ void stabilized_gradient(PairLists pl, const double* w, const double* wa, const 
     constexpr int S = stabilized_gradient_record::stride;
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
+        detail::prefetch_pairs(w, wa, pl.indices, b, e);
         const double* qi = rec + S * i;
         double f0i[D][D], acc[D][D];
         for (int a = 0; a < D; ++a)
@@ -268,6 +269,7 @@ void stabilized_stress_factor(PairLists pl, const double* w, const double* rec, 
     namespace fr = stabilized_force_record;
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
+        detail::prefetch_pairs(w, nullptr, pl.indices, b, e);
         const double* qi = rec + S * i;
         double Q[D][D];  // sum_j w_ij (dX_ij . l_j) P_j
 #if ULSPH_STAB_AVX512
@@ -375,6 +377,7 @@ void stabilized_force(PairLists pl, const double* w, const double* wa, const dou
     namespace fr = stabilized_force_record;
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
+        detail::prefetch_pairs(w, wa, pl.indices, b, e);
         const double* qi = rec + S * i;
         // Per row a: plain = sum_j w Lambda'_j dX, rsum = sum_j w (P_j 1), pd = sum_j wa (dX.1) P_j dX,
         // gd = sum_j Gamma_j dX.

@@ -95,6 +95,7 @@ void deformation_gradient(PairLists pl, const double* w, const double* rec, MatI
     constexpr int S = gradient_record::stride;
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
+        detail::prefetch_pairs(w, nullptr, pl.indices, b, e);
         double A[D][D];
 #if ULSPH_KERNELS_AVX512
         // One record per register: d = [x_j - x_i, 0, X_j - X_i, 0], A[a][c] = -sum w d_a d_{4+c}.
@@ -202,6 +203,7 @@ void internal_force(PairLists pl, const double* w, const double* rec, VecIn<D> b
     constexpr int S = force_record::stride;
     for (std::int64_t i = r.begin; i < r.end; ++i) {
         const std::int64_t b = pl.offsets[i], e = pl.offsets[i + 1];
+        detail::prefetch_pairs(w, nullptr, pl.indices, b, e);
         const double* qi = rec + S * i;
         double acc[D];
 #if ULSPH_KERNELS_AVX512
