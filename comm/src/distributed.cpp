@@ -216,7 +216,10 @@ void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& hal
         p.insert_before(Phase::Update, "reference_update",
                         std::make_unique<HaloExchange<D>>("halo_gradient", std::vector<Field>{Field::DefGrad}, halo, c, 107));
     if (settings.formulation != Formulation::Stabilized) {
-        p.insert_before(Phase::Evaluate, "internal_force",
+        // The force pass reads the neighbours' Lambda: on a lattice part it is the stencil's.
+        const auto evaluate = p.stage_names(Phase::Evaluate);
+        const bool stencil = std::find(evaluate.begin(), evaluate.end(), "stencil_internal_force") != evaluate.end();
+        p.insert_before(Phase::Evaluate, stencil ? "stencil_internal_force" : "internal_force",
                         std::make_unique<HaloExchange<D>>(
                             "halo_stress", std::vector<Field>{Field::StressCorrection}, halo, c, 102,
                             [](State<D>& s, Index i) {

@@ -168,7 +168,7 @@ public:
 template <int D>
 class StencilDeformationGradient final : public Stage<D> {
 public:
-    std::string name() const override { return "deformation_gradient"; }
+    std::string name() const override { return "stencil_deformation_gradient"; }
     Access access() const override {
         return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum},
                 {Field::DefGrad}};
@@ -186,7 +186,7 @@ private:
 template <int D>
 class StencilInternalForce final : public Stage<D> {
 public:
-    std::string name() const override { return "internal_force"; }
+    std::string name() const override { return "stencil_internal_force"; }
     Access access() const override {
         return {{Field::StressCorrection, Field::Lattice, Field::GradSum, Field::Volume}, {Field::Force}};
     }
