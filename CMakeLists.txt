@@ -77,7 +77,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp and cluster.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp, cluster.cpp and stress.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -97,6 +97,7 @@ add_library(ulsph_engine
   engine/src/updates.cpp
   engine/src/solver.cpp
   kernels/src/total_lagrangian.cpp
+  kernels/src/stress.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/cluster.cpp
@@ -114,6 +115,8 @@ target_link_libraries(ulsph_engine PUBLIC Eigen3::Eigen Threads::Threads PRIVATE
 target_include_directories(ulsph_engine PRIVATE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/kernels/reference>)
 # The SIMD and scalar distance tests must round alike (see the file's head): no fused multiply-add.
 set_source_files_properties(engine/src/neighbours.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# GCC 12 reports its own _mm512_undefined_epi32 as uninitialized where xsimd's log shifts 64-bit lanes.
+set_source_files_properties(kernels/src/stress.cpp PROPERTIES COMPILE_OPTIONS -Wno-uninitialized)
 
 # ulsph::io: scene files, the runner, the writers (history, VTU frames, summary.json).
 add_library(ulsph_io

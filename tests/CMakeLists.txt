@@ -41,7 +41,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
     string(REPLACE "-" "_" tag ${isa})
     add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp test_cluster_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp)
+      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stress.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
       ${PROJECT_SOURCE_DIR}/kernels/reference)
     target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen xsimd ulsph_test_main ulsph_warnings)

@@ -5,6 +5,7 @@
 #include <doctest/doctest.h>
 
 #include <cstring>
+#include <memory>
 #include <random>
 
 using namespace ulsph;
@@ -29,6 +30,17 @@ double max_rel_diff(const std::vector<double>& a, const std::vector<double>& b) 
     for (std::size_t k = 0; k < a.size(); ++k) scale = std::max(scale, std::abs(a[k]));
     for (std::size_t k = 0; k < a.size(); ++k) d = std::max(d, std::abs(a[k] - b[k]));
     return d / scale;
+}
+
+/// A spinning stabilized block after 11 steps with an update every 3.
+std::unique_ptr<Solver<3>> spun_stabilized_block() {
+    const double dx = 0.01;
+    auto body = test::block<3>({8, 7, 6}, dx, 0.2);
+    for (const auto& x : body.position) body.velocity.push_back(Vec<3>(10.0 * x[2], 0.0, -10.0 * x[0]));
+    auto solver = std::make_unique<Solver<3>>(body, test::settings(dx, Formulation::Stabilized), 2);
+    for (int k = 0; k < 11; ++k) solver->step();
+    solver->evaluate();
+    return solver;
 }
 
 }  // namespace
@@ -116,12 +128,8 @@ TEST_CASE("updated and stabilized runs are bitwise identical with 1 and 2 thread
 TEST_CASE("stabilized: the stages' once-per-reference records equal records packed afresh, after updates") {
     // 11 steps with an update every 3: the pipeline's stages packed x^r, V^r and l at the last
     // update and reused them since; stages made now pack everything from the state. Same bits.
-    const double dx = 0.01;
-    auto body = test::block<3>({8, 7, 6}, dx, 0.2);
-    for (const auto& x : body.position) body.velocity.push_back(Vec<3>(10.0 * x[2], 0.0, -10.0 * x[0]));
-    Solver<3> solver(body, test::settings(dx, Formulation::Stabilized), 2);
-    for (int k = 0; k < 11; ++k) solver.step();
-    solver.evaluate();
+    const auto spun = spun_stabilized_block();
+    const Solver<3>& solver = *spun;
     CHECK(solver.state().reference_generation == 4);  // set-up and the updates at steps 3, 6, 9
     State<3> fresh = solver.state();
     fresh.stress_record = AlignedBuffer();
@@ -135,6 +143,35 @@ TEST_CASE("stabilized: the stages' once-per-reference records equal records pack
         for (int a = 0; a < comps; ++a)
             CHECK(std::memcmp(fresh.particles.component(f, a), solver.state().particles.component(f, a),
                               sizeof(double) * std::size_t(fresh.n)) == 0);
+    }
+}
+
+TEST_CASE("stress stage: the SIMD kernel and its scalar twin (simd = false) agree to 1e-13 after updates") {
+    const auto spun = spun_stabilized_block();
+    const Solver<3>& solver = *spun;
+    State<3> twin = solver.state();
+    ThreadPool pool(2);
+    StepContext<3> ctx{twin, pool, solver.settings()};
+    StressUpdate<3>(make_material(solver.settings().material), true, true, false).run(ctx);
+    // Relative to the size of each particle's terms, mu |F| (V^0/V^r) |F^r| (times |L| for Lambda):
+    // the spinning block barely strains, so P is a small difference of them (kappa (J - 1) with
+    // J - 1 cancelling), and both forms round the terms.
+    const auto& ps = twin.particles;
+    const double mu = solver.settings().material.shear_modulus;
+    for (Field f : {Field::Piola, Field::StressCorrection}) {
+        double worst = 0.0;
+        bool differ = false;
+        for (Index i = 0; i < twin.n; ++i) {
+            double scale = mu * ps.mat(Field::DefGrad).get(i).norm() * ps.mat(Field::RefDefGrad).get(i).norm() *
+                           ps.scalar(Field::Volume)[i] / ps.scalar(Field::RefVolume)[i];
+            if (f == Field::StressCorrection) scale *= ps.mat(Field::Correction).get(i).norm();
+            const Mat<3> d = solver.state().particles.mat(f).get(i) - ps.mat(f).get(i);
+            worst = std::max(worst, d.cwiseAbs().maxCoeff() / scale);
+            differ = differ || d != Mat<3>::Zero();
+        }
+        MESSAGE(std::string(field_info(f).name), ": SIMD against the twin ", worst, " of the terms");
+        CHECK(differ);  // the twin ran: its round-off differs
+        CHECK(worst < 1e-13);
     }
 }
 

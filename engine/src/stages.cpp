@@ -3,6 +3,7 @@
 #include "loop_helpers.hpp"
 #include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
+#include "ulsph/kernels/total_lagrangian_reference.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -88,7 +89,8 @@ void StressUpdate<D>::run(StepContext<D>& ctx) {
             return ctx.pool.template reduce<Index>(
                 s.owned_begin, s.owned_end(), Index(-1),
                 [&](Index b, Index e) {
-                    return kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what);
+                    return simd_ ? kernels::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what)
+                                 : kernels::reference::stress<D>(law, F, L, ref, {b, e}, Lambda, Pout, prec, what);
                 },
                 [](Index acc, Index part) { return acc >= 0 ? acc : part; });
         },

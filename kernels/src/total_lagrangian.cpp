@@ -9,9 +9,6 @@
 #include "ulsph/kernels/total_lagrangian.hpp"
 
 #include "records.hpp"
-#include "ulsph/kernels/material.hpp"
-
-#include <cmath>
 
 #if defined(__AVX512F__)
 #define ULSPH_KERNELS_AVX512 1
@@ -162,40 +159,6 @@ void deformation_gradient(PairLists pl, const double* w, const double* rec, MatI
     }
 }
 
-template <int D, class Law>
-std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState<D>& ref, ParticleRange r,
-                    MatOut<D> Lambda, MatOut<D> P, double* force_rec, StressRecord what) {
-    using M = Mat<D>;
-    auto get = [](MatIn<D> m, std::int64_t i) {
-        M v;
-        for (int a = 0; a < D; ++a)
-            for (int c = 0; c < D; ++c) v(a, c) = m[D * a + c][i];
-        return v;
-    };
-    auto put = [&](const M& lam, const M& p, std::int64_t i) {
-        for (int a = 0; a < D; ++a)
-            for (int c = 0; c < D; ++c) {
-                Lambda[D * a + c][i] = lam(a, c);
-                if (P[0]) P[D * a + c][i] = p(a, c);
-                if (force_rec) force_rec[force_record::stride * i + 4 * a + c] = what == StressRecord::Piola ? p(a, c) : lam(a, c);
-            }
-    };
-    std::int64_t first = -1;
-    for (std::int64_t i = r.begin; i < r.end; ++i) {
-        const M Fi = get(F, i);
-        const double J = Fi.determinant();
-        if (!(J > 0.0) || !std::isfinite(J) || !Fi.allFinite()) {
-            if (first < 0) first = i;
-            put(M::Zero(), M::Zero(), i);
-            continue;
-        }
-        M Pi = law.template piola<D>(Fi, J, Fi.inverse());
-        if (ref.Fr[0]) Pi = (Pi * get(ref.Fr, i).transpose() * (ref.V0[i] / ref.Vr[i])).eval();
-        put(Pi * get(L, i), Pi, i);
-    }
-    return first;
-}
-
 template <int D>
 void internal_force(PairLists pl, const double* w, const double* rec, VecIn<D> beta, const double* V,
                     ParticleRange r, VecOut<D> f) {
@@ -281,12 +244,6 @@ void internal_force(PairLists pl, const double* w, const double* rec, VecIn<D> b
     template void force_record::pack_stress<D>(MatIn<D>, ParticleRange, double*);                                 \
     template void deformation_gradient<D>(PairLists, const double*, const double*, MatIn<D>, MatIn<D>,            \
                                           ParticleRange, MatOut<D>);                                              \
-    template std::int64_t stress<D, NearlyIncompressibleNeoHookean>(                                              \
-        const NearlyIncompressibleNeoHookean&, MatIn<D>, MatIn<D>, const ReferenceState<D>&, ParticleRange,       \
-        MatOut<D>, MatOut<D>, double*, StressRecord);                                                             \
-    template std::int64_t stress<D, CompressibleNeoHookean>(const CompressibleNeoHookean&, MatIn<D>, MatIn<D>,    \
-                                                            const ReferenceState<D>&, ParticleRange, MatOut<D>,   \
-                                                            MatOut<D>, double*, StressRecord);                    \
     template void internal_force<D>(PairLists, const double*, const double*, VecIn<D>, const double*,             \
                                     ParticleRange, VecOut<D>);
 ULSPH_INSTANTIATE(2)

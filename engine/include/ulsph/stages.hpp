@@ -102,13 +102,14 @@ void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F
 /// Updated Lagrangian: the stress relative to the reference, P^r = (V^0 / V^r) P(F) F^rT
 /// (= det(f) sigma f^-T = P F^rT / det F^r when V^r = det(F^r) V^0, section 5), so that
 /// V^r P^r = V^0 P F^rT and the force is the exact gradient of sum V^0 Psi(F) for any V^r. Stops the run at J <= 0 or a non-finite F, naming the
-/// particle.
+/// particle. The kernel is kernels::stress (SIMD over particles, xsimd); `simd = false` selects its
+/// scalar twin (kernels/reference/, Eigen) that the tests compare against.
 template <int D>
 class StressUpdate final : public Stage<D> {
 public:
     /// updated: read F^r; store_piola: also write P^r (the stabilized force needs it).
-    explicit StressUpdate(Material material, bool updated = false, bool store_piola = false)
-        : material_(material), updated_(updated), store_piola_(store_piola) {}
+    explicit StressUpdate(Material material, bool updated = false, bool store_piola = false, bool simd = true)
+        : material_(material), updated_(updated), store_piola_(store_piola), simd_(simd) {}
     std::string name() const override { return "stress"; }
     Access access() const override {
         Access a{{Field::DefGrad, Field::Correction}, {Field::StressCorrection}};
@@ -120,7 +121,7 @@ public:
 
 private:
     Material material_;
-    bool updated_, store_piola_;
+    bool updated_, store_piola_, simd_;
 };
 
 /// Internal force in gather form (METHOD.md sections 4-5, paper eq. 10-11):

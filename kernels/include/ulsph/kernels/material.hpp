@@ -10,6 +10,15 @@ namespace ulsph::kernels {
 
 template <int D> using Mat = Eigen::Matrix<double, D, D, Eigen::ColMajor | Eigen::DontAlign>;
 
+/// The first Piola stress of both laws written as P = a F + b cof F (cof F = J F^-T, the cofactor
+/// matrix), with the coefficients a, b functions of J and tr C alone: the form the SIMD stress of
+/// total_lagrangian.hpp evaluates on batches of particles. T is double or an xsimd batch (its log
+/// and exp are found by argument-dependent lookup, so this header does not need xsimd).
+template <class T>
+struct PiolaCoefficients {
+    T a, b;
+};
+
 /// tr(C) of the full 3-D deformation: plane strain adds F33^2 = 1.
 template <int D>
 inline double trace_C(const Mat<D>& F) {
@@ -29,6 +38,14 @@ struct NearlyIncompressibleNeoHookean {
         const Mat<D> FinvT = Finv.transpose();
         const double j23 = std::pow(J, -2.0 / 3.0);
         return mu * j23 * (F - (trace_C<D>(F) / 3.0) * FinvT) + kappa * J * (J - 1.0) * FinvT;
+    }
+    /// piola() as a F + b cof F: a = mu J^-2/3, b = kappa (J - 1) - a tr C / (3 J), with
+    /// J^-2/3 = exp(-2/3 ln J) (xsimd's pow is that with checks for negative and integer powers).
+    template <class T>
+    PiolaCoefficients<T> piola_coefficients(const T& J, const T& trC) const {
+        using std::exp, std::log;
+        const T a = mu * exp((-2.0 / 3.0) * log(J));
+        return {a, kappa * (J - 1.0) - a * trC / (3.0 * J)};
     }
     template <int D>
     Mat<D> cauchy(const Mat<D>& F) const {
@@ -62,6 +79,13 @@ struct CompressibleNeoHookean {
     Mat<D> piola(const Mat<D>& F, double J, const Mat<D>& Finv) const {
         const Mat<D> FinvT = Finv.transpose();
         return mu * (F - FinvT) + lambda * std::log(J) * FinvT;
+    }
+    /// piola() as a F + b cof F: a = mu, b = (lambda ln J - mu) / J.
+    template <class T>
+    PiolaCoefficients<T> piola_coefficients(const T& J, const T& trC) const {
+        using std::log;
+        static_cast<void>(trC);
+        return {T(mu), (lambda * log(J) - mu) / J};
     }
     template <int D>
     Mat<D> cauchy(const Mat<D>& F) const {

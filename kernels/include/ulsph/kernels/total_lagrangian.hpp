@@ -77,7 +77,10 @@ enum class StressRecord { Lambda, Piola };
 /// P^r = (V^0 / V^r) P(F) F^rT. Writes Lambda (and P when P.c[0] is given, and Lambda, or P with
 /// StressRecord::Piola, into the records when force_rec is given). A particle with J <= 0 or a non-finite F gets zero
 /// stress; the return value is the first such particle of the range, or -1.
-/// Law is NearlyIncompressibleNeoHookean or CompressibleNeoHookean (material.hpp).
+/// Law is NearlyIncompressibleNeoHookean or CompressibleNeoHookean (material.hpp). SIMD over
+/// particles (xsimd, kernels/src/stress.cpp): P = a F + b cof F with the law's
+/// piola_coefficients; a particle's bits do not depend on the range. Its scalar twin is
+/// reference::stress (Eigen, law.piola).
 template <int D, class Law>
 std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState<D>& ref, ParticleRange r,
                     MatOut<D> Lambda, MatOut<D> P, double* force_rec, StressRecord what = StressRecord::Lambda);

@@ -8,6 +8,8 @@
 
 #include <Eigen/Core>
 #include <Eigen/LU>
+#include <cmath>
+#include <cstdint>
 
 namespace ulsph::kernels::reference {
 
@@ -49,6 +51,38 @@ M<D> stress_correction(const Law& law, const M<D>& F, const M<D>& L, const Refer
     M<D> P = law.template piola<D>(Fi, Fi.determinant(), Fi.inverse());
     if (ref.Fr[0]) P = (P * get<D>(ref.Fr, i).transpose() * (ref.V0[i] / ref.Vr[i])).eval();
     return P * L;
+}
+
+/// The scalar twin of kernels::stress(), the same contract (outputs, records, the first failure):
+/// per particle law.piola(F, J, F^-1) in Eigen, then P^r and Lambda = P L. StressUpdate runs it
+/// with `simd = false`.
+template <int D, class Law>
+std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState<D>& ref, ParticleRange r,
+                    MatOut<D> Lambda, MatOut<D> P, double* force_rec, StressRecord what = StressRecord::Lambda) {
+    using Mt = kernels::Mat<D>;
+    auto put = [&](const Mt& lam, const Mt& p, std::int64_t i) {
+        for (int a = 0; a < D; ++a)
+            for (int c = 0; c < D; ++c) {
+                Lambda[D * a + c][i] = lam(a, c);
+                if (P[0]) P[D * a + c][i] = p(a, c);
+                if (force_rec)
+                    force_rec[force_record::stride * i + 4 * a + c] = what == StressRecord::Piola ? p(a, c) : lam(a, c);
+            }
+    };
+    std::int64_t first = -1;
+    for (std::int64_t i = r.begin; i < r.end; ++i) {
+        const Mt Fi = get<D>(F, i);
+        const double J = Fi.determinant();
+        if (!(J > 0.0) || !std::isfinite(J) || !Fi.allFinite()) {
+            if (first < 0) first = i;
+            put(Mt::Zero(), Mt::Zero(), i);
+            continue;
+        }
+        Mt Pi = law.template piola<D>(Fi, J, Fi.inverse());
+        if (ref.Fr[0]) Pi = (Pi * get<D>(ref.Fr, i).transpose() * (ref.V0[i] / ref.Vr[i])).eval();
+        put(Pi * get<D>(L, i), Pi, i);
+    }
+    return first;
 }
 
 /// -T_i = V_i [sum_j w_ij Lambda_j (X_i - X_j) + Lambda_i beta_i].
