@@ -21,6 +21,8 @@ target_compile_options(bench_roofline PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 add_executable(bench_kernels bench_kernels.cpp)
 target_link_libraries(bench_kernels PRIVATE ulsph::engine benchmark::benchmark xsimd ulsph_warnings)
 target_compile_options(bench_kernels PRIVATE -O3 ${ULSPH_ISA_FLAGS})
+# The kernels' scalar twins (kernels/reference/), benchmarked beside the SIMD forms.
+target_include_directories(bench_kernels PRIVATE ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 # The thread pool's cost per loop (empty bodies), 1 and 2 threads.
 add_executable(bench_pool bench_pool.cpp)

@@ -16,6 +16,7 @@
 #include "ulsph/kernels/smoothing.hpp"
 #include "ulsph/kernels/stabilized.hpp"
 #include "ulsph/kernels/total_lagrangian.hpp"
+#include "ulsph/kernels/total_lagrangian_reference.hpp"
 #include "ulsph/neighbours.hpp"
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
@@ -33,8 +34,8 @@
 #include <string>
 #include <vector>
 
-#if defined(__AVX512F__)
-#include <immintrin.h>
+#if defined(__x86_64__)
+#include <x86intrin.h>
 #endif
 
 using namespace ulsph;
@@ -212,14 +213,84 @@ void BM_DeformationGradient(benchmark::State& bs) {
         k::deformation_gradient<D>(t.pairs(), t.w.data(), t.grad_rec.data(), in<D * D>(t.L), {}, {b, e}, out<D * D>(t.F));
     });
 }
-void BM_Stress(benchmark::State& bs) {
-    Lattice& t = mutable_lattice();
-    const k::NearlyIncompressibleNeoHookean law{1e6, 2e7};
-    run(bs, 0.0, 0.0, 0.0, [&](Index b, Index e) {
-        benchmark::DoNotOptimize(
-            k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), {}, {b, e}, out<D * D>(t.Lambda), {}, t.force_rec.data()));
-    });
+/// The time-stamp counter (0 where there is none).
+std::uint64_t ticks_now() {
+#if defined(__x86_64__)
+    return __rdtsc();
+#else
+    return 0;
+#endif
 }
+
+/// The updated family's stress inputs on the lattice: F^r, V^0, V^r = det(F^r) V^0, and P^r out.
+struct UpdatedStressInputs {
+    std::vector<AlignedBuffer> Fr, P;
+    AlignedBuffer V0, Vr;
+};
+
+const UpdatedStressInputs& updated_stress_inputs() {
+    static const std::unique_ptr<UpdatedStressInputs> in_ = [] {
+        const Lattice& t = lattice();
+        auto p = std::make_unique<UpdatedStressInputs>();
+        p->Fr.assign(D * D, AlignedBuffer(t.n)), p->P.assign(D * D, AlignedBuffer(t.n));
+        p->V0.resize(t.n), p->Vr.resize(t.n);
+        std::mt19937 rng(4);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        for (Index i = 0; i < t.n; ++i) {
+            Mat<D> Fr;
+            for (int a = 0; a < D * D; ++a) Fr(a / D, a % D) = p->Fr[a][i] = (a % (D + 1) == 0 ? 1.0 : 0.0) + 0.01 * u(rng);
+            p->V0[i] = t.V[i];
+            p->Vr[i] = Fr.determinant() * t.V[i];
+        }
+        return p;
+    }();
+    return *in_;
+}
+
+/// The stress kernels, items particles: on the whole lattice (its F from the lattice's small
+/// random deformation; 125k particles, so F, L, Lambda and the records stream from memory) or,
+/// `in_l2`, on its first 2048 particles over and over (every array in L2: the arithmetic alone).
+/// Counters ns_per_particle (wall time over particles: at 2 threads the pair's throughput) and
+/// cycles_per_particle (time-stamp counter ticks times threads over particles: the core cycles a
+/// particle costs at the TSC's nominal rate; a core that boosts runs more cycles than that).
+template <bool simd, bool updated, bool in_l2 = false>
+void stress_benchmark(benchmark::State& bs) {
+    Lattice& t = mutable_lattice();
+    const UpdatedStressInputs& u = updated_stress_inputs();
+    const k::NearlyIncompressibleNeoHookean law{1e6, 2e7};
+    const Index n = in_l2 ? std::min<Index>(t.n, 2048) : t.n;
+    ThreadPool& tp = pool(int(bs.range(0)));
+    k::ReferenceState<D> ref;
+    if (updated) ref = {in<D * D>(u.Fr), u.V0.data(), u.Vr.data()};
+    const auto P = updated ? out<D * D>(const_cast<std::vector<AlignedBuffer>&>(u.P)) : k::MatOut<D>{};
+    const auto what = updated ? k::StressRecord::Piola : k::StressRecord::Lambda;
+    double seconds = 0.0, ticks = 0.0;
+    for (auto _ : bs) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto c0 = ticks_now();
+        tp.for_ranges(n, [&](Index b, Index e) {
+            if constexpr (simd)
+                benchmark::DoNotOptimize(k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), ref, {b, e},
+                                                      out<D * D>(t.Lambda), P, t.force_rec.data(), what));
+            else
+                benchmark::DoNotOptimize(k::reference::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), ref, {b, e},
+                                                                 out<D * D>(t.Lambda), P, t.force_rec.data(), what));
+        });
+        ticks += double(ticks_now() - c0);
+        seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        benchmark::ClobberMemory();
+    }
+    const double particles = double(bs.iterations()) * double(n);
+    bs.SetItemsProcessed(std::int64_t(particles));
+    bs.counters["ns_per_particle"] = seconds * 1e9 / particles;
+    bs.counters["cycles_per_particle"] = ticks * double(bs.range(0)) / particles;
+}
+void BM_Stress(benchmark::State& bs) { stress_benchmark<true, false>(bs); }
+void BM_StressScalar(benchmark::State& bs) { stress_benchmark<false, false>(bs); }
+void BM_StressUpdated(benchmark::State& bs) { stress_benchmark<true, true>(bs); }
+void BM_StressUpdatedScalar(benchmark::State& bs) { stress_benchmark<false, true>(bs); }
+void BM_StressInL2(benchmark::State& bs) { stress_benchmark<true, false, true>(bs); }
+void BM_StressInL2Scalar(benchmark::State& bs) { stress_benchmark<false, false, true>(bs); }
 /// Item 3's fusion as a caller would do it: F, then the stress of the same range while F is in
 /// cache, Lambda written straight into the force records (against BM_DeformationGradient +
 /// BM_Stress + BM_PackForceStress run apart).
@@ -680,6 +751,11 @@ ULSPH_BENCH(BM_DeformationGradientCompact);
     ULSPH_BENCH(name<k::WeightSource::OnTheFly>)->Name(#name "OnTheFly")
 ULSPH_BENCH_CLUSTER(BM_DeformationGradientCluster);
 ULSPH_BENCH(BM_Stress);
+ULSPH_BENCH(BM_StressScalar);
+ULSPH_BENCH(BM_StressUpdated);
+ULSPH_BENCH(BM_StressUpdatedScalar);
+ULSPH_BENCH(BM_StressInL2);
+ULSPH_BENCH(BM_StressInL2Scalar);
 ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_GradientAndStressFused);
 ULSPH_BENCH(BM_InternalForce);
