@@ -183,6 +183,14 @@ std::int64_t stress(const Law& law, MatIn<D> F, MatIn<D> L, const ReferenceState
         const std::int64_t lo = std::max(s, r.begin), hi = std::min(s + N, r.end);
         bool bad;
         if (lo == s && hi == s + N) {
+            // F and L two blocks ahead: 18 (or 27) read streams are more than the hardware
+            // prefetcher keeps up with (about 5% on the AMD EPYC here at 125k particles).
+            if (s + 3 * N <= r.end)
+                for (int k = 0; k < K; ++k)
+                    for (std::int64_t u = 2 * N; u < 3 * N; u += 8) {
+                        __builtin_prefetch(F[k] + s + u, 0, 0);
+                        __builtin_prefetch(L[k] + s + u, 0, 0);
+                    }
             bad = block_stress<D, Law>(law, spans, s, out);
             for (int k = 0; k < K; ++k) put_row(out.Lambda[k], Lambda[k] + s, stream);
             if (P[0])
