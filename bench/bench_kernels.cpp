@@ -270,6 +270,10 @@ void stress_benchmark(benchmark::State& bs) {
     bs.SetItemsProcessed(std::int64_t(particles));
     bs.counters["ns_per_particle"] = seconds * 1e9 / particles;
     bs.counters["cycles_per_particle"] = ticks * double(bs.range(0)) / particles;
+    // Streamed: F and L read, Lambda (or P) written, the force record written (with its read for
+    // ownership); the updated family also reads F^r, V and V^r and writes P.
+    const double record = 8.0 * k::force_record::stride;
+    bs.counters["bytes_per_particle"] = 8.0 * 3 * D * D + 2.0 * record + (updated ? 8.0 * (2 * D * D + 2) : 0.0);
 }
 void BM_Stress(benchmark::State& bs) { stress_benchmark<true, false>(bs); }
 void BM_StressScalar(benchmark::State& bs) { stress_benchmark<false, false>(bs); }
