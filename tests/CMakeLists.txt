@@ -439,8 +439,10 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${cyl} 12 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
     $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
+  # A time step twice the stable one inverts a particle at step 4, after the first reference update.
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
-    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1)
+    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1 formulation.kind=stabilized formulation.update_every=3
+      discretization.spacing=0.0005 discretization.dt=2e-5)
   # The C API of the distributed engine (ulsph_mpi.h) against the one-process C API, and its
   # refusals, on 2 and 3 ranks.
   add_executable(c_api_mpi mpi/c_api_mpi.cpp)
