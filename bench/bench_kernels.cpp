@@ -239,7 +239,7 @@ const UpdatedStressInputs& updated_stress_inputs() {
 /// Counters ns_per_particle (wall time over particles: at 2 threads the pair's throughput) and
 /// cycles_per_particle (time-stamp counter ticks times threads over particles: the core cycles a
 /// particle costs at the TSC's nominal rate; a core that boosts runs more cycles than that).
-template <bool simd, bool updated, bool in_l2 = false>
+template <bool simd, bool updated, bool in_l2 = false, bool records = true>
 void stress_benchmark(benchmark::State& bs) {
     Lattice& t = mutable_lattice();
     const UpdatedStressInputs& u = updated_stress_inputs();
@@ -257,10 +257,11 @@ void stress_benchmark(benchmark::State& bs) {
         tp.for_ranges(n, [&](Index b, Index e) {
             if constexpr (simd)
                 benchmark::DoNotOptimize(k::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), ref, {b, e},
-                                                      out<D * D>(t.Lambda), P, t.force_rec.data(), what));
+                                                      out<D * D>(t.Lambda), P, records ? t.force_rec.data() : nullptr, what));
             else
                 benchmark::DoNotOptimize(k::reference::stress<D>(law, in<D * D>(t.F), in<D * D>(t.L), ref, {b, e},
-                                                                 out<D * D>(t.Lambda), P, t.force_rec.data(), what));
+                                                                 out<D * D>(t.Lambda), P, records ? t.force_rec.data() : nullptr,
+                                                                 what));
         });
         ticks += double(ticks_now() - c0);
         seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -272,7 +273,7 @@ void stress_benchmark(benchmark::State& bs) {
     bs.counters["cycles_per_particle"] = ticks * double(bs.range(0)) / particles;
     // Streamed: F and L read, Lambda (or P) written, the force record written (with its read for
     // ownership); the updated family also reads F^r, V and V^r and writes P.
-    const double record = 8.0 * k::force_record::stride;
+    const double record = records ? 8.0 * k::force_record::stride : 0.0;
     bs.counters["bytes_per_particle"] = 8.0 * 3 * D * D + 2.0 * record + (updated ? 8.0 * (2 * D * D + 2) : 0.0);
 }
 void BM_Stress(benchmark::State& bs) { stress_benchmark<true, false>(bs); }
@@ -280,6 +281,8 @@ void BM_StressScalar(benchmark::State& bs) { stress_benchmark<false, false>(bs);
 void BM_StressUpdated(benchmark::State& bs) { stress_benchmark<true, true>(bs); }
 void BM_StressUpdatedScalar(benchmark::State& bs) { stress_benchmark<false, true>(bs); }
 void BM_StressInL2(benchmark::State& bs) { stress_benchmark<true, false, true>(bs); }
+// As the lattice stencil's TL runs it: Lambda only, no force records (the stencil packs Lambda itself).
+void BM_StressNoRecords(benchmark::State& bs) { stress_benchmark<true, false, false, false>(bs); }
 void BM_StressInL2Scalar(benchmark::State& bs) { stress_benchmark<false, false, true>(bs); }
 /// Item 3's fusion as a caller would do it: F, then the stress of the same range while F is in
 /// cache, Lambda written straight into the force records (against BM_DeformationGradient +
@@ -745,6 +748,7 @@ ULSPH_BENCH(BM_StressScalar);
 ULSPH_BENCH(BM_StressUpdated);
 ULSPH_BENCH(BM_StressUpdatedScalar);
 ULSPH_BENCH(BM_StressInL2);
+ULSPH_BENCH(BM_StressNoRecords);
 ULSPH_BENCH(BM_StressInL2Scalar);
 ULSPH_BENCH(BM_PackForceStress);
 ULSPH_BENCH(BM_GradientAndStressFused);
