@@ -19,8 +19,16 @@ target_compile_options(bench_roofline PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 # Microbenchmarks of the kernels of kernels/ from plain arrays built in the benchmark (no scene
 # file), 1 and 2 threads, with bytes and flops per pair as counters.
 add_executable(bench_kernels bench_kernels.cpp)
-target_link_libraries(bench_kernels PRIVATE ulsph::engine benchmark::benchmark xsimd ulsph_warnings)
+target_link_libraries(bench_kernels PRIVATE ulsph::engine ulsph_experiments benchmark::benchmark xsimd ulsph_warnings)
 target_compile_options(bench_kernels PRIVATE -O3 ${ULSPH_ISA_FLAGS})
+# The kernels' scalar twins (kernels/reference/), benchmarked beside the SIMD forms.
+target_include_directories(bench_kernels PRIVATE ${PROJECT_SOURCE_DIR}/kernels/reference)
+
+# The lattice-stencil kernels on a perfect 125k-particle cube, 1 and 2 threads, with bytes and flops
+# per particle as counters.
+add_executable(bench_stencil bench_stencil.cpp)
+target_link_libraries(bench_stencil PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
+target_compile_options(bench_stencil PRIVATE -O3 ${ULSPH_ISA_FLAGS})
 
 # The thread pool's cost per loop (empty bodies), 1 and 2 threads.
 add_executable(bench_pool bench_pool.cpp)

@@ -1,4 +1,5 @@
 #include "ulsph/comm/distributed.hpp"
+#include "ulsph/lattice.hpp"
 
 #include "particles.hpp"
 #include "ulsph/comm/transport.hpp"
@@ -111,6 +112,56 @@ struct DistributedSolver<D>::Impl {
         return {comm, *order, r, updated ? (1.0 + DistributedSolver<D>::ghost_skin) * r : r, &tag};
     }
 };
+
+/// discretization.pair_loops for the whole body, found together (every rank the same answer, the
+/// one resolve_pair_loops gives one process): the body is a lattice if every volume is the same
+/// and every coordinate is on the lattice of the whole body's lowest corner to within 4 units in
+/// the last place of the axis's largest coordinate (as lattice_cells); with the stencil, the
+/// order's keys are the lattice order's.
+template <int D>
+PairLoops resolve_distributed(const Communicator& comm, const Settings& s, const std::vector<Vec<D>>& X,
+                              const std::vector<double>& V, Index n, ParticleOrder<D>& order) {
+    if (s.pair_loops == PairLoops::Csr || !stencil_formulation(s)) return decide_pair_loops<D>(s, "", {}, {}, n);
+    std::array<double, D> lo, hi;
+    lo.fill(std::numeric_limits<double>::infinity());
+    hi.fill(-std::numeric_limits<double>::infinity());
+    for (const Vec<D>& p : X)
+        for (int a = 0; a < D; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+    double vmin = std::numeric_limits<double>::infinity(), vmax = -vmin;
+    for (double v : V) vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+    for (int a = 0; a < D; ++a) lo[a] = comm.min(lo[a]), hi[a] = comm.max(hi[a]);
+    vmin = comm.min(vmin), vmax = comm.max(vmax);
+    std::string why;
+    std::array<std::int64_t, D> extent{};
+    if (n == 0) why = "no particles";
+    else if (vmin != vmax) why = "the volumes range from " + std::to_string(vmin) + " to " + std::to_string(vmax) +
+                                 " (the stencil needs equal volumes)";
+    double off = 0.0;  // the largest distance off the lattice, in units of its tolerance
+    for (int a = 0; a < D && why.empty(); ++a) {
+        const double tol = 4.0 * std::numeric_limits<double>::epsilon() * std::max(std::abs(lo[a]), std::abs(hi[a]));
+        const double cells = std::round((hi[a] - lo[a]) / s.spacing) + 1.0;
+        if (cells > 1e9) why = "the lattice would have more than 1e9 cells along an axis";
+        extent[static_cast<std::size_t>(a)] = static_cast<std::int64_t>(cells);
+        for (const Vec<D>& p : X) {
+            const double k = std::round((p[a] - lo[a]) / s.spacing);
+            const double d = std::abs(p[a] - (lo[a] + k * s.spacing));
+            if (!(d <= tol)) off = std::max(off, std::isfinite(d) ? d / s.spacing : 1e300);
+        }
+    }
+    if (why.empty() && (off = comm.max(off)) > 0.0)
+        why = "a particle is " + std::to_string(off) + " dx off the lattice of spacing " + std::to_string(s.spacing);
+    // The longest axis slowest, the rows along the lowest other axis (as lattice_cells).
+    std::array<int, D> axis{};
+    int longest = D - 1;
+    for (int a = 0; a < D; ++a)
+        if (hi[a] - lo[a] > hi[longest] - lo[longest]) longest = a;
+    for (int a = 0, g = 0; a < D; ++a)
+        if (a != longest) axis[static_cast<std::size_t>(g++)] = a;
+    axis[D - 1] = longest;
+    const PairLoops loops = decide_pair_loops<D>(s, why, extent, axis, n);
+    if (loops == PairLoops::Stencil) order.use_lattice(lo, s.spacing, axis, extent);
+    return loops;
+}
 
 template <int D>
 DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& settings, Communicator comm, int threads)
@@ -226,6 +277,8 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
 
     // The engine's order of the whole body, then a first cut by particle counts.
     impl_->order.emplace(global_grid<D>(comm, mine.X, n_, settings_.support_radius()));
+    // The pair loops one process would run on the whole body, and its order: every part runs them.
+    settings_.pair_loops = resolve_distributed<D>(comm, settings_, mine.X, mine.volume, n_, *impl_->order);
     const bool updated = settings_.formulation != Formulation::Total;
     const auto c = impl_->context(comm, settings_, updated);
     std::vector<Cell> cells(m);

@@ -42,8 +42,11 @@ public:
     double mean_neighbours() override {
         const State<D>& st = solver_->local().state();
         std::vector<std::int64_t> pairs{0};
-        for (const IndexRange& r : st.owned) pairs[0] += st.neighbours.offsets[static_cast<std::size_t>(r.end)] -
-                                                         st.neighbours.offsets[static_cast<std::size_t>(r.begin)];
+        if (!st.lattice.empty())  // the stencil's neighbours (no lists)
+            pairs[0] = st.lattice.neighbour_pairs();
+        else
+            for (const IndexRange& r : st.owned) pairs[0] += st.neighbours.offsets[static_cast<std::size_t>(r.end)] -
+                                                             st.neighbours.offsets[static_cast<std::size_t>(r.begin)];
         comm_.sum(std::span<std::int64_t>(pairs));
         return static_cast<double>(pairs[0]) / static_cast<double>(total_);
     }

@@ -850,7 +850,24 @@ Index ParticleOrder<D>::cell_number(const std::array<Index, D>& c) const {
 
 template <int D>
 OrderKey ParticleOrder<D>::key(const Vec<D>& x, Index index) const {
-    return {cell_number(cell(x)), index};
+    if (!lattice_) return {cell_number(cell(x)), index};
+    Index id = 0;  // as lattice_order sorts: the slowest axis first
+    for (int g = D - 1; g >= 0; --g) {
+        const int a = lattice_axis_[static_cast<std::size_t>(g)];
+        id = id * static_cast<Index>(extent_[static_cast<std::size_t>(a)]) +
+             static_cast<Index>(std::round((x[a] - lattice_lo_[static_cast<std::size_t>(a)]) / spacing_));
+    }
+    return {id, index};
+}
+
+template <int D>
+void ParticleOrder<D>::use_lattice(const std::array<double, D>& lattice_lo, double spacing, const std::array<int, D>& axis,
+                                   const std::array<std::int64_t, D>& extent) {
+    lattice_ = true;
+    lattice_lo_ = lattice_lo;
+    spacing_ = spacing;
+    lattice_axis_ = axis;
+    extent_ = extent;
 }
 
 template <int D>

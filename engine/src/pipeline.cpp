@@ -43,6 +43,14 @@ void Pipeline<D>::provide(Field f) {
 }
 
 template <int D>
+std::size_t Pipeline<D>::bytes() const {
+    std::size_t b = 0;
+    for (const auto& phase : stages_)
+        for (const auto& e : phase) b += e.stage->bytes();
+    return b;
+}
+
+template <int D>
 std::vector<Field> Pipeline<D>::writes(Phase phase) const {
     std::vector<Field> out;
     for (const auto& e : stages_[static_cast<int>(phase)])
@@ -73,7 +81,7 @@ void Pipeline<D>::assemble(State<D>& state) const {
                                            field_info(f).name + "', which no earlier stage writes");
             for (Field f : acc.writes) {
                 available[static_cast<std::size_t>(f)] = true;
-                if (f == Field::Neighbours) continue;
+                if (is_structure(f)) continue;
                 const bool pair = field_info(f).location == Location::Pair;
                 // Pair fields are sized by the stage that builds the neighbour lists.
                 if (!pair && !state.particles.has(f)) state.particles.allocate(f, state.n);
@@ -250,6 +258,24 @@ std::vector<std::string> Pipeline<D>::stage_names() const {
     std::vector<std::string> out;
     for (const auto& phase : stages_)
         for (const auto& e : phase) out.push_back(e.timing.name);
+    return out;
+}
+
+const char* phase_name(Phase phase) {
+    switch (phase) {
+    case Phase::Setup: return "setup";
+    case Phase::Update: return "update";
+    case Phase::Evaluate: return "evaluate";
+    case Phase::Advance: return "advance";
+    }
+    return "?";
+}
+
+template <int D>
+std::vector<StageDescription> Pipeline<D>::describe() const {
+    std::vector<StageDescription> out;
+    for (int k = 0; k < phase_count; ++k)
+        for (const auto& e : stages_[k]) out.push_back({static_cast<Phase>(k), e.stage->name(), e.stage->access()});
     return out;
 }
 

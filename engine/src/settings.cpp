@@ -46,6 +46,21 @@ TimeStepControl time_step_control_from_name(const std::string& name) {
 }
 const char* time_step_control_name(TimeStepControl c) { return c == TimeStepControl::Cfl ? "cfl" : "operator"; }
 
+PairLoops pair_loops_from_name(const std::string& name) {
+    if (name == "auto") return PairLoops::Auto;
+    if (name == "stencil") return PairLoops::Stencil;
+    if (name == "csr") return PairLoops::Csr;
+    throw std::invalid_argument("unknown pair loops '" + name + "'");
+}
+const char* pair_loops_name(PairLoops p) {
+    switch (p) {
+    case PairLoops::Auto: return "auto";
+    case PairLoops::Stencil: return "stencil";
+    case PairLoops::Csr: return "csr";
+    }
+    return "?";
+}
+
 MaterialModel material_from_name(const std::string& name) {
     if (name == "neo_hookean") return MaterialModel::NeoHookean;
     if (name == "compressible_neo_hookean") return MaterialModel::CompressibleNeoHookean;
@@ -167,7 +182,7 @@ const char* kernel_name_of(kernels::KernelKind k) { return kernels::kernel_name(
 kernels::KernelKind kernel_of(const std::string& n) { return kernels::kernel_from_name(n); }
 
 const std::vector<Entry>& entries() {
-    // The scene files' [discretization], [material] and [formulation] keys (README, "Scene keys").
+    // The scene files' [discretization], [material] and [formulation] keys (docs/scenes.md).
     static const std::vector<Entry> table{
         number("discretization.spacing", "a positive number", positive, [](Settings& s) -> double& { return s.spacing; }, true),
         choice("discretization.kernel", {"cubic_spline", "wendland_c2"}, kernel_of, kernel_name_of,
@@ -178,6 +193,8 @@ const std::vector<Entry>& entries() {
                [](Settings& s) -> std::optional<double>& { return s.dt; }),
         choice("discretization.dt_control", {"operator", "cfl"}, time_step_control_from_name, time_step_control_name,
                [](Settings& s) -> TimeStepControl& { return s.dt_control; }),
+        choice("discretization.pair_loops", {"auto", "stencil", "csr"}, pair_loops_from_name, pair_loops_name,
+               [](Settings& s) -> PairLoops& { return s.pair_loops; }),
         number("discretization.dt_safety", "a fraction of the stability limit in (0, 1]", up_to_one,
                [](Settings& s) -> double& { return s.dt_safety; }),
         number("discretization.dt_min_factor", "a fraction of the CFL step in [0, 1)", below_one,

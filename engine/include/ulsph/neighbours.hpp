@@ -143,12 +143,22 @@ public:
     double cell_edge() const { return cell_; }
     /// The lowest corner of the grid along the order's axes.
     const std::array<double, D>& origin() const { return lo_; }
+    /// Keys in the lattice order instead (a body the stencil loops run, lattice.hpp): the lattice
+    /// cell round((x - lattice_lo) / spacing) numbered with `axis` fastest first, over `extent`
+    /// cells per body axis. cell() stays the cell of the grid above (the partition's).
+    void use_lattice(const std::array<double, D>& lattice_lo, double spacing, const std::array<int, D>& axis,
+                     const std::array<std::int64_t, D>& extent);
 
 private:
     std::array<int, D> axes_{};
     std::array<double, D> lo_{};
     std::array<Index, D> dims_{};
     double cell_ = 0.0;
+    bool lattice_ = false;
+    std::array<double, D> lattice_lo_{};
+    double spacing_ = 0.0;
+    std::array<int, D> lattice_axis_{};
+    std::array<std::int64_t, D> extent_{};
 };
 
 /// The engine's order of the body's particles (ParticleOrder, from their bounding box): a

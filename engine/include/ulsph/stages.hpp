@@ -107,13 +107,14 @@ void incremental_gradient(StepContext<D>& ctx, Field reference, bool times_ref_F
 /// Updated Lagrangian: the stress relative to the reference, P^r = (V^0 / V^r) P(F) F^rT
 /// (= det(f) sigma f^-T = P F^rT / det F^r when V^r = det(F^r) V^0, section 5), so that
 /// V^r P^r = V^0 P F^rT and the force is the exact gradient of sum V^0 Psi(F) for any V^r. Stops the run at J <= 0 or a non-finite F, naming the
-/// particle.
+/// particle. The kernel is kernels::stress (SIMD over particles, xsimd); `simd = false` selects its
+/// scalar twin (kernels/reference/, Eigen) that the tests compare against.
 template <int D>
 class StressUpdate final : public Stage<D> {
 public:
     /// updated: read F^r; store_piola: also write P^r (the stabilized force needs it).
-    explicit StressUpdate(Material material, bool updated = false, bool store_piola = false)
-        : material_(material), updated_(updated), store_piola_(store_piola) {}
+    explicit StressUpdate(Material material, bool updated = false, bool store_piola = false, bool simd = true)
+        : material_(material), updated_(updated), store_piola_(store_piola), simd_(simd) {}
     std::string name() const override { return "stress"; }
     Access access() const override {
         Access a{{Field::DefGrad, Field::Correction}, {Field::StressCorrection}};
@@ -125,7 +126,7 @@ public:
 
 private:
     Material material_;
-    bool updated_, store_piola_;
+    bool updated_, store_piola_, simd_;
 };
 
 /// Internal force in gather form (METHOD.md sections 4-5, paper eq. 10-11):
@@ -153,6 +154,59 @@ private:
     /// State::reference_generation of the X lanes of State::stress_record (the force gather records
     /// [Lambda_j by rows, X_j] of kernels/total_lagrangian.hpp).
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
+};
+
+/// The total Lagrangian set-up on a lattice body (ARCHITECTURE.md, "Lattice stencils"), in place of
+/// NeighbourSearch and KernelCorrection: the lattice's stencil (State::lattice, lattice.hpp) and
+/// the kernel correction L_i, beta_i over its offsets (METHOD.md section 3), by
+/// kernels::stencil_correction. No neighbour lists or pair weights are stored. Fails, naming the
+/// particle, on an ill-conditioned moment matrix as KernelCorrection does.
+template <int D>
+class LatticeSetup final : public Stage<D> {
+public:
+    std::string name() const override { return "lattice_correction"; }
+    Access access() const override {
+        return {{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// DeformationGradient on a lattice body (total Lagrangian, paper eq. 9):
+/// F_i = I + [sum_o u_(i+o) (x) c_o - u_i (x) beta_i] L_i (u = x - X) by
+/// kernels::stencil_deformation_gradient, the displacements copied into the stencil's grid first.
+template <int D>
+class StencilDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "stencil_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum},
+                {Field::DefGrad},
+                {Field::Position, Field::InitialPosition}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D> grid_;  ///< u = x - X by component on the stencil's grid
+};
+
+/// InternalForce on a lattice body (total Lagrangian, eqs. 10-11):
+/// -T_i = V [sum_o Lambda_(i+o) c_o + Lambda_i beta_i] by kernels::stencil_internal_force, Lambda
+/// copied into the stencil's grid first.
+template <int D>
+class StencilInternalForce final : public Stage<D> {
+public:
+    std::string name() const override { return "stencil_internal_force"; }
+    Access access() const override {
+        return {{Field::StressCorrection, Field::Lattice, Field::GradSum, Field::Volume},
+                {Field::Force},
+                {Field::StressCorrection}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D * D> grid_;  ///< Lambda by component on the stencil's grid
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
@@ -501,19 +555,5 @@ private:
     std::vector<Index> particles_;
     Vec<D> normal_;
 };
-
-}  // namespace ulsph
-
-namespace ulsph {
-
-/// Scalar reference of the corrected gradient (METHOD.md section 3) of a field psi given per
-/// particle (internal order): sum_k psi_k g_k(X_i), self weight included. For tests and
-/// diagnostics; stages use the factored loops above.
-template <int D>
-Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi);
-
-/// The corrected weights g_j(X_i) of particle i's neighbours (CSR order), without the self weight.
-template <int D>
-std::vector<Vec<D>> corrected_weights(const State<D>& s, Index i);
 
 }  // namespace ulsph

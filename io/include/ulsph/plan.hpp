@@ -23,7 +23,7 @@ struct RunLimits {
     double available_memory = -1.0;  ///< bytes; negative: available_memory_bytes() of this host
 };
 
-/// Thresholds of the warnings a finished run gives (README, "Warnings").
+/// Thresholds of the warnings a finished run gives (docs/running.md, "Warnings").
 struct WarningThresholds {
     /// mode_indicator_max above this: somewhere the neighbours depart from the local affine map
     /// by more than their own distance (zero-energy modes or a distorted lattice).
@@ -40,6 +40,7 @@ struct RunEstimate {
     double particles = 0.0;
     double neighbours = 0.0;      ///< per particle in the lattice interior (the mean is lower at surfaces)
     double pairs = 0.0;
+    bool stencil = false;         ///< the lattice stencil loops will run (no pair data stored)
     double bytes = 0.0;           ///< peak resident memory, from a measured model (plan.cpp)
     double memory_limit = 0.0;    ///< bytes
     std::string memory_limit_source;
