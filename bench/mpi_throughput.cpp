@@ -8,8 +8,8 @@
 // in particle-steps/s, the partition's imbalance, and per rank the own particles and ghosts, the
 // halo's bytes and messages per step (measured), the seconds per step in the halo exchange stages
 // (in all and stage by stage) and in re-partitions (the updated family's reference updates), the
-// set-up's wall and CPU seconds (each rank builds its slice of the body, the particles move to
-// their parts) and the peak resident memory after the set-up and at the end. The stepping
+// set-up's wall and CPU seconds (each rank builds every R-th particle for the first cut, then its
+// part's box) and the peak resident memory after the set-up and at the end. The stepping
 // figures leave the set-up out.
 #include "ulsph/comm/distributed.hpp"
 #include "ulsph/scenes.hpp"

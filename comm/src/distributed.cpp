@@ -204,14 +204,12 @@ template <int D>
 DistributedSolver<D>::DistributedSolver(const ShareSource<D>& source, const Settings& settings, Communicator comm,
                                         int threads)
     : settings_(settings), dist_(std::make_unique<MpiDistribution>(comm)), impl_(std::make_unique<Impl>()) {
-    // The body's size: its builder enumerates every particle, keeping none.
-    Index total = 0;
+    // Every R-th particle from the rank's number on (one pass of the builder, no count first):
+    // each particle on one rank, the shares within one particle of each other.
     Body<D> share;
     std::vector<Index> index;
-    source([&total](Index k, const Vec<D>&) { total = std::max(total, k + 1); return false; }, share, index);
     const Index r = comm.rank(), R = comm.size();
-    const Index b = total * r / R, e = total * (r + 1) / R;
-    source([b, e](Index k, const Vec<D>&) { return k >= b && k < e; }, share, index);
+    source([r, R](Index k, const Vec<D>&) { return k % R == r; }, share, index);
     setup(share, std::move(index), threads, source, &share);
 }
 

@@ -8,7 +8,7 @@ namespace ulsph::comm {
 namespace {
 
 /// The runner's group over a DistributedSolver built from the scene's generator: each rank builds
-/// a slice of the body (by index, every particle enumerated and the others skipped) for the
+/// every R-th particle of the body (every particle enumerated and the others skipped) for the
 /// first cut, then its part's box and the ghosts' surroundings (the scene by sub-box).
 template <int D>
 class MpiSolverGroup final : public SolverGroup<D> {

@@ -14,7 +14,9 @@ import sys
 
 mpiexec, ulsph, scene, out = sys.argv[1:5]
 ranks = 3
-args = ["run", scene, "--set", "discretization.spacing=0.03", "--set", "scene.end_time=0.002", "--threads", "1",
+# The 128k cylinder: on the stencil loops a process's fixed memory (its libraries, MPI's on a rank)
+# is most of a smaller body's estimate, and the division by the ranks shows past it.
+args = ["run", scene, "--set", "discretization.spacing=0.02", "--set", "scene.end_time=0.002", "--threads", "1",
         "--progress", "off", "--set", "output.frames=false"]
 # Each rank's peak resident memory, from a wrapper that starts that rank's ulsph (its child) and
 # writes the figure to a file of its own (the ranks' standard outputs interleave).

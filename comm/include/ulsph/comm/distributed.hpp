@@ -55,9 +55,9 @@ public:
     /// particles between the processes (a scene's generator by sub-box).
     DistributedSolver(const Body<D>& share, std::vector<Index> index, const Settings& settings, Communicator comm,
                       int threads = 1, const ShareSource<D>& source = {});
-    /// The body from its builder alone (a scene's generator): each process builds a slice of the
-    /// body's indices for the first cut, drops it, then builds its part's box of cells and its
-    /// surroundings. No process holds more than its share and its part at any time.
+    /// The body from its builder alone (a scene's generator): each process builds every R-th
+    /// particle of the body for the first cut, drops them, then builds its part's box of cells
+    /// and its surroundings. No process holds more than its share and its part at any time.
     DistributedSolver(const ShareSource<D>& source, const Settings& settings, Communicator comm, int threads = 1);
     /// A host's own particles on each process (a host code that has split its body already): the
     /// whole body is every process's `mine` in rank order, so that the results are those of one
