@@ -103,6 +103,7 @@ add_library(ulsph_engine
   kernels/src/correction.cpp
   kernels/src/cluster.cpp
   kernels/src/stencil.cpp
+  kernels/src/stabilized_stencil.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -1,4 +1,5 @@
-// Microbenchmarks of the lattice-stencil kernels (kernels/stencil.hpp) from plain arrays: a 3-D
+// Microbenchmarks of the lattice-stencil kernels (kernels/stencil.hpp, and the stabilized operator
+// without updates' of kernels/stabilized_stencil.hpp) from plain arrays: a 3-D
 // cube of ULSPH_BENCH_SIDE^3 particles (default 50^3 = 125k) on a perfect lattice in lattice order,
 // the cubic spline at h = 1.3 spacing (80 neighbours, 40 half-stencil taps), its stencil built by
 // the engine's LatticeStencil, and a small smooth deformation. Ranges go to the engine's thread pool
@@ -6,6 +7,7 @@
 // streamed bytes (the grid's cells once each, the particle arrays read and written: each grid value
 // is reused by the taps from cache), the flops, and their rates bytes_per_second and flops, to set
 // against bench_roofline's triad and FMA peak; taps and nonzero components of c_o.
+#include "ulsph/kernels/stabilized_stencil.hpp"
 #include "ulsph/kernels/stencil.hpp"
 #include "ulsph/lattice.hpp"
 #include "ulsph/thread_pool.hpp"
@@ -32,6 +34,9 @@ struct Cube {
     Index n = 0;
     LatticeStencil<D> stencil;
     std::vector<AlignedBuffer> x, X, beta, L, F, Lambda, f, ugrid, lgrid;
+    // The stabilized operator without updates: the Hessian correction's Ah, l, Hself; f0 and its
+    // grid; the grids of P, l, Lambda' and Gamma.
+    std::vector<AlignedBuffer> Ah, l, self, f0, f0grid, Pgrid, elgrid, lamgrid, gamgrid;
     AlignedBuffer V;
     double cells_per_particle = 0.0;
 };
@@ -39,6 +44,8 @@ struct Cube {
 using bench::in;
 using bench::out;
 using bench::pool;
+
+constexpr double eta = 1.5;  // the stabilized cases' (h = 0.1 dx (1, 1, 1))
 
 Cube& cube() {
     static const std::unique_ptr<Cube> c = [] {
@@ -71,14 +78,30 @@ Cube& cube() {
         t.ugrid = field(D, st.cells);
         t.lgrid = field(D * D, st.cells);
         t.cells_per_particle = double(st.cells) / double(t.n);
+        t.Ah = field(D * D, t.n), t.l = field(D, t.n), t.self = field(D, t.n), t.f0 = field(D * D, t.n);
+        t.f0grid = field(D * D, st.cells), t.Pgrid = field(D * D, st.cells), t.elgrid = field(D, st.cells);
+        t.lamgrid = field(D * D, st.cells), t.gamgrid = field(D * D, st.cells);
         k::CorrectionOutputs<D> o;
         o.L = out<D * D>(t.L);
         o.beta = out<D>(t.beta);
+        o.Ah = out<D * D>(t.Ah);
+        o.Lh = out<D>(t.l);
+        o.self = out<D>(t.self);
         std::vector<double> cond(std::size_t(t.n));
         o.condition = cond.data();
-        k::stencil_correction<D>(st, t.stencil.particle_of_cell(), k::CorrectionOptions{}, {0, t.n}, o, nullptr);
+        // The Hessian correction too (the stabilized cases'; L and beta are the gradient-only ones).
+        k::stencil_correction<D>(st, t.stencil.particle_of_cell(), k::CorrectionOptions{true, 0.1 * dx, 1e-8}, {0, t.n},
+                                 o, nullptr);
         k::stencil_pack<D>(st, in<D>(t.x).data(), in<D>(t.X).data(), D, {0, t.n}, out<D>(t.ugrid).data());
         k::stencil_pack<D>(st, in<D * D>(t.Lambda).data(), nullptr, D * D, {0, t.n}, out<D * D>(t.lgrid).data());
+        k::stencil_pack<D>(st, in<D * D>(t.Lambda).data(), nullptr, D * D, {0, t.n}, out<D * D>(t.Pgrid).data());
+        k::stencil_pack<D>(st, in<D>(t.l).data(), nullptr, D, {0, t.n}, out<D>(t.elgrid).data());
+        k::stabilized_stencil_increment<D>(st, in<D>(t.ugrid), in<D>(t.beta), in<D * D>(t.L), in<D * D>(t.Ah),
+                                           in<D>(t.self), t.V.data(), eta, 0.1 * dx, {0, t.n}, out<D * D>(t.f0),
+                                           out<D * D>(t.f0grid), out<D * D>(t.F));
+        k::stabilized_stencil_stress_factor<D>(st, in<D * D>(t.Pgrid), in<D>(t.elgrid), in<D>(t.beta), in<D * D>(t.L),
+                                               in<D * D>(t.Ah), t.V.data(), eta, {0, t.n}, out<D * D>(t.lamgrid),
+                                               out<D * D>(t.gamgrid), {}, {});
         return p;
     }();
     return *c;
@@ -145,6 +168,50 @@ void BM_StencilInternalForce(benchmark::State& bs) {
     });
 }
 
+// The stabilized operator without updates (kernels/stabilized_stencil.hpp): its four passes.
+void BM_StabilizedStencilIncrement(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // u's grid, beta, L, Ah, Hself and V read; f0 (particles and grid) and F written.
+    const double bytes = 8.0 * (D * t.cells_per_particle + 2 * D + 2 * D * D + 1 + 3 * D * D);
+    run(bs, bytes, k::StabilizedStencilCost<D>::increment_flops(taps(), nonzero()), [&](Index b, Index e) {
+        k::stabilized_stencil_increment<D>(st, in<D>(t.ugrid), in<D>(t.beta), in<D * D>(t.L), in<D * D>(t.Ah),
+                                           in<D>(t.self), t.V.data(), eta, 0.1, {b, e}, out<D * D>(t.f0),
+                                           out<D * D>(t.f0grid), out<D * D>(t.F));
+    });
+}
+void BM_StabilizedStencilGradient(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // f0's grid, beta and l read, F read and written (in place: each run adds the same term again).
+    const double bytes = 8.0 * (D * D * t.cells_per_particle + 2 * D + 2 * D * D);
+    run(bs, bytes, k::StabilizedStencilCost<D>::gradient_flops(taps(), nonzero()), [&](Index b, Index e) {
+        k::stabilized_stencil_gradient<D>(st, in<D * D>(t.f0grid), in<D>(t.beta), in<D>(t.l), eta, {b, e},
+                                          out<D * D>(t.F));
+    });
+}
+void BM_StabilizedStencilStressFactor(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // The grids of P and l, beta, L, Ah and V read; the grids of Lambda' and Gamma written.
+    const double bytes = 8.0 * ((D * D + D) * t.cells_per_particle + D + 2 * D * D + 1 + 2 * D * D);
+    run(bs, bytes, k::StabilizedStencilCost<D>::stress_factor_flops(taps(), nonzero()), [&](Index b, Index e) {
+        k::stabilized_stencil_stress_factor<D>(st, in<D * D>(t.Pgrid), in<D>(t.elgrid), in<D>(t.beta), in<D * D>(t.L),
+                                               in<D * D>(t.Ah), t.V.data(), eta, {b, e}, out<D * D>(t.lamgrid),
+                                               out<D * D>(t.gamgrid), {}, {});
+    });
+}
+void BM_StabilizedStencilForce(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    // The grids of Lambda', Gamma and P, beta, Hself and V read; f written.
+    const double bytes = 8.0 * (3 * D * D * t.cells_per_particle + 2 * D + 1 + D);
+    run(bs, bytes, k::StabilizedStencilCost<D>::force_flops(taps(), nonzero()), [&](Index b, Index e) {
+        k::stabilized_stencil_force<D>(st, in<D * D>(t.lamgrid), in<D * D>(t.gamgrid), in<D * D>(t.Pgrid), in<D>(t.beta),
+                                       in<D>(t.self), t.V.data(), eta, 0.1, {b, e}, out<D>(t.f));
+    });
+}
+
 }  // namespace
 
 #define ULSPH_BENCH(name) BENCHMARK(name)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()
@@ -152,4 +219,8 @@ ULSPH_BENCH(BM_StencilPackDisplacement);
 ULSPH_BENCH(BM_StencilDeformationGradient);
 ULSPH_BENCH(BM_StencilPackStress);
 ULSPH_BENCH(BM_StencilInternalForce);
+ULSPH_BENCH(BM_StabilizedStencilIncrement);
+ULSPH_BENCH(BM_StabilizedStencilGradient);
+ULSPH_BENCH(BM_StabilizedStencilStressFactor);
+ULSPH_BENCH(BM_StabilizedStencilForce);
 BENCHMARK_MAIN();

@@ -43,6 +43,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
       test_stencil_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stencil.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/stabilized_stencil.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/correction.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
       ${PROJECT_SOURCE_DIR}/kernels/reference)

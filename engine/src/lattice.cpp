@@ -117,12 +117,11 @@ PairLoops resolve_pair_loops(const Settings& s, VecView<D, const double> X, cons
                              LatticeCells<D>& cells) {
     if (s.pair_loops == PairLoops::Csr) return PairLoops::Csr;
     const bool forced = s.pair_loops == PairLoops::Stencil;
-    if (!stencil_formulation(s)) {
+    if (const std::string why = stencil_unavailable(s); !why.empty()) {
         if (forced)
             throw SettingError("discretization.pair_loops",
-                               std::string("\"stencil\" runs the total Lagrangian formulation only (formulation.kind = \"") +
-                                   formulation_name(s.formulation) +
-                                   "\" moves its reference off the lattice): use \"auto\" or \"csr\"");
+                               "\"stencil\" runs the total Lagrangian formulation and the stabilized operator without "
+                               "reference updates only, and " + why + ": use \"auto\" or \"csr\"");
         return PairLoops::Csr;
     }
     const std::string why = lattice_cells<D>(X, V, n, s.spacing, cells);
@@ -207,6 +206,7 @@ void LatticeStencil<D>::build(VecView<D, const double> X, const double* V, Index
         std::array<int, D> o;  // body axes
     };
     std::vector<Tap> taps;
+    const double Vj = cells.volume;
     std::array<int, D> o{};
     for (auto& v : o) v = -R;
     for (;;) {
@@ -243,18 +243,22 @@ void LatticeStencil<D>::build(VecView<D, const double> X, const double* V, Index
     std::sort(taps.begin(), taps.end(), [](const Tap& a, const Tap& b) { return a.mask != b.mask ? a.mask < b.mask : a.o < b.o; });
     delta_.clear();
     w_.clear();
+    wa_.clear();
     r_.clear();
+    volume_ = Vj;
+    d2_zero_ = kernel.radial(0.0).d2;
     for (int a = 0; a < D; ++a) dX_[a].clear(), c_[a].clear();
     class_begin_.fill(0);
     nonzero_ = 0;
-    const double Vj = cells.volume;
     for (const Tap& t : taps) {
         double o2 = 0.0;
         for (int a = 0; a < D; ++a) o2 += double(t.o[a]) * double(t.o[a]);
         const double r = std::sqrt(o2) * dx;
         const double w = Vj * kernel.d1_over_r(r);
+        const auto k = kernels::radial_values(kernel.kind(), kernel.sigma(), kernel.h(), r);
         delta_.push_back(t.delta);
         w_.push_back(w);
+        wa_.push_back(Vj * (k.d2 - k.c) / (r * r));
         r_.push_back(r);
         for (int a = 0; a < D; ++a) {
             const double d = -double(t.o[a]) * dx;
@@ -278,6 +282,9 @@ kernels::Stencil<D> LatticeStencil<D>::view() const {
     for (int a = 0; a < D; ++a) s.dX[a] = dX_[a].data(), s.c[a] = c_[a].data();
     s.w = w_.data();
     s.r = r_.data();
+    s.wa = wa_.data();
+    s.volume = volume_;
+    s.d2_zero = d2_zero_;
     s.class_begin = class_begin_;
     return s;
 }
@@ -285,7 +292,7 @@ kernels::Stencil<D> LatticeStencil<D>::view() const {
 template <int D>
 std::size_t LatticeStencil<D>::bytes() const {
     return runs_.capacity() * sizeof(kernels::StencilRun) + particle_of_cell_.capacity() * sizeof(std::int32_t) +
-           delta_.capacity() * (sizeof(std::int64_t) + (2 * D + 2) * sizeof(double));
+           delta_.capacity() * (sizeof(std::int64_t) + (2 * D + 3) * sizeof(double));
 }
 
 #define ULSPH_INSTANTIATE(D)                                                                                         \

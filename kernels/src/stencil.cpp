@@ -6,7 +6,7 @@
 // own with its nonzero components fixed at compile time, so no FMA is spent on a zero of c_o.
 #include "ulsph/kernels/stencil.hpp"
 
-#include <xsimd/xsimd.hpp>
+#include "stencil_loops.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -16,86 +16,7 @@ namespace ulsph::kernels {
 
 namespace {
 
-using B = xsimd::batch<double>;
-constexpr std::int64_t W = static_cast<std::int64_t>(B::size);
-
-/// The runs' parts inside r, each as (run, first particle, past the last).
-template <class Body>
-void for_run_parts(const StencilRun* runs, std::int64_t count, ParticleRange r, Body&& body) {
-    // The first run that ends after r.begin.
-    const StencilRun* first =
-        std::upper_bound(runs, runs + count, r.begin, [](std::int64_t p, const StencilRun& run) { return p < run.particle + run.length; });
-    for (const StencilRun* run = first; run != runs + count && run->particle < r.end; ++run) {
-        const std::int64_t b = std::max(r.begin, run->particle), e = std::min(r.end, run->particle + run->length);
-        if (b < e) body(*run, b, e);
-    }
-}
-
-/// Registers over particles [b, e) of `run`: body(first particle, its cell, whole) for every
-/// register-sized block, with whole = false for one block of e - b < W particles (the caller
-/// then works on copies of W values).
-template <class Body>
-void for_blocks(const StencilRun& run, std::int64_t b, std::int64_t e, Body&& body) {
-    const std::int64_t to_cell = run.cell - run.particle;
-    if (e - b < W) {
-        body(b, b + to_cell, false);
-        return;
-    }
-    for (std::int64_t p = b;; p += W) {
-        const std::int64_t q = std::min(p, e - W);
-        body(q, q + to_cell, true);
-        if (q == e - W) break;
-    }
-}
-
-/// Pointers to the W values of particle p (whole) or to copies of the e - p valid ones, zero-padded.
-template <std::size_t N>
-struct Lanes {
-    alignas(64) double copy[N][W];
-    std::array<const double*, N> in;
-    void gather(const std::array<const double*, N>& src, std::int64_t p, std::int64_t count, bool whole) {
-        for (std::size_t k = 0; k < N; ++k) {
-            if (whole) {
-                in[k] = src[k] + p;
-                continue;
-            }
-            for (std::int64_t l = 0; l < W; ++l) copy[k][l] = l < count ? src[k][p + l] : 0.0;
-            in[k] = copy[k];
-        }
-    }
-};
-
-template <std::size_t N>
-void store(const std::array<double*, N>& dst, std::int64_t p, std::int64_t count, bool whole, const B (&v)[N]) {
-    for (std::size_t k = 0; k < N; ++k) {
-        if (whole) {
-            v[k].store_unaligned(dst[k] + p);
-            continue;
-        }
-        alignas(64) double t[W];
-        v[k].store_aligned(t);
-        for (std::int64_t l = 0; l < count; ++l) dst[k][p + l] = t[l];
-    }
-}
-
-inline B at(const double* grid, std::int64_t cell) { return B::load_unaligned(grid + cell); }
-
-/// Every register of the particles of r: body(p, g, in, count, whole) with p the register's first
-/// particle and g its cell, `in` the W values of the N particle arrays `src` there (or copies of
-/// the count = e - p valid ones, whole = false), acc zeroed for the taps' sums.
-template <int D, std::size_t N, class Body>
-void for_registers(const Stencil<D>& st, ParticleRange r, const std::array<const double*, N>& src, Body&& body) {
-    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t e) {
-        for_blocks(run, b, e, [&](std::int64_t p, std::int64_t g, bool whole) {
-            Lanes<N> in;
-            in.gather(src, p, e - p, whole);
-            B acc[D][D];
-            for (int a = 0; a < D; ++a)
-                for (int c = 0; c < D; ++c) acc[a][c] = B(0.0);
-            body(p, g, in, e - p, whole, acc);
-        });
-    });
-}
+using namespace stencil_loops;
 
 /// acc[a][c] += (x_a(i+o) - x_a(i-o)) c_o[c] over the taps of class Mask.
 template <int D, unsigned Mask>
@@ -124,12 +45,6 @@ inline void force_class(const Stencil<D>& st, MatIn<D> Lg, std::int64_t g, B (&a
                 acc[a][c] = xsimd::fma(at(Lg[D * a + c], g + d) - at(Lg[D * a + c], g - d), cc, acc[a][c]);
         }
     }
-}
-
-template <int D, template <int, unsigned> class Class, class... Args>
-inline void every_class(Args&&... args) {
-    [&]<unsigned... M>(std::integer_sequence<unsigned, M...>) { (Class<D, M + 1>::run(args...), ...); }
-    (std::make_integer_sequence<unsigned, (1u << D) - 1>{});
 }
 
 template <int D, unsigned Mask>
@@ -257,12 +172,23 @@ void stencil_correction(const Stencil<D>& st, const std::int32_t* particle_of_ce
                 for (int a = 0; a < D; ++a) dX[a] = sign * st.dX[a][t];
                 for (int k = 0; k < Sym<D>::n2; ++k) {
                     const auto [pa, qa] = sym.two[static_cast<std::size_t>(k)];
-                    m.M2[static_cast<std::size_t>(k)] += st.w[t] * dX[pa] * dX[qa];
+                    const double dd = dX[pa] * dX[qa];
+                    m.M2[static_cast<std::size_t>(k)] += st.w[t] * dd;
+                    if (o.hessian) {
+                        m.Mx[static_cast<std::size_t>(k)] += st.volume * dd;
+                        m.S2[static_cast<std::size_t>(k)] += st.wa[t] * dd;
+                    }
                 }
                 for (int a = 0; a < D; ++a) m.beta[static_cast<std::size_t>(a)] += st.w[t] * dX[a];
                 m.sw += st.w[t];
+                if (!o.hessian) return;
+                for (int a = 0; a < D; ++a) m.m0[static_cast<std::size_t>(a)] += st.volume * dX[a];
+                for (int k = 0; k < Sym<D>::n3; ++k) {
+                    const auto [pa, qa, sa] = sym.three[static_cast<std::size_t>(k)];
+                    m.S3[static_cast<std::size_t>(k)] += st.wa[t] * dX[pa] * dX[qa] * dX[sa];
+                }
             });
-            finish_correction<D>(m, 0.0, 0.0, o, i, out);
+            finish_correction<D>(m, st.volume, st.d2_zero, o, i, out);
             if (neighbours) neighbours[i] = count;
         }
     });

@@ -76,7 +76,8 @@ private:
     std::int64_t cells_ = 0;
     std::vector<std::int64_t> delta_;
     std::array<std::vector<double>, D> dX_, c_;
-    std::vector<double> w_, r_;
+    std::vector<double> w_, r_, wa_;
+    double volume_ = 0.0, d2_zero_ = 0.0;
     std::array<std::int64_t, (1 << D) + 1> class_begin_{};
     std::int64_t nonzero_ = 0;
     double mean_neighbours_ = 0.0;

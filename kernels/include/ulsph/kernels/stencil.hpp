@@ -54,6 +54,11 @@ struct Stencil {
     std::array<const double*, D> c{};          ///< per tap: c_o = w_o dX_o, by component
     const double* w = nullptr;                 ///< per tap: w_o = V W'(r)/r
     const double* r = nullptr;                 ///< per tap: r = |o| dx
+    /// per tap: wa_o = V (W''(r) - W'(r)/r)/r^2, the corrected Hessian's radial weight (the
+    /// stabilized kernels and the Hessian correction; null when not built)
+    const double* wa = nullptr;
+    double volume = 0.0;   ///< V, every particle's volume
+    double d2_zero = 0.0;  ///< W''(0), the corrected Hessian's self term
     std::array<std::int64_t, (1 << D) + 1> class_begin{};
     std::int64_t taps() const { return class_begin[1 << D]; }
 };
@@ -80,8 +85,9 @@ void stencil_internal_force(const Stencil<D>& st, MatIn<D> Lambda_grid, VecIn<D>
 
 /// The kernel correction of kernel_correction (correction.hpp) on the lattice: the moments over the
 /// offsets whose cell holds a particle (`particle_of_cell`: the particle of each grid cell, -1 for
-/// none) and finish_correction. Gradient only (o.hessian must be false). Writes out.L, out.beta and
-/// out.condition for the particles of r; `neighbours` (if given) gets each one's count.
+/// none) and finish_correction. Writes out.L, out.beta and out.condition for the particles of r,
+/// with o.hessian also the Hessian correction's out.Ah, out.Lh and out.self (its moments from
+/// st.wa and st.volume, the self term from st.d2_zero); `neighbours` (if given) gets each one's count.
 template <int D>
 void stencil_correction(const Stencil<D>& st, const std::int32_t* particle_of_cell, const CorrectionOptions& o,
                         ParticleRange r, const CorrectionOutputs<D>& out, std::int32_t* neighbours);
