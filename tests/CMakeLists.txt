@@ -412,6 +412,10 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${cyl} 30 1 discretization.spacing=0.08 formulation.kind=updated formulation.update_every=5)
   ulsph_mpi_test("stabilized cylinder on 2 ranks x 2 threads is bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=4)
+  ulsph_mpi_test("stabilized cylinder without updates (the lattice stencil) on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=0)
+  ulsph_mpi_test("stabilized plate without updates (the lattice stencil) on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=0)
   ulsph_mpi_test("stabilized plate updated every step on 3 ranks is bitwise one process" 3
     $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
   ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3

@@ -211,8 +211,10 @@ template <int D>
 void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& halo, MPI_Comm c) {
     p.insert_before(Phase::Evaluate, p.stage_names(Phase::Evaluate).front(),
                     std::make_unique<HaloExchange<D>>("halo_positions", std::vector<Field>{Field::Position}, halo, c, 101));
-    // A reference update sets the ghosts' x^r, F^r and V^r from their F (the owners').
-    if (settings.formulation != Formulation::Total)
+    // A reference update sets the ghosts' x^r, F^r and V^r from their F (the owners'). The
+    // stabilized stencil has no updates.
+    const bool stencil = settings.pair_loops == PairLoops::Stencil;
+    if (settings.formulation != Formulation::Total && !stencil)
         p.insert_before(Phase::Update, "reference_update",
                         std::make_unique<HaloExchange<D>>("halo_gradient", std::vector<Field>{Field::DefGrad}, halo, c, 107));
     if (settings.formulation != Formulation::Stabilized) {
@@ -246,23 +248,33 @@ void add_exchanges(Pipeline<D>& p, const Settings& settings, const HaloPlan& hal
         }
         return;
     }
-    p.insert_before(Phase::Evaluate, "stabilized_deformation_gradient",
+    // The stencil's stages are the CSR ones' names after "stencil_".
+    const std::string pass = stencil ? "stencil_stabilized_" : "stabilized_";
+    p.insert_before(Phase::Evaluate, pass + "deformation_gradient",
                     std::make_unique<HaloExchange<D>>(
                         "halo_increment", std::vector<Field>{Field::IncDefGrad0}, halo, c, 103, [](State<D>& s, Index i) {
                             if (s.gradient_record.size() != sr::stride * s.n) return;
                             const auto f0 = std::as_const(s.particles).mat(Field::IncDefGrad0).c;
                             sr::pack_increment<D>(f0, {i, i + 1}, s.gradient_record.data());
                         }));
-    p.insert_before(Phase::Evaluate, "stabilized_stress_factor",
+    p.insert_before(Phase::Evaluate, pass + "stress_factor",
                     std::make_unique<HaloExchange<D>>(
                         "halo_stress", std::vector<Field>{Field::Piola}, halo, c, 102, [](State<D>& s, Index i) {
                             if (s.stress_record.size() != qr::stride * s.n) return;
                             const auto P = std::as_const(s.particles).mat(Field::Piola).c;
                             qr::pack_stress<D>(P, {i, i + 1}, s.stress_record.data());
                         }));
-    p.insert_before(Phase::Evaluate, "stabilized_internal_force",
-                    std::make_unique<HaloRecords<D>>("halo_force_records", &State<D>::force_record,
-                                                     static_cast<std::size_t>(fr::stride), halo, c, 104));
+    // The force's factors of the ghosts: the CSR path's pass-2 records, or the stencil's fields
+    // Lambda' and Gamma (its force stage copies the ghosts' into its grids).
+    if (stencil)
+        p.insert_before(Phase::Evaluate, pass + "internal_force",
+                        std::make_unique<HaloExchange<D>>(
+                            "halo_force_factors", std::vector<Field>{Field::StabilizedStress, Field::HessianStress}, halo,
+                            c, 104));
+    else
+        p.insert_before(Phase::Evaluate, "stabilized_internal_force",
+                        std::make_unique<HaloRecords<D>>("halo_force_records", &State<D>::force_record,
+                                                         static_cast<std::size_t>(fr::stride), halo, c, 104));
     // l = L h of the ghosts, which the Q pass gathers: after every correction.
     for (Phase ph : {Phase::Setup, Phase::Update})
         p.add(ph, std::make_unique<HaloExchange<D>>("halo_correction", std::vector<Field>{Field::CorrectedH}, halo, c, 105));
@@ -336,7 +348,9 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
     balance_ = comm::balance(partition_, loads);
     Body<D> part;
     BodyPart<D> info;
-    if (settings.formulation == Formulation::Total) {
+    // TL and the stabilized stencil (no updates) keep their first part for the whole run.
+    const bool fixed_part = settings.formulation == Formulation::Total || settings_.pair_loops == PairLoops::Stencil;
+    if (fixed_part) {
         make_part(initial_, now, part, info);
     } else {
         // The updated family's ghosts reach ghost_skin further, so that the part can stay over
@@ -346,8 +360,8 @@ DistributedSolver<D>::DistributedSolver(const Body<D>& body, const Settings& set
         make_part(wide, now, part, info);
     }
     solver_ = std::make_unique<Solver<D>>(part, settings_, threads, std::move(info));
-    if (settings.formulation == Formulation::Total) {
-        // TL never makes its part again: the whole body's lists and copy go (the set-up's peak stays).
+    if (fixed_part) {
+        // The part is never made again: the whole body's lists and copy go (the set-up's peak stays).
         initial_ = NeighbourList{};
         body_ = Body<D>{};
         order_ = {};
@@ -441,7 +455,7 @@ void DistributedSolver<D>::make_part(const NeighbourList& reference, const Dynam
     info.distribution = dist_.get();
     const MPI_Comm c = dist_->communicator().get();
     info.add_stages = [this, c](Pipeline<D>& p) { add_exchanges<D>(p, settings_, halo_, c); };
-    if (settings_.formulation != Formulation::Total)
+    if (settings_.formulation != Formulation::Total && settings_.pair_loops != PairLoops::Stencil)
         info.reference_update = [this](Solver<D>& s) { reference_update(s); };
 }
 
@@ -800,10 +814,11 @@ template <int D>
 std::size_t DistributedSolver<D>::halo_bytes_per_step() const {
     std::size_t sent = 0;
     for (const auto& p : halo_.peers) sent += p.send.size();
-    // Per ghost: x, then Lambda (TL, UL) or f0, P and the force records (stabilized).
-    const std::size_t per = settings_.formulation == Formulation::Stabilized
-                                ? D + 2 * D * D + kernels::stabilized_force_record::stride
-                                : D + D * D;
+    // Per ghost: x, then Lambda (TL, UL) or f0, P and the force records (stabilized; on the
+    // stencil Lambda' and Gamma).
+    const std::size_t force = settings_.pair_loops == PairLoops::Stencil ? 2 * D * D
+                                                                          : kernels::stabilized_force_record::stride;
+    const std::size_t per = settings_.formulation == Formulation::Stabilized ? D + 2 * D * D + force : D + D * D;
     return sent * per * sizeof(double);
 }
 

@@ -109,6 +109,22 @@ void stabilized(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
 }
 
+/// The stabilized operator without reference updates on a lattice body (section 6.1): the paper's
+/// Hessian difference on the initial reference as stencils over the lattice's offsets, the
+/// CSR stages' names and passes (ARCHITECTURE.md, "Lattice stencils"). No reference fields: the
+/// reference is X, V^r = V and F^r = I, so P^r = P. `exchanged`: a distributed body's part, whose
+/// exchange carries Lambda' and Gamma in fields.
+template <int D>
+void stabilized_stencil(Pipeline<D>& p, const Material& material, bool exchanged) {
+    auto grids = std::make_shared<StabilizedStencilGrids<D>>();
+    p.template emplace<LatticeSetup<D>>(Phase::Setup, true);
+    p.template emplace<StencilStabilizedIncrement<D>>(Phase::Evaluate, grids);
+    p.template emplace<StencilStabilizedDeformationGradient<D>>(Phase::Evaluate, grids);
+    p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, false, true);
+    p.template emplace<StencilStabilizedStressFactor<D>>(Phase::Evaluate, grids, exchanged);
+    p.template emplace<StencilStabilizedForce<D>>(Phase::Evaluate, grids, exchanged);
+}
+
 /// Stabilized updated Lagrangian with the quadratic Hessian difference (section 6.2).
 template <int D>
 void quadratic_stabilized(Pipeline<D>& p, const Settings& s, const Material& material) {
@@ -148,7 +164,7 @@ Recipe<D> advance(Pipeline<D>& p, const Body<D>& body, const std::vector<Index>&
 template <int D>
 Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, PairLoops loops,
                                  const Material& material, const Body<D>& body,
-                                 const std::vector<Index>& internal_of_original) {
+                                 const std::vector<Index>& internal_of_original, bool distributed) {
     switch (settings.formulation) {
     case Formulation::Total:
         if (loops == PairLoops::Stencil)
@@ -158,7 +174,9 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
         break;
     case Formulation::Updated: updated_lagrangian(pipeline, settings, material); break;
     case Formulation::Stabilized:
-        if (settings.hessian == HessianForm::Quadratic)
+        if (loops == PairLoops::Stencil)
+            stabilized_stencil(pipeline, material, distributed);
+        else if (settings.hessian == HessianForm::Quadratic)
             quadratic_stabilized(pipeline, settings, material);
         else
             stabilized(pipeline, settings, material);
@@ -168,8 +186,8 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
 }
 
 template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, PairLoops, const Material&,
-                                             const Body<2>&, const std::vector<Index>&);
+                                             const Body<2>&, const std::vector<Index>&, bool);
 template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, PairLoops, const Material&,
-                                             const Body<3>&, const std::vector<Index>&);
+                                             const Body<3>&, const std::vector<Index>&, bool);
 
 }  // namespace ulsph

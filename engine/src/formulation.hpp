@@ -20,10 +20,11 @@ struct Recipe {
 /// Places the stages of settings.formulation (METHOD.md sections 4-6) in `pipeline`, with the pair
 /// loops `loops` (Stencil or Csr, resolve_pair_loops), then the Advance phase for the body (kick,
 /// its constraints, drift, contact); internal_of_original maps the body's constraint indices to
-/// the engine's order.
+/// the engine's order. `distributed`: the body is a process's part (its stages then also write
+/// what its exchanges carry).
 template <int D>
 Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, PairLoops loops,
                                  const Material& material, const Body<D>& body,
-                                 const std::vector<Index>& internal_of_original);
+                                 const std::vector<Index>& internal_of_original, bool distributed);
 
 }  // namespace ulsph

@@ -61,6 +61,33 @@ const char* pair_loops_name(PairLoops p) {
     return "?";
 }
 
+std::string stencil_unavailable(const Settings& s) {
+    std::ostringstream why;
+    switch (s.formulation) {
+    case Formulation::Total: return "";
+    case Formulation::Updated:
+        return "formulation.kind = \"updated\" moves its reference off the lattice at every reference update";
+    case Formulation::Stabilized:
+        if (s.hessian == HessianForm::Quadratic)
+            return "formulation.hessian = \"quadratic\" has no stencil form (its weights are a least squares per particle)";
+        if (s.reference == ReferenceKind::Filtered)
+            return "formulation.reference = \"filtered\" has no stencil form";
+        if (s.update_every > 0) {
+            why << "formulation.update_every = " << s.update_every << " moves the reference off the lattice every "
+                << s.update_every << " steps (the stencil runs the stabilized operator without updates, "
+                   "formulation.update_every = 0)";
+            return why.str();
+        }
+        if (s.update_strain > 0.0) {
+            why << "formulation.update_strain = " << s.update_strain
+                << " moves the reference off the lattice when the incremental strain passes it (0 turns it off)";
+            return why.str();
+        }
+        return "";
+    }
+    return "unknown formulation";
+}
+
 MaterialModel material_from_name(const std::string& name) {
     if (name == "neo_hookean") return MaterialModel::NeoHookean;
     if (name == "compressible_neo_hookean") return MaterialModel::CompressibleNeoHookean;

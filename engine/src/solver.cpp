@@ -65,7 +65,7 @@ Solver<D>::Solver(const Body<D>& body, const Settings& settings, std::unique_ptr
     pipeline_.run(Phase::Setup, ctx);
     // The zero-energy-mode indicator is measured over the initial neighbours; an updated
     // Lagrangian run rebuilds its lists, so it keeps a copy of the first ones for that alone.
-    if (settings_.formulation != Formulation::Total)
+    if (settings_.formulation != Formulation::Total && pair_loops_ == PairLoops::Csr)
         initial_neighbours_ = std::make_unique<NeighbourList>(state_.neighbours);
     run_evaluate(ctx);
     evaluated_ = true;
@@ -104,7 +104,8 @@ void Solver<D>::take_part(const BodyPart<D>& part, Index n, const char* who) {
 
 template <int D>
 void Solver<D>::build_pipeline(const Body<D>& body) {
-    Recipe<D> recipe = add_formulation_stages(pipeline_, settings_, pair_loops_, material_, body, internal_of_original_);
+    Recipe<D> recipe = add_formulation_stages(pipeline_, settings_, pair_loops_, material_, body, internal_of_original_,
+                                              distribution_ != nullptr);
     constraints_ = std::move(recipe.constraints);
     contact_ = recipe.contact;
 }
@@ -308,7 +309,7 @@ void Solver<D>::measure_incremental_strain() {
 
 template <int D>
 std::vector<double> Solver<D>::mode_indicator() const {
-    if (settings_.formulation != Formulation::Total && !initial_neighbours_) {
+    if (settings_.formulation != Formulation::Total && pair_loops_ == PairLoops::Csr && !initial_neighbours_) {
         // A re-partitioned part (Solver::repart): its initial neighbours, on demand.
         initial_neighbours_ = std::make_unique<NeighbourList>();
         build_neighbours<D>(state_.particles.vec(Field::InitialPosition), state_.n, settings_.support_radius(), *pool_,

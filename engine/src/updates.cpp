@@ -12,6 +12,9 @@ template <int D>
 void Solver<D>::update_reference() {
     if (settings_.formulation == Formulation::Total)
         throw std::logic_error("update_reference: a total Lagrangian solver has no reference updates");
+    if (pair_loops_ == PairLoops::Stencil)
+        throw std::logic_error("update_reference: the stabilized operator on the lattice stencil has no reference "
+                               "updates (discretization.pair_loops = \"csr\" runs them)");
     StepContext<D> ctx = context();
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).

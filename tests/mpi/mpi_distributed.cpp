@@ -68,7 +68,8 @@ void compare_steps(const comm::Communicator& world, const SceneConfig& config, s
         std::printf("scene %s: %lld particles on %d ranks (%s owned, %lld ghosts on rank 0), %d threads, %lld steps\n",
                     config.name.c_str(), static_cast<long long>(many.size()), world.size(), parts.c_str(),
                     static_cast<long long>(many.halo().ghosts()), threads, static_cast<long long>(steps));
-    if (config.settings.formulation != Formulation::Total) {
+    expect(world, many.local().pair_loops() == one.pair_loops(), "the ranks run the one-process run's pair loops");
+    if (config.settings.formulation != Formulation::Total && config.settings.update_every > 0) {
         if (world.rank() == 0)
             std::printf("%lld reference updates: %lld kept the part, %lld made it anew, %lld of them with a new cut "
                         "(worst imbalance %.3f)\n",

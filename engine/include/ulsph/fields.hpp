@@ -37,6 +37,8 @@ enum class Field : int {
     HessianSelf,        ///< Hhat_i(x_i) h, the self weight of the corrected Hessian times h
     IncDefGrad0,        ///< f0_i = sum_j x_j (x) g_j(x_i), the unstabilized incremental gradient
     Piola,              ///< P^r, first Piola stress relative to the reference configuration
+    StabilizedStress,   ///< Lambda' = (P + eta Qs) L, the stabilized force's factor (a distributed lattice body's exchange)
+    HessianStress,      ///< Gamma = V P Ah, the stabilized force's Hessian factor (a distributed lattice body's exchange)
     // Quadratic-exact Hessian difference only (METHOD.md section 6.2):
     QuadGrad,           ///< per pair: G2_j(x_i), the quadratic-exact gradient weight
     QuadHessH,          ///< per pair: H2_j(x_i) h, the quadratic-exact Hessian weight times h
@@ -78,6 +80,8 @@ inline const FieldInfo& field_info(Field f) {
         {"hessian_self_h", Shape::Vector, Location::Particle},
         {"incremental_deformation_gradient", Shape::Matrix, Location::Particle},
         {"piola_reference", Shape::Matrix, Location::Particle},
+        {"stabilized_stress_correction", Shape::Matrix, Location::Particle},
+        {"hessian_stress", Shape::Matrix, Location::Particle},
         {"quadratic_gradient_weight", Shape::Vector, Location::Pair},
         {"quadratic_hessian_weight_h", Shape::Vector, Location::Pair},
         {"quadratic_incremental_deformation_gradient", Shape::Matrix, Location::Particle},

@@ -134,8 +134,11 @@ struct Settings {
     void validate() const;
 };
 
-/// Whether the lattice stencil loops (discretization.pair_loops) apply to the formulation: total
-/// Lagrangian, whose reference never moves.
-inline bool stencil_formulation(const Settings& s) { return s.formulation == Formulation::Total; }
+/// Why the lattice stencil loops (discretization.pair_loops) do not apply to the formulation, or
+/// an empty string where they do: total Lagrangian, and the stabilized operator with the paper's
+/// Hessian difference without reference updates (formulation.update_every = 0, update_strain = 0),
+/// whose reference never moves off the lattice.
+std::string stencil_unavailable(const Settings& s);
+inline bool stencil_formulation(const Settings& s) { return stencil_unavailable(s).empty(); }
 
 }  // namespace ulsph

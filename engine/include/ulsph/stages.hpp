@@ -155,11 +155,19 @@ private:
 template <int D>
 class LatticeSetup final : public Stage<D> {
 public:
-    std::string name() const override { return "lattice_correction"; }
+    /// hessian: also the corrected Hessian of section 6 over the offsets (the stabilized stencil
+    /// stages': Ah, l and Hself, as KernelCorrection with the Hessian writes them).
+    explicit LatticeSetup(bool hessian = false) : hessian_(hessian) {}
+    std::string name() const override { return hessian_ ? "lattice_and_hessian_correction" : "lattice_correction"; }
     Access access() const override {
-        return {{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+        Access a{{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+        if (hessian_) a.writes.insert(a.writes.end(), {Field::HessianA, Field::CorrectedH, Field::HessianSelf});
+        return a;
     }
     void run(StepContext<D>& ctx) override;
+
+private:
+    bool hessian_;
 };
 
 /// DeformationGradient on a lattice body (total Lagrangian, paper eq. 9):
@@ -195,6 +203,106 @@ public:
 
 private:
     std::array<AlignedBuffer, D * D> grid_;  ///< Lambda by component on the stencil's grid
+};
+
+/// The grids the stabilized stencil stages share (kernels/stabilized_stencil.hpp), by component on
+/// the lattice's grid, zero where no particle is: f0 (F pass 1 writes its own particles' cells, pass
+/// 2 a part's ghosts'), P and l (the Q pass packs them), Lambda' and Gamma (the Q pass writes its
+/// own particles' cells, the force a part's ghosts').
+template <int D>
+struct StabilizedStencilGrids {
+    std::array<AlignedBuffer, D * D> f0, P, lam, gam;
+    std::array<AlignedBuffer, D> l;
+    bool l_packed = false;
+    std::size_t bytes() const;
+};
+
+/// The stabilized operator without reference updates on a lattice body (formulation.update_every =
+/// 0, METHOD.md section 6.1; ARCHITECTURE.md, "Lattice stencils"): the reference is X forever and
+/// every pair weight a function of the lattice offset, so the passes of StabilizedIncrement,
+/// StabilizedDeformationGradient, StabilizedStressFactor and StabilizedForce run as stencils over
+/// the offsets (kernels/stabilized_stencil.hpp), with no neighbour lists, pair weights or gather
+/// records, as stages named as those with "stencil_" before (a distributed body's exchanges go
+/// before them by name).
+/// F pass 1: u = x - X into its grid, then f0 and F1 = f0 + eta [the displacement's Hessian terms]
+/// (F, completed by pass 2).
+template <int D>
+class StencilStabilizedIncrement final : public Stage<D> {
+public:
+    explicit StencilStabilizedIncrement(std::shared_ptr<StabilizedStencilGrids<D>> grids) : grids_(std::move(grids)) {}
+    std::string name() const override { return "stencil_stabilized_increment"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum,
+                 Field::HessianA, Field::HessianSelf, Field::Volume},
+                {Field::IncDefGrad0, Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+    /// The u grid and the shared grids (counted here once).
+    std::size_t bytes() const override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    std::array<AlignedBuffer, D> u_;
+};
+
+/// F pass 2 on the lattice: F = F1 - eta [sum_o f0_(i+o) (c_o . l_i) - f0_i (beta_i . l_i)], from
+/// f0's grid (a part's ghosts' f0, exchanged, copied in first).
+template <int D>
+class StencilStabilizedDeformationGradient final : public Stage<D> {
+public:
+    explicit StencilStabilizedDeformationGradient(std::shared_ptr<StabilizedStencilGrids<D>> grids)
+        : grids_(std::move(grids)) {}
+    std::string name() const override { return "stencil_stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::IncDefGrad0, Field::Lattice, Field::GradSum, Field::CorrectedH, Field::DefGrad}, {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+};
+
+/// The Q pass on the lattice: P (every particle's) and, once, l into their grids, then Lambda' =
+/// (P + eta Qs) L and Gamma = V P Ah into theirs. `exchanged` (a distributed body): also into the
+/// fields StabilizedStress and HessianStress, which the exchange before the force carries.
+template <int D>
+class StencilStabilizedStressFactor final : public Stage<D> {
+public:
+    StencilStabilizedStressFactor(std::shared_ptr<StabilizedStencilGrids<D>> grids, bool exchanged)
+        : grids_(std::move(grids)), exchanged_(exchanged) {}
+    std::string name() const override { return "stencil_stabilized_stress_factor"; }
+    Access access() const override {
+        Access a{{Field::Piola, Field::Lattice, Field::Correction, Field::CorrectedH, Field::HessianA, Field::GradSum,
+                  Field::Volume},
+                 {}};
+        if (exchanged_) a.writes = {Field::StabilizedStress, Field::HessianStress};
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    bool exchanged_;
+};
+
+/// The stabilized force's second pass on the lattice, from the grids of Lambda', Gamma and P (a
+/// part's ghosts' Lambda' and Gamma, exchanged, copied in first).
+template <int D>
+class StencilStabilizedForce final : public Stage<D> {
+public:
+    StencilStabilizedForce(std::shared_ptr<StabilizedStencilGrids<D>> grids, bool exchanged)
+        : grids_(std::move(grids)), exchanged_(exchanged) {}
+    std::string name() const override { return "stencil_stabilized_internal_force"; }
+    Access access() const override {
+        Access a{{Field::Lattice, Field::GradSum, Field::HessianSelf, Field::Volume}, {Field::Force}};
+        if (exchanged_) a.reads.insert(a.reads.end(), {Field::StabilizedStress, Field::HessianStress});
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    bool exchanged_;
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
