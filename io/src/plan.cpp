@@ -87,12 +87,16 @@ struct MemoryModel {
 /// A total Lagrangian run on a lattice (the stencil loops) stores no pair data: its per-particle
 /// figure holds the fields, the stencil's grids (the bounding box's cells with a margin: 1.6 per
 /// particle for the cylinder) and the frame buffers, measured on the cylinder (dx = 0.02 and
-/// 0.03 m: 1010 and 880 bytes above the base) and the punch (dx = 0.05 mm: 620).
+/// 0.03 m: 1010 and 880 bytes above the base) and the punch (dx = 0.05 mm: 620). The stabilized
+/// operator without updates on the stencil also keeps the Hessian correction's fields and the
+/// grids of f0, P, l, Lambda' and Gamma: measured on the cylinder (dx = 0.04, 0.03 and 0.02 m:
+/// 1390, 1650 and 1725 bytes above the base, the set-up's peak) and the punch (dx = 0.05 mm: 880).
 MemoryModel memory_model(int D, Formulation f, bool stencil) {
     MemoryModel m;
     const bool total = f == Formulation::Total;
-    if (total && stencil) {
-        m.per_particle = D == 3 ? 1200.0 : 800.0;
+    if (stencil) {
+        if (total) m.per_particle = D == 3 ? 1200.0 : 800.0;
+        else m.per_particle = D == 3 ? 1900.0 : 1000.0;
         return m;
     }
     m.per_pair = total ? 48.0 : 180.0;
