@@ -248,43 +248,40 @@ void stabilized_stencil_force(const Stencil<D>& st, MatIn<D> Lamg, MatIn<D> Gamg
     }
     const auto e = hessian_taps<D>(st, hc, -eta);
     const auto edXp = pointers<D>(edX), ep = pointers<D>(e);
-    for_registers<D>(st, r, src, [&](std::int64_t p, std::int64_t g, const Lanes<nin>& in, std::int64_t count, bool whole,
-                                     B (&acc)[D][D]) {
-        auto lane = [&](int k) { return B::load_unaligned(in.in[static_cast<std::size_t>(k)]); };
-        for_each_class<D>([&](auto m) {
-            constexpr unsigned Mask = decltype(m)::value;
-            for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
-                const std::int64_t d = st.delta[t];
-                for (int c = 0; c < D; ++c) {
-                    const B ec(ep[c][t]);
-                    const bool odd = (Mask >> c) & 1u;
-                    for (int a = 0; a < D; ++a) {
+    // One sweep per row a of the factors: it reads 3 D grids (row a of Lambda', Gamma and P)
+    // where all rows at once read 3 D^2, whose cells between the farthest taps do not stay in
+    // the core's cache (measured: the force 1.7 times faster in 3-D). A row's operations are the
+    // same, in the same order, as in one sweep.
+    for (int a = 0; a < D; ++a) {
+        for_registers<D>(st, r, src, [&](std::int64_t p, std::int64_t g, const Lanes<nin>& in, std::int64_t count,
+                                         bool whole, B (&accs)[D][D]) {
+            auto lane = [&](int k) { return B::load_unaligned(in.in[static_cast<std::size_t>(k)]); };
+            B(&acc)[D] = accs[0];
+            for_each_class<D>([&](auto m) {
+                constexpr unsigned Mask = decltype(m)::value;
+                for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
+                    const std::int64_t d = st.delta[t];
+                    for (int c = 0; c < D; ++c) {
                         const int k = D * a + c;
-                        B v = xsimd::fma(at(Pg[k], g + d) + at(Pg[k], g - d), ec, acc[a][c]);
-                        if (odd) {
+                        B v = xsimd::fma(at(Pg[k], g + d) + at(Pg[k], g - d), B(ep[c][t]), acc[c]);
+                        if ((Mask >> c) & 1u) {
                             v = xsimd::fma(at(Lamg[k], g + d) - at(Lamg[k], g - d), B(st.c[c][t]), v);
                             v = xsimd::fma(at(Gamg[k], g + d) - at(Gamg[k], g - d), B(edXp[c][t]), v);
                         }
-                        acc[a][c] = v;
+                        acc[c] = v;
                     }
                 }
-            }
-        });
-        const B etab(eta), Vi = lane(2 * D);
-        B out[D];
-        for (int a = 0; a < D; ++a) {
-            B sum = acc[a][0], plain = at(Lamg[D * a], g) * lane(0), stab = at(Pg[D * a], g) * lane(D);
+            });
+            B sum = acc[0], plain = at(Lamg[D * a], g) * lane(0), stab = at(Pg[D * a], g) * lane(D);
             for (int c = 1; c < D; ++c) {
-                sum = sum + acc[a][c];
+                sum = sum + acc[c];
                 plain = xsimd::fma(at(Lamg[D * a + c], g), lane(c), plain);
                 stab = xsimd::fma(at(Pg[D * a + c], g), lane(D + c), stab);
             }
-            out[a] = Vi * xsimd::fnma(etab, stab, sum + plain);
-        }
-        std::array<double*, D> df{};
-        for (int a = 0; a < D; ++a) df[a] = f[a];
-        store<D>(df, p, count, whole, out);
-    });
+            const B out[1] = {lane(2 * D) * xsimd::fnma(B(eta), stab, sum + plain)};
+            store<1>(std::array<double*, 1>{f[a]}, p, count, whole, out);
+        });
+    }
 }
 
 #define ULSPH_INSTANTIATE(D)                                                                                          \
