@@ -77,7 +77,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp and cluster.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp, stencil.cpp and stress.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -85,9 +85,10 @@ add_library(ulsph_engine
   engine/src/settings.cpp
   engine/src/pipeline.cpp
   engine/src/stages.cpp
-  engine/src/correction.cpp
-  engine/src/stabilized.cpp
-  engine/src/quadratic.cpp
+  engine/src/kernel_correction.cpp
+  engine/src/reference_update.cpp
+  engine/src/stabilized_stages.cpp
+  engine/src/quadratic_stages.cpp
   engine/src/filtered_reference.cpp
   engine/src/contact.cpp
   engine/src/body.cpp
@@ -99,9 +100,12 @@ add_library(ulsph_engine
   engine/src/lattice_stages.cpp
   engine/src/solver.cpp
   kernels/src/total_lagrangian.cpp
+  kernels/src/stress.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
-  kernels/src/cluster.cpp
+  kernels/src/quadratic.cpp
+  kernels/src/mode_indicator.cpp
+  kernels/src/reference_filter.cpp
   kernels/src/stencil.cpp
   kernels/src/stabilized_stencil.cpp
 )
@@ -118,6 +122,8 @@ target_link_libraries(ulsph_engine PUBLIC Eigen3::Eigen Threads::Threads PRIVATE
 target_include_directories(ulsph_engine PRIVATE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/kernels/reference>)
 # The SIMD and scalar distance tests must round alike (see the file's head): no fused multiply-add.
 set_source_files_properties(engine/src/neighbours.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# GCC 12 reports its own _mm512_undefined_epi32 as uninitialized where xsimd's log shifts 64-bit lanes.
+set_source_files_properties(kernels/src/stress.cpp PROPERTIES COMPILE_OPTIONS -Wno-uninitialized)
 
 # ulsph::io: scene files, the runner, the writers (history, VTU frames, summary.json).
 add_library(ulsph_io
@@ -126,6 +132,7 @@ add_library(ulsph_io
   io/src/scenes.cpp
   io/src/output.cpp
   io/src/runner.cpp
+  io/src/describe.cpp
 )
 add_library(ulsph::io ALIAS ulsph_io)
 set_target_properties(ulsph_io PROPERTIES EXPORT_NAME io OUTPUT_NAME ulsph_io)
@@ -243,6 +250,10 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake
   DESTINATION ${ULSPH_CMAKE_DIR})
 
+# Kernels measured and not used (bench/experiments): for the benchmarks and their tests.
+if(ULSPH_BUILD_TESTS OR ULSPH_BUILD_BENCH)
+  add_subdirectory(bench/experiments)
+endif()
 if(ULSPH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels stencil_kernels stencil neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS smoothing pair_kernels cluster_kernels stabilized_kernels correction_kernels quadratic_kernels affine_kernels stencil_kernels stencil neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -20,13 +20,15 @@ foreach(name IN LISTS ULSPH_TESTS)
   # One precompiled header for every suite (the engine, Eigen, doctest and the scene readers):
   # parsing them took about 5 s of each suite's compile under the sanitizers.
   if(ULSPH_PRECOMPILE_TEST_HEADERS)
-    if(name STREQUAL "kernels")
+    if(name STREQUAL "smoothing")
       target_precompile_headers(test_${name} PRIVATE support.hpp <doctest/doctest.h> <ulsph/runner.hpp> <ulsph/scenes.hpp>)
     else()
-      target_precompile_headers(test_${name} REUSE_FROM test_kernels)
+      target_precompile_headers(test_${name} REUSE_FROM test_smoothing)
     endif()
   endif()
 endforeach()
+# The cluster kernels are an experiment of bench/experiments, outside the engine.
+target_link_libraries(test_cluster_kernels PRIVATE ulsph_experiments)
 # The pair kernels' other SIMD forms: the same tests compiled with the kernels for AVX2 + FMA
 # (x86-64-v3, when this machine runs it) and without either (x86-64-v2, the portable loops).
 include(CheckCXXSourceRuns)
@@ -42,11 +44,11 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
     add_executable(test_pair_kernels_${tag} test_pair_kernels.cpp test_stabilized_kernels.cpp test_cluster_kernels.cpp
       test_stencil_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stencil.cpp
+      ${PROJECT_SOURCE_DIR}/bench/experiments/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stencil.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/stabilized_stencil.cpp
-      ${PROJECT_SOURCE_DIR}/kernels/src/correction.cpp)
+      ${PROJECT_SOURCE_DIR}/kernels/src/correction.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stress.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
-      ${PROJECT_SOURCE_DIR}/kernels/reference)
+      ${PROJECT_SOURCE_DIR}/kernels/reference ${PROJECT_SOURCE_DIR}/bench)
     target_link_libraries(test_pair_kernels_${tag} PRIVATE Eigen3::Eigen xsimd ulsph_test_main ulsph_warnings)
     target_compile_options(test_pair_kernels_${tag} PRIVATE -march=${isa})
     target_compile_features(test_pair_kernels_${tag} PRIVATE cxx_std_20)
@@ -73,7 +75,7 @@ add_test(NAME "cmake: an unknown ULSPH_ISA is refused with the accepted values"
     "-DARGS=-S|${PROJECT_SOURCE_DIR}|-B|${CMAKE_CURRENT_BINARY_DIR}/isa_refused|-DULSPH_ISA=x86-64-v9"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 
-# The command-line program's errors and exit codes (README, "Exit codes"):
+# The command-line program's errors and exit codes (docs/running.md, "Exit codes"):
 # ulsph_cli_test(NAME CODE REGEX ARG...) runs `ulsph ARG...` and expects the exit code and text.
 set(cylinder ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml)
 function(ulsph_cli_test name code regex)
@@ -216,7 +218,7 @@ add_test(NAME "suite: every TEST_CASE name reaches ctest"
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
 
 # The installed package as users get it: one install and one configure of tests/installed, which
-# builds examples/ and the snippets of docs/embedding.md and README.md against find_package(ulsph)
+# builds examples/ and the snippets of docs/embedding.md, docs/mpi.md and README.md against find_package(ulsph)
 # (a Debug project against the Release engine); then each host runs.
 set(installed ${CMAKE_CURRENT_BINARY_DIR}/installed)
 set(python_preload "")
@@ -232,7 +234,7 @@ endif()
 add_test(NAME "examples: install the package, build the examples and the documentation's snippets against it"
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/installed
     -DWORK_DIR=${installed} -DCONFIG=$<CONFIG> -DEXAMPLES_DIR=${PROJECT_SOURCE_DIR}/examples
-    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/README.md"
+    "-DDOCS=${PROJECT_SOURCE_DIR}/docs/embedding.md|${PROJECT_SOURCE_DIR}/docs/mpi.md|${PROJECT_SOURCE_DIR}/README.md"
     "-DSNIPPET_ARGS=${PROJECT_SOURCE_DIR}/scenes/oscillating_plate.toml"
     "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}" "-DPYTHON_PRELOAD=${python_preload}" -DSTANDALONE=${sanitized}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/installed/run.cmake)
@@ -256,11 +258,11 @@ add_test(NAME "examples: a Python ctypes host from arrays matches the command li
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/python_host.py ${installed}/prefix/lib/libulsph_c.so
     ${installed}/prefix/bin/ulsph ${PROJECT_SOURCE_DIR}/scenes/bending_cylinder.toml ${installed}/python_host
     discretization.spacing=0.08 scene.end_time=0.05 output.frames=false)
-add_test(NAME "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs"
+add_test(NAME "docs: every C, C++ and Python block of README.md, docs/embedding.md and docs/mpi.md compiles and runs"
   COMMAND ${CMAKE_CTEST_COMMAND} --test-dir ${installed}/build -L snippet --output-on-failure)
 set(installed_tests ${cpp_cantilever} ${c_cantilever}
   "examples: a Python ctypes host from arrays matches the command line's run of the same scene"
-  "docs: every C, C++ and Python block of docs/embedding.md and README.md compiles and runs")
+  "docs: every C, C++ and Python block of README.md, docs/embedding.md and docs/mpi.md compiles and runs")
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   # The numbers of a Debug host against the Release engine are in docs/embedding.md; here it only
@@ -345,6 +347,20 @@ set_tests_properties("tools: linear_stability's stress-point model holds its che
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
 
+# ARCHITECTURE.md's stage tables are generated from the pipelines the engine builds (`ulsph
+# describe`): they fail here when the code changes and the document does not (tools/architecture
+# rewrites them).
+if(TARGET ulsph)
+  add_test(NAME "docs: ARCHITECTURE.md's stage tables are those ulsph describe gives for the shipped scenes"
+    COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/architecture --check --ulsph $<TARGET_FILE:ulsph>)
+  # The describe command itself: every formulation's phases, a stage with its reads and writes.
+  ulsph_cli_test("describe prints each formulation's stages with their reads and writes" 0
+    "stabilized updated Lagrangian, hessian = quadratic, reference = current.*evaluate:.*quadratic_stabilized_internal_force: reads [a-z_, ]*quadratic_gradient_weight[a-z_, ]*. writes force"
+    describe ${cylinder} --all)
+  ulsph_cli_test("describe of a bad scene key is exit 2 naming the key" 2 "formulation.kind"
+    describe ${cylinder} --set formulation.kind=nonsense)
+endif()
+
 # The committed CalculiX reference of the plate (tools/fe_reference; the test reads only
 # docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
@@ -428,8 +444,10 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${cyl} 12 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
     $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
+  # A time step twice the stable one inverts a particle at step 4, after the first reference update.
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
-    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1)
+    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1 formulation.kind=stabilized formulation.update_every=3
+      discretization.spacing=0.0005 discretization.dt=2e-5)
   # The C API of the distributed engine (ulsph_mpi.h) against the one-process C API, and its
   # refusals, on 2 and 3 ranks.
   add_executable(c_api_mpi mpi/c_api_mpi.cpp)

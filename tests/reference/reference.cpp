@@ -5,13 +5,27 @@
 #include <Eigen/LU>
 
 namespace ulsph::reference {
+namespace {
+
+/// What the references read: the smoothing kernel, the positions and volumes of the configuration
+/// asked for, the neighbour lists.
+template <int D>
+struct Around {
+    Around(const State<D>& s, const Settings& settings, Field position, Field volume)
+        : kernel(settings.kernel, settings.smoothing_length()), x(s.particles.vec(position)),
+          V(s.particles.scalar(volume)), nl(s.neighbours) {}
+    kernels::Kernel<D> kernel;
+    VecView<D, const double> x;
+    const double* V;
+    const NeighbourList& nl;
+};
+
+}  // namespace
 
 template <int D>
 Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const auto& nl = s.neighbours;
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     Mat<D> M = Mat<D>::Zero();
     std::vector<Vec<D>> grads;
     for (Index p = nl.begin(i); p < nl.end(i); ++p) {
@@ -34,10 +48,8 @@ Weights<Vec<D>> corrected_gradient(const State<D>& s, const Settings& settings, 
 
 template <int D>
 Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, Index i, Field position, Field volume) {
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const auto& nl = s.neighbours;
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     // Sums over k include k = i (r = 0: HW = W''(0) I, x_k - x_i = 0).
     std::vector<Index> ks{i};
     for (Index p = nl.begin(i); p < nl.end(i); ++p) ks.push_back(nl.indices[static_cast<std::size_t>(p)]);
@@ -80,10 +92,8 @@ Weights<Mat<D>> corrected_hessian(const State<D>& s, const Settings& settings, I
 template <int D>
 QuadraticWeights<D> quadratic_weights(const State<D>& s, const Settings& settings, Index i, Field position,
                                       Field volume) {
-    const auto& nl = s.neighbours;
-    const auto x = s.particles.vec(position);
-    const double* V = s.particles.scalar(volume);
-    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const Around<D> at(s, settings, position, volume);
+    const auto& [kernel, x, V, nl] = at;
     constexpr int m = D + D * (D + 1) / 2;
     auto basis = [m](const Vec<D>& d) {
         Eigen::VectorXd p(m);
@@ -168,11 +178,35 @@ std::map<Index, Vec<D>> stabilized_weights(const State<D>& s, const Settings& se
     return out;
 }
 
+template <int D>
+std::vector<Vec<D>> stored_weights(const State<D>& s, Index i) {
+    const auto X = s.particles.vec(s.particles.has(Field::RefPosition) ? Field::RefPosition : Field::InitialPosition);
+    const Mat<D> L = s.particles.mat(Field::Correction).get(i);
+    const double* w = s.pairs.scalar(Field::PairWeight);
+    std::vector<Vec<D>> g;
+    for (Index p = s.neighbours.begin(i); p < s.neighbours.end(i); ++p)
+        g.push_back(L * (w[p] * (X.get(i) - X.get(s.neighbours.indices[static_cast<std::size_t>(p)]))));
+    return g;
+}
+
+template <int D>
+Vec<D> stored_gradient(const State<D>& s, Index i, const double* psi) {
+    const auto g = stored_weights<D>(s, i);
+    Vec<D> grad = Vec<D>::Zero(), self = Vec<D>::Zero();
+    for (std::size_t k = 0; k < g.size(); ++k) {
+        grad += psi[s.neighbours.indices[static_cast<std::size_t>(s.neighbours.begin(i)) + k]] * g[k];
+        self -= g[k];
+    }
+    return grad + psi[i] * self;
+}
+
 #define ULSPH_INSTANTIATE(D)                                                                                   \
     template Weights<Vec<D>> corrected_gradient<D>(const State<D>&, const Settings&, Index, Field, Field);     \
     template Weights<Mat<D>> corrected_hessian<D>(const State<D>&, const Settings&, Index, Field, Field);      \
     template QuadraticWeights<D> quadratic_weights<D>(const State<D>&, const Settings&, Index, Field, Field); \
-    template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field);
+    template std::map<Index, Vec<D>> stabilized_weights<D>(const State<D>&, const Settings&, Index, Field, Field); \
+    template std::vector<Vec<D>> stored_weights<D>(const State<D>&, Index);                                      \
+    template Vec<D> stored_gradient<D>(const State<D>&, Index, const double*);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE
