@@ -346,6 +346,17 @@ add_test(NAME "docs: no Markdown file links to or names a path outside the repos
 # docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
+# The FE punch is frictionless (issue 27): its rigid strip has nodes of its own, none of the block's
+# (the deck alone, no CalculiX); and, where ccx is installed, a short static run slides the block's
+# top nodes outward under the punch (skipped, saying so, without ccx).
+add_test(NAME "fe: the punch deck gives the rigid strip its own nodes, none of the block's in its node set or master surface"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_punch.py ${PROJECT_SOURCE_DIR} deck
+    ${CMAKE_CURRENT_BINARY_DIR}/fe_punch_deck)
+add_test(NAME "fe: under the frictionless punch the block's top nodes slide outward (ccx, a short static deck)"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_punch.py ${PROJECT_SOURCE_DIR} slide
+    ${CMAKE_CURRENT_BINARY_DIR}/fe_punch_slide)
+set_tests_properties("fe: under the frictionless punch the block's top nodes slide outward (ccx, a short static deck)"
+  PROPERTIES TIMEOUT 300 SKIP_REGULAR_EXPRESSION "ccx not found: skipping the sliding check" LABELS no_sanitize)
 
 # MPI (comm/): the partition's unit tests, and the self test run under the MPI launcher on 1, 2
 # and 3 ranks (3 oversubscribes this 2-core machine). Every launcher test has a timeout. Open MPI
