@@ -304,6 +304,18 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
       $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/study_quick)
   set_tests_properties("tools: study plate --quick writes a CSV with every run's status and finite errors, and the figure"
     PROPERTIES LABELS no_sanitize)
+  # Every shipped scene completes with the formulation it ships (issue 27): each file of scenes/ run
+  # as it is, but at twice its spacing (seconds each; a new file gets its test at the next cmake).
+  # Not rerun under the sanitizers: the same code runs in the short scene runs above.
+  file(GLOB shipped_scenes CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/scenes/*.toml)
+  foreach(scene_file IN LISTS shipped_scenes)
+    get_filename_component(scene_name ${scene_file} NAME)
+    set(scene_test "scenes: ${scene_name} as shipped completes its end time (exit 0, status completed, J > 0) at twice its spacing")
+    add_test(NAME ${scene_test}
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_scene_completes.py $<TARGET_FILE:ulsph> ${scene_file}
+        ${CMAKE_CURRENT_BINARY_DIR}/shipped_scenes/${scene_name})
+    set_tests_properties(${scene_test} PROPERTIES TIMEOUT 120 LABELS no_sanitize)
+  endforeach()
 endif()
 
 # The engine's corrections match numpy on the 12 x 12 grid: tools/sph_weights.py always, and the
@@ -431,9 +443,9 @@ if(ULSPH_HAVE_MPI)
   ulsph_mpi_test("the quadratic form in 3-D (cylinder) on 2 ranks x 2 threads is bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> ${cyl} 12 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.hessian=quadratic formulation.update_every=4)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
-    $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
+    $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1 formulation.kind=stabilized)
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
-    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1)
+    $<TARGET_FILE:mpi_distributed> --fail ${punch} 1 formulation.kind=stabilized)
   # The C API of the distributed engine (ulsph_mpi.h) against the one-process C API, and its
   # refusals, on 2 and 3 ranks.
   add_executable(c_api_mpi mpi/c_api_mpi.cpp)
@@ -480,14 +492,14 @@ if(ULSPH_HAVE_MPI)
       run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --set output.frames=true --threads 2)
     ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force and .pvtu frames VTK reads as one process's" 2 0
       run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
-    ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
-      run ${punch} --set scene.end_time=0.0005 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the stabilized punch on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
+      run ${punch} --set formulation.kind=stabilized --set scene.end_time=0.0005 --threads 1)
     ulsph_mpi_run_test("ulsph run of the rings scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
       run ${rings} --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
       run ${cyl} --set discretization.spacing=0.08 --set scene.end_time=0.1 --set formulation.kind=updated --set formulation.update_every=5 --threads 2)
     ulsph_mpi_run_test("an unstable stabilized ulsph run on 3 ranks exits 3 with one process's history, frames and failure" 3 3
-      run ${punch} --set discretization.dt=2e-5 --threads 1)
+      run ${punch} --set formulation.kind=stabilized --set discretization.dt=2e-5 --threads 1)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
