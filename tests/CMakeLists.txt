@@ -434,8 +434,8 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=4)
   ulsph_mpi_test("stabilized plate updated every step on 3 ranks is bitwise one process" 3
     $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
-  ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3
-    $<TARGET_FILE:mpi_distributed> ${punch} 300 1)
+  ulsph_mpi_test("the stabilized punch with its tool on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${punch} 300 1 formulation.kind=stabilized)
   ulsph_mpi_test("the rings scene (quadratic Hessian form) with wall contact on 2 ranks x 2 threads keeps and remakes its parts, bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> --remade ${rings} 300 2)
   ulsph_mpi_test("stabilized rings (paper form) on 3 ranks are bitwise one process" 3
