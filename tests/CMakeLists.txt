@@ -350,6 +350,16 @@ add_test(NAME "tools: linear_stability's stress-point model holds its checks (li
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-stress-points --quick)
 set_tests_properties("tools: linear_stability's stress-point model holds its checks (linear fields, wave speeds, Floquet against nonlinear runs)"
   PROPERTIES LABELS no_sanitize)
+# The pair penalty and the Updated Reference Lagrangian model of tools/linear_stability (issue 27;
+# pure numpy, seconds): zero on affine motion, conservation, and nonlinear runs of each scheme at the
+# rate of its Floquet model.
+add_test(NAME "tools: linear_stability's pair penalty holds its checks (zero on affine motion, conservation, Floquet against nonlinear runs)"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-hourglass --quick)
+add_test(NAME "tools: linear_stability's updated reference Lagrangian model holds its checks (upwind dissipation, pair force, Floquet against nonlinear runs)"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-url --quick)
+set_tests_properties("tools: linear_stability's pair penalty holds its checks (zero on affine motion, conservation, Floquet against nonlinear runs)"
+  "tools: linear_stability's updated reference Lagrangian model holds its checks (upwind dissipation, pair force, Floquet against nonlinear runs)"
+  PROPERTIES LABELS no_sanitize)
 # The documentation stays inside the repository: the rule is in check_doc_paths.py.
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
