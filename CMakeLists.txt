@@ -96,7 +96,9 @@ add_library(ulsph_engine
   engine/src/diagnostics.cpp
   engine/src/updates.cpp
   engine/src/solver.cpp
+  engine/src/hourglass_stages.cpp
   kernels/src/total_lagrangian.cpp
+  kernels/src/hourglass.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/cluster.cpp

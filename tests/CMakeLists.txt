@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS kernels pair_kernels cluster_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS kernels pair_kernels hourglass cluster_kernels stabilized_kernels correction_kernels neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)

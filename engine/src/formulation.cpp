@@ -36,14 +36,22 @@ std::unique_ptr<Stage<D>> sequence() {
     return std::make_unique<StageSequence<D>>(std::move(passes));
 }
 
+/// Hourglass control (formulation.hourglass > 0; Settings::validate allows it on a fixed reference
+/// only): its pair force after the formulation's force stage.
+template <int D>
+void hourglass(Pipeline<D>& p, const Settings& s) {
+    if (s.hourglass > 0.0) p.template emplace<HourglassForce<D>>(Phase::Evaluate);
+}
+
 /// Total Lagrangian (section 4): neighbours and corrections once, in the initial configuration.
 template <int D>
-void total_lagrangian(Pipeline<D>& p, const Material& material) {
+void total_lagrangian(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::InitialPosition);
     p.template emplace<KernelCorrection<D>>(Phase::Setup, Field::InitialPosition, Field::Volume);
     p.template emplace<DeformationGradient<D>>(Phase::Evaluate);
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
     p.template emplace<InternalForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// The updated family's Setup and Update phases (section 5): the neighbour and correction
@@ -97,6 +105,7 @@ void stabilized(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, true, true);
     p.template emplace<StabilizedStressFactor<D>>(Phase::Evaluate);
     p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// Stabilized updated Lagrangian with the quadratic Hessian difference (section 6.2).
@@ -110,6 +119,7 @@ void quadratic_stabilized(Pipeline<D>& p, const Settings& s, const Material& mat
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, true, true);
     p.template emplace<QuadraticStabilizedStressFactor<D>>(Phase::Evaluate);
     p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// Leap-frog time integration (section 8) with the body's constraints, then contact with its
@@ -139,7 +149,7 @@ template <int D>
 Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, const Material& material,
                                  const Body<D>& body, const std::vector<Index>& internal_of_original) {
     switch (settings.formulation) {
-    case Formulation::Total: total_lagrangian(pipeline, material); break;
+    case Formulation::Total: total_lagrangian(pipeline, settings, material); break;
     case Formulation::Updated: updated_lagrangian(pipeline, settings, material); break;
     case Formulation::Stabilized:
         if (settings.hessian == HessianForm::Quadratic)

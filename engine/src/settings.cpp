@@ -162,6 +162,8 @@ bool positive(double x) { return x > 0.0; }
 bool non_negative(double x) { return x >= 0.0; }
 bool up_to_one(double x) { return x > 0.0 && x <= 1.0; }
 bool below_one(double x) { return x >= 0.0 && x < 1.0; }
+// Above 3 the hourglass force moves TL's long waves by more than 1% (METHOD_STUDY.md, section 8).
+bool up_to_three(double x) { return x >= 0.0 && x <= 3.0; }
 
 const char* kernel_name_of(kernels::KernelKind k) { return kernels::kernel_name(k); }
 kernels::KernelKind kernel_of(const std::string& n) { return kernels::kernel_from_name(n); }
@@ -196,6 +198,8 @@ const std::vector<Entry>& entries() {
                [](Settings& s) -> Formulation& { return s.formulation; }),
         integer("formulation.update_every", 0, 1000000, [](Settings& s) -> int& { return s.update_every; }, "never"),
         number("formulation.eta", "a non-negative number", non_negative, [](Settings& s) -> double& { return s.eta; }),
+        number("formulation.hourglass", "a number in [0, 3] (the hourglass force's alpha, in units of the shear "
+               "modulus; 0 = off)", up_to_three, [](Settings& s) -> double& { return s.hourglass; }),
         number("formulation.h_scale", "a positive number", positive, [](Settings& s) -> double& { return s.h_scale; }),
         number("formulation.update_strain", "a non-negative strain (0 = off)", non_negative,
                [](Settings& s) -> double& { return s.update_strain; }),
@@ -247,6 +251,12 @@ void Settings::validate() const {
         Settings probe = *this;
         if (const auto v = e.get(*this)) e.set(probe, *v);
     }
+    if (hourglass > 0.0 && !(formulation == Formulation::Total ||
+                             (formulation == Formulation::Stabilized && update_every == 0 && update_strain == 0.0)))
+        throw SettingError("formulation.hourglass", "the hourglass force needs a fixed reference: formulation.kind = "
+                                                    "\"total\", or \"stabilized\" with formulation.update_every = 0 "
+                                                    "(and no update_strain); got " + describe_value(hourglass) +
+                                                    " with formulation.kind = \"" + formulation_name(formulation) + "\"");
     if (material.model == MaterialModel::CompressibleNeoHookean &&
         !(material.bulk_modulus - 2.0 * material.shear_modulus / 3.0 > 0.0))
         throw SettingError("material.bulk_modulus", "expected more than 2/3 of material.shear_modulus for the "

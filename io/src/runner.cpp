@@ -226,6 +226,9 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
         for (const auto& p : setup.probes) cols.push_back(p.name);
         cols.push_back("mode_indicator_max");
         cols.push_back("mode_indicator_mean");
+        // The energy the hourglass force has taken out so far (only with it: other histories keep their columns).
+        const bool hourglass = c.settings.hourglass > 0.0;
+        if (hourglass) cols.push_back("hourglass_energy");
         const bool updated = c.settings.formulation != Formulation::Total;
         if (updated) {
             cols.push_back("reference_updates");  // in the interval since the previous row
@@ -275,6 +278,7 @@ RunSummary run(const SceneConfig& c, const RunOptions& opt) {
                 }
                 row.push_back(mmax);
                 row.push_back(msum / double(mode.size()));
+                if (hourglass) row.push_back(sv.hourglass_energy());
                 if (updated) {
                     row.push_back(double(sv.reference_updates() - updates_before));
                     if (c.settings.update_energy) row.push_back(sv.update_energy() - update_energy_before);

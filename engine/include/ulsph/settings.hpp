@@ -102,6 +102,7 @@ struct Settings {
     /// estimate); 0: always power_iterations (METHOD.md 6.3).
     double power_tolerance = 0.01;
     double eta = 1.5;           ///< stabilization strength
+    double hourglass = 0.0;     ///< Ganzenmüller's hourglass control, alpha in units of mu (0 = off; TL and the stabilized operator without updates)
     double h_scale = 1.0;       ///< stabilization vector h = h_scale * dx * (1, ..., 1)
     MaterialSettings material;
 

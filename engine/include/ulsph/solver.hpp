@@ -141,6 +141,9 @@ public:
     /// replacing the reference causes at fixed positions and velocities: E(new) - E(old). Measured
     /// only with Settings::update_energy (0 otherwise).
     double update_energy() const { return update_energy_; }
+    /// The energy the hourglass force (formulation.hourglass) has taken out of the body so far
+    /// (minus its work; State::hourglass_energy). 0 without it.
+    double hourglass_energy() const { return state_.hourglass_energy; }
     /// Runs of the whole Evaluate phase so far (steps, reference updates and power iterations),
     /// and runs of its F stage alone (before each update, which reads F with the old reference).
     std::int64_t evaluations() const { return evaluations_; }

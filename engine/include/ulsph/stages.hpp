@@ -14,6 +14,7 @@
 
 #include <memory>
 #include <variant>
+#include <vector>
 
 namespace ulsph {
 
@@ -145,6 +146,29 @@ private:
     /// State::reference_generation of the X lanes of State::stress_record (the force gather records
     /// [Lambda_j by rows, X_j] of kernels/total_lagrangian.hpp).
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
+};
+
+/// Hourglass control on a fixed reference (METHOD.md, "Hourglass control"; Ganzenmüller 2015):
+/// adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij with gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij to the
+/// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
+/// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)
+/// and of the stabilized operator without updates. Keeps the work the term has done in
+/// State::hourglass_energy (the energy it took out, trapezoidal in time).
+template <int D>
+class HourglassForce final : public Stage<D> {
+public:
+    std::string name() const override { return "hourglass_force"; }
+    Access access() const override {
+        return {{Field::InitialPosition, Field::Position, Field::Volume, Field::DefGrad, Field::Neighbours, Field::Force},
+                {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::vector<double> c_;                       ///< c_ij per pair
+    std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
+    std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
+    std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.

@@ -54,6 +54,9 @@ struct State {
     /// The stabilized force's pass-2 gather records (kernels::stabilized_force_record), written by
     /// StabilizedStressFactor (the Q pass), read by StabilizedForce.
     AlignedBuffer force_record;
+    /// The energy the hourglass force (HourglassForce) has taken out of the body so far: minus its
+    /// work, sum over the steps of 1/2 (f^{n-1} + f^n) . (x^n - x^{n-1}). Zero without the term.
+    double hourglass_energy = 0.0;
     /// A process's part of a distributed body (distribution.hpp): its own particles are
     /// [owned_begin, owned_end()), the rest are ghosts, which the stages read as neighbours but
     /// never compute (exchange stages fill them). One process owns every particle.

@@ -1,0 +1,72 @@
+// HourglassForce (stages.hpp): the pair force of kernels/hourglass.hpp over the CSR lists, its
+// coefficients once per reference, and the energy it takes out.
+#include "loop_helpers.hpp"
+#include "ulsph/kernels/hourglass.hpp"
+#include "ulsph/stages.hpp"
+
+#include <stdexcept>
+
+namespace ulsph {
+
+using detail::in;
+using detail::pair_lists;
+
+template <int D>
+void HourglassForce<D>::run(StepContext<D>& ctx) {
+    auto& s = ctx.state;
+    if (ctx.distribution)
+        throw SettingError("formulation.hourglass", "not available on a distributed body yet (run on one process, "
+                                                    "or set it to 0)");
+    const auto& cps = std::as_const(s.particles);
+    const auto X = in<D>(cps.vec(Field::InitialPosition));
+    const auto x = in<D>(cps.vec(Field::Position));
+    const auto F = in<D>(cps.mat(Field::DefGrad));
+    const double* V = cps.scalar(Field::Volume);
+    const auto pl = pair_lists(s.neighbours);
+    const std::size_t n = static_cast<std::size_t>(s.n);
+    if (generation_ != s.reference_generation || c_.size() != s.neighbours.indices.size()) {
+        c_.assign(s.neighbours.indices.size(), 0.0);
+        const kernels::Kernel<D> kernel(ctx.settings.kernel, ctx.settings.smoothing_length());
+        const double modulus = ctx.settings.hourglass * ctx.settings.material.shear_modulus;
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            kernels::hourglass_coefficients<D>(pl, kernel, X, V, modulus, {b, e}, c_.data());
+        });
+        generation_ = s.reference_generation;
+        hg_.assign(D * n, 0.0);
+        hg_prev_.assign(D * n, 0.0);
+        x_prev_.assign(D * n, 0.0);
+        step_ = -1;
+    }
+    kernels::VecOut<D> hg{};
+    for (int a = 0; a < D; ++a) hg[a] = hg_.data() + a * n;
+    const auto f = s.particles.vec(Field::Force).c;
+    ctx.for_owned([&](Index b, Index e) { kernels::hourglass_force<D>(pl, c_.data(), X, x, F, {b, e}, f, hg); });
+    // The work of the term over the last step, 1/2 (f^{n-1} + f^n) . (x^n - x^{n-1}), from the
+    // first evaluation of each step (the time-step bound's evaluations at perturbed positions
+    // come after it in the same step, and a restarted Evaluate in a step is the same state).
+    if (s.step == step_) return;
+    if (step_ >= 0) {
+        const double work = ctx.reduce_owned(
+            0.0,
+            [&](Index b, Index e) {
+                double w = 0.0;
+                for (Index i = b; i < e; ++i)
+                    for (int a = 0; a < D; ++a) {
+                        const std::size_t k = a * n + static_cast<std::size_t>(i);
+                        w += 0.5 * (hg_prev_[k] + hg_[k]) * (x[a][i] - x_prev_[k]);
+                    }
+                return w;
+            },
+            [](double acc, double w) { return acc + w; });
+        s.hourglass_energy -= work;
+    }
+    hg_prev_.swap(hg_);
+    for (int a = 0; a < D; ++a)
+        for (std::size_t i = 0; i < n; ++i) x_prev_[a * n + i] = x[a][i];
+    step_ = s.step;
+}
+
+template class HourglassForce<2>;
+template class HourglassForce<3>;
+
+}  // namespace ulsph
