@@ -35,8 +35,10 @@ struct HourglassProblem {
         std::vector<std::vector<double>> f(D, std::vector<double>(pb.n, 0.0)), hg = f;
         kernels::VecOut<D> fo{}, ho{};
         for (int a = 0; a < D; ++a) fo[a] = f[a].data(), ho[a] = hg[a].data();
+        kernels::test::Aligned rec(kernels::hourglass_record::stride<D> * pb.n);
+        kernels::hourglass_record::pack<D>(x, X(), F, {0, pb.n}, rec.p);
         for (std::int64_t b = 0; b < pb.n; b += chunk)
-            kernels::hourglass_force<D>(pb.pairs(), c.data(), X(), x, F, {b, std::min(pb.n, b + chunk)}, fo, ho);
+            kernels::hourglass_force<D>(pb.pairs(), c.data(), rec.p, {b, std::min(pb.n, b + chunk)}, fo, ho);
         for (int a = 0; a < D; ++a) REQUIRE(f[a] == hg[a]);  // f started at zero
         return f;
     }

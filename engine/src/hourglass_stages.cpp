@@ -40,7 +40,10 @@ void HourglassForce<D>::run(StepContext<D>& ctx) {
     kernels::VecOut<D> hg{};
     for (int a = 0; a < D; ++a) hg[a] = hg_.data() + a * n;
     const auto f = s.particles.vec(Field::Force).c;
-    ctx.for_owned([&](Index b, Index e) { kernels::hourglass_force<D>(pl, c_.data(), X, x, F, {b, e}, f, hg); });
+    constexpr int S = kernels::hourglass_record::stride<D>;
+    if (record_.size() != static_cast<Index>(S * n)) record_.resize(static_cast<Index>(S * n));
+    ctx.pool.for_ranges(s.n, [&](Index b, Index e) { kernels::hourglass_record::pack<D>(x, X, F, {b, e}, record_.data()); });
+    ctx.for_owned([&](Index b, Index e) { kernels::hourglass_force<D>(pl, c_.data(), record_.data(), {b, e}, f, hg); });
     // The work of the term over the last step, 1/2 (f^{n-1} + f^n) . (x^n - x^{n-1}), from the
     // first evaluation of each step (the time-step bound's evaluations at perturbed positions
     // come after it in the same step, and a restarted Evaluate in a step is the same state).

@@ -76,6 +76,7 @@ JsonObject scene_info(const SceneConfig& c, const RunEstimate& est) {
         .add("update_every", c.settings.update_every)
         .add("eta", c.settings.eta)
         .add("h_scale", c.settings.h_scale)
+        .add("hourglass", c.settings.hourglass)
         .add("hessian", hessian_name(c.settings.hessian))
         .add("reference", reference_name(c.settings.reference))
         .add("update_strain", c.settings.update_strain)

@@ -168,6 +168,7 @@ private:
     std::vector<double> c_;                       ///< c_ij per pair
     std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
     std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
+    AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
     std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
 };
 

@@ -26,10 +26,18 @@ template <int D>
 void hourglass_coefficients(PairLists pl, const Kernel<D>& kernel, VecIn<D> X, const double* V, double modulus,
                             ParticleRange r, double* c);
 
-/// Adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij to f for the particles of r, and writes it alone
-/// to hg when hg[0] is given. Pairs in list order, so the result does not depend on the ranges.
+/// The gather record of the hourglass force: particle j's x_j (lanes 0..D), X_j (lanes D..2D) and F_j
+/// by rows (lanes 2D..2D+D*D), zero-padded: one 64-byte line per particle in 2-D, two in 3-D.
+namespace hourglass_record {
+template <int D> inline constexpr int stride = D == 2 ? 8 : 16;
+/// Writes x, X and F of [r.begin, r.end): every step (x and F change).
+template <int D> void pack(VecIn<D> x, VecIn<D> X, MatIn<D> F, ParticleRange r, double* rec);
+}  // namespace hourglass_record
+
+/// Adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij to f for the particles of r, from the records
+/// `rec`, and writes it alone to hg when hg[0] is given. Pairs in list order, so the result does
+/// not depend on the ranges.
 template <int D>
-void hourglass_force(PairLists pl, const double* c, VecIn<D> X, VecIn<D> x, MatIn<D> F, ParticleRange r,
-                     VecOut<D> f, VecOut<D> hg);
+void hourglass_force(PairLists pl, const double* c, const double* rec, ParticleRange r, VecOut<D> f, VecOut<D> hg);
 
 }  // namespace ulsph::kernels
