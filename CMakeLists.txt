@@ -77,7 +77,7 @@ function(ulsph_library_options target)
 endfunction()
 
 # ulsph::engine: particles, neighbours, stages, solver. Its public interface needs Eigen and
-# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp and cluster.cpp alone).
+# Threads only (xsimd is header-only and used inside kernels/src/correction.cpp alone).
 add_library(ulsph_engine
   engine/src/fields.cpp
   engine/src/thread_pool.cpp
@@ -85,9 +85,10 @@ add_library(ulsph_engine
   engine/src/settings.cpp
   engine/src/pipeline.cpp
   engine/src/stages.cpp
-  engine/src/correction.cpp
-  engine/src/stabilized.cpp
-  engine/src/quadratic.cpp
+  engine/src/kernel_correction.cpp
+  engine/src/reference_update.cpp
+  engine/src/stabilized_stages.cpp
+  engine/src/quadratic_stages.cpp
   engine/src/filtered_reference.cpp
   engine/src/contact.cpp
   engine/src/body.cpp
@@ -95,13 +96,18 @@ add_library(ulsph_engine
   engine/src/time_step.cpp
   engine/src/diagnostics.cpp
   engine/src/updates.cpp
+  engine/src/lattice.cpp
+  engine/src/lattice_stages.cpp
   engine/src/solver.cpp
   engine/src/hourglass_stages.cpp
   kernels/src/total_lagrangian.cpp
   kernels/src/hourglass.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
-  kernels/src/cluster.cpp
+  kernels/src/quadratic.cpp
+  kernels/src/mode_indicator.cpp
+  kernels/src/reference_filter.cpp
+  kernels/src/stencil.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)
@@ -124,6 +130,7 @@ add_library(ulsph_io
   io/src/scenes.cpp
   io/src/output.cpp
   io/src/runner.cpp
+  io/src/describe.cpp
 )
 add_library(ulsph::io ALIAS ulsph_io)
 set_target_properties(ulsph_io PROPERTIES EXPORT_NAME io OUTPUT_NAME ulsph_io)
@@ -241,6 +248,10 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/ulsphConfigVersion.cmake
   DESTINATION ${ULSPH_CMAKE_DIR})
 
+# Kernels measured and not used (bench/experiments): for the benchmarks and their tests.
+if(ULSPH_BUILD_TESTS OR ULSPH_BUILD_BENCH)
+  add_subdirectory(bench/experiments)
+endif()
 if(ULSPH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

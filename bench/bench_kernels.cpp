@@ -9,7 +9,7 @@
 // index), the gathered record bytes (mostly cache hits) and the flops, with the rates
 // bytes_per_second (streamed) and flops, to set against bench_roofline's triad and FMA peak. The
 // stabilized passes (BM_Stabilized*) run on the same lattice with random Hessian inputs.
-#include "ulsph/kernels/cluster.hpp"
+#include "experiments/cluster.hpp"
 #include "ulsph/kernels/correction.hpp"
 #include "ulsph/kernels/material.hpp"
 #include "ulsph/kernels/radial_simd.hpp"
@@ -19,6 +19,8 @@
 #include "ulsph/neighbours.hpp"
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
+
+#include "bench_support.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -55,18 +57,9 @@ struct Lattice {
     k::PairLists pairs() const { return {offsets.data(), indices.data()}; }
 };
 
-template <int K>
-std::array<const double*, K> in(const std::vector<AlignedBuffer>& v) {
-    std::array<const double*, K> a{};
-    for (int c = 0; c < K; ++c) a[c] = v[c].data();
-    return a;
-}
-template <int K>
-std::array<double*, K> out(std::vector<AlignedBuffer>& v) {
-    std::array<double*, K> a{};
-    for (int c = 0; c < K; ++c) a[c] = v[c].data();
-    return a;
-}
+using bench::in;
+using bench::out;
+using bench::pool;
 
 const Lattice& lattice() {
     static const std::unique_ptr<Lattice> lat = [] {
@@ -169,13 +162,6 @@ const Lattice& lattice() {
         return p;
     }();
     return *lat;
-}
-
-ThreadPool& pool(int threads) {
-    static std::map<int, std::unique_ptr<ThreadPool>> pools;
-    auto& p = pools[threads];
-    if (!p) p = std::make_unique<ThreadPool>(threads);
-    return *p;
 }
 
 Lattice& mutable_lattice() { return const_cast<Lattice&>(lattice()); }

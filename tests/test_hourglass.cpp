@@ -6,11 +6,13 @@
 #include "support.hpp"
 #include "ulsph/kernels/hourglass.hpp"
 #include "ulsph/kernels/hourglass_reference.hpp"
+#include "ulsph/scenes.hpp"
 
 #include <doctest/doctest.h>
 
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 using namespace ulsph;
@@ -163,4 +165,93 @@ TEST_CASE("formulation.hourglass: a value outside [0, 3] or an updated reference
     CHECK_NOTHROW(s.validate());
     s.formulation = Formulation::Updated;
     CHECK_THROWS_AS(s.validate(), SettingError);
+}
+
+namespace {
+
+/// The hourglass force alone (the force with the term minus the force without it), in the body's
+/// order, after the same smooth non-affine motion, for a scene's body with the given settings.
+template <int D>
+std::vector<double> hourglass_alone(const SceneSetup<D>& setup, Settings s, PairLoops loops) {
+    s.pair_loops = loops;
+    std::vector<double> out;
+    for (double alpha : {3.0, 0.0}) {
+        s.hourglass = alpha;
+        Solver<D> solver(setup.body, s, 2);
+        REQUIRE(solver.pair_loops() == (loops == PairLoops::Auto ? PairLoops::Csr : loops));
+        auto x = solver.mutable_state().particles.vec(Field::Position);
+        const auto X = std::as_const(solver.state().particles).vec(Field::InitialPosition);
+        for (Index i = 0; i < solver.size(); ++i) {
+            Vec<D> p = X.get(i);
+            for (int a = 0; a < D; ++a) p[a] *= 1.0 + 0.01 * a;
+            p[0] += 1e-3 * setup.body.volume[0] / std::pow(s.spacing, D - 1) * std::cos(3.0 * X.get(i)[D - 1] / s.spacing);
+            x.set(i, p);
+        }
+        solver.evaluate();
+        const auto f = solver.state().particles.vec(Field::Force);
+        for (Index k = 0; k < solver.size(); ++k)
+            for (int a = 0; a < D; ++a) {
+                const double v = f.c[a][solver.internal(k)];
+                if (alpha > 0.0) out.push_back(v);
+                else out[static_cast<std::size_t>(D * k + a)] -= v;
+            }
+    }
+    return out;
+}
+
+template <int D>
+void check_stencil_against_csr(const std::string& scene, double dx) {
+    INFO(scene);
+    const SceneConfig config = load_scene(std::string(ULSPH_SOURCE_DIR "/scenes/") + scene + ".toml",
+                                          {{"formulation.kind", "total"}, {"discretization.spacing", std::to_string(dx)}});
+    const SceneSetup<D> setup = build_scene<D>(config);
+    const auto st = hourglass_alone<D>(setup, config.settings, PairLoops::Stencil);
+    const auto cs = hourglass_alone<D>(setup, config.settings, PairLoops::Csr);
+    double diff = 0.0, scale = 0.0;
+    for (std::size_t k = 0; k < cs.size(); ++k) diff = std::max(diff, std::abs(st[k] - cs[k])), scale = std::max(scale, std::abs(cs[k]));
+    MESSAGE(scene << ": largest hourglass force " << scale << ", stencil against CSR " << diff / scale);
+    CHECK(scale > 0.0);
+    CHECK(diff < 1e-11 * scale);
+}
+
+}  // namespace
+
+TEST_CASE("hourglass force on the lattice stencil matches the CSR loop to 1e-11 (the punch in 2-D, the cylinder in 3-D)") {
+    check_stencil_against_csr<2>("punch", 0.0005);
+    check_stencil_against_csr<3>("bending_cylinder", 0.08);
+}
+
+TEST_CASE("hourglass force with the stabilized operator without updates: zero on an affine motion, momenta kept") {
+    const double dx = 0.01;
+    const auto body = test::spinning_block({8, 7, 6}, dx, 4);
+    Settings s = test::settings(dx, Formulation::Stabilized);
+    s.update_every = 0;
+    s.hourglass = 3.0;
+    {
+        Solver<3> with(body, s, 1);
+        Settings off = s;
+        off.hourglass = 0.0;
+        Solver<3> without(body, off, 1);
+        const Mat<3> A = (Mat<3>() << 1.1, 0.2, 0.0, -0.1, 0.9, 0.3, 0.05, 0.0, 1.2).finished();
+        for (Solver<3>* sv : {&with, &without}) {
+            test::deform(sv->mutable_state(), [&](const Vec<3>& X) { return Vec<3>(A * X); });
+            sv->evaluate();
+        }
+        double diff = 0.0, scale = 0.0;
+        for (Index i = 0; i < with.size(); ++i) {
+            diff = std::max(diff, (with.state().particles.vec(Field::Force).get(i) -
+                                   without.state().particles.vec(Field::Force).get(i)).norm());
+            scale = std::max(scale, without.state().particles.vec(Field::Force).get(i).norm());
+        }
+        MESSAGE("affine motion: the term's largest force " << diff << " against the internal force's " << scale);
+        CHECK(scale > 0.0);
+        CHECK(diff < 1e-10 * scale);
+    }
+    Solver<3> solver(body, s, 2);
+    const auto m0 = test::momenta(solver);
+    for (int k = 0; k < 50; ++k) solver.step();
+    const auto [dP, dL] = test::momentum_change(m0, test::momenta(solver));
+    CHECK(dP < 1e-14);
+    CHECK(dL < 1e-14);
+    CHECK(solver.hourglass_energy() != 0.0);
 }

@@ -1,5 +1,8 @@
 #include "diagnostics.hpp"
 
+#include "loop_helpers.hpp"
+#include "ulsph/kernels/mode_indicator.hpp"
+
 #include <algorithm>
 #include <variant>
 
@@ -75,23 +78,29 @@ template <int D>
 std::vector<double> mode_indicator(const State<D>& s, const NeighbourList& nl, const Settings& settings,
                                    ThreadPool& pool) {
     const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
-    const auto x = s.particles.vec(Field::Position);
-    const auto X = s.particles.vec(Field::InitialPosition);
-    const auto F = s.particles.mat(Field::DefGrad);
+    const auto x = detail::in<D>(s.particles.vec(Field::Position));
+    const auto X = detail::in<D>(s.particles.vec(Field::InitialPosition));
+    const auto F = detail::in<D>(s.particles.mat(Field::DefGrad));
+    const auto pl = detail::pair_lists(nl);
+    std::vector<double> e(static_cast<std::size_t>(s.n), 0.0);
+    pool.for_ranges(s.n, [&](Index b, Index end) { kernels::mode_indicator<D>(kernel, pl, x, X, F, {b, end}, e.data()); });
+    return e;
+}
+
+template <int D>
+std::vector<double> mode_indicator(const State<D>& s, const LatticeStencil<D>& lattice, const Settings& settings,
+                                   ThreadPool& pool) {
+    const kernels::Kernel<D> kernel(settings.kernel, settings.smoothing_length());
+    const kernels::Stencil<D> st = lattice.view();
+    kernels::VecIn<D> x;
+    kernels::MatIn<D> F;
+    const auto xv = s.particles.vec(Field::Position);
+    const auto Fv = s.particles.mat(Field::DefGrad);
+    for (int a = 0; a < D; ++a) x[a] = xv.c[a];
+    for (int k = 0; k < D * D; ++k) F[k] = Fv.c[k];
     std::vector<double> e(static_cast<std::size_t>(s.n), 0.0);
     pool.for_ranges(s.n, [&](Index b, Index end) {
-        for (Index i = b; i < end; ++i) {
-            const Mat<D> Fi = F.get(i);
-            double num = 0.0, den = 0.0;
-            for (Index p = nl.begin(i); p < nl.end(i); ++p) {
-                const Index j = nl.indices[static_cast<std::size_t>(p)];
-                const Vec<D> dX = X.get(j) - X.get(i);
-                const double W = kernel.value(dX.norm());
-                num += W * (x.get(j) - x.get(i) - Fi * dX).norm();
-                den += W * dX.norm();
-            }
-            e[static_cast<std::size_t>(i)] = den > 0.0 ? num / den : 0.0;
-        }
+        kernels::stencil_mode_indicator<D>(st, lattice.particle_of_cell(), kernel, x, F, {b, end}, e.data());
     });
     return e;
 }
@@ -116,6 +125,8 @@ double max_incremental_strain(StepContext<D>& ctx) {
     template Eigen::Matrix3d cauchy_stress<D>(const Material&, const Mat<D>&);                                      \
     template Energies energies<D>(StepContext<D>&, const Material&, const std::vector<Vec<D>>&, bool);              \
     template std::vector<double> mode_indicator<D>(const State<D>&, const NeighbourList&, const Settings&,          \
+                                                   ThreadPool&);                                                    \
+    template std::vector<double> mode_indicator<D>(const State<D>&, const LatticeStencil<D>&, const Settings&,       \
                                                    ThreadPool&);                                                    \
     template double max_incremental_strain<D>(StepContext<D>&);
 ULSPH_DIAGNOSTICS(2)

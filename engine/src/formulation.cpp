@@ -1,6 +1,11 @@
 #include "formulation.hpp"
 
+#include "body_state.hpp"
+#include "ulsph/solver.hpp"
+
+#include <algorithm>
 #include <memory>
+#include <numeric>
 #include <utility>
 
 namespace ulsph {
@@ -14,10 +19,14 @@ public:
     std::string name() const override { return stages_.back()->name(); }
     Access access() const override {
         Access a;
+        auto add = [](std::vector<Field>& to, const std::vector<Field>& from) {
+            for (Field f : from)
+                if (std::find(to.begin(), to.end(), f) == to.end()) to.push_back(f);
+        };
         for (const auto& s : stages_) {
             const Access b = s->access();
-            a.reads.insert(a.reads.end(), b.reads.begin(), b.reads.end());
-            a.writes.insert(a.writes.end(), b.writes.begin(), b.writes.end());
+            add(a.reads, b.reads);
+            add(a.writes, b.writes);
         }
         return a;
     }
@@ -39,8 +48,10 @@ std::unique_ptr<Stage<D>> sequence() {
 /// Hourglass control (formulation.hourglass > 0; Settings::validate allows it on a fixed reference
 /// only): its pair force after the formulation's force stage.
 template <int D>
-void hourglass(Pipeline<D>& p, const Settings& s) {
-    if (s.hourglass > 0.0) p.template emplace<HourglassForce<D>>(Phase::Evaluate);
+void hourglass(Pipeline<D>& p, const Settings& s, bool stencil = false) {
+    // The stabilized forms' F is not the plain corrected gradient the term is stable with.
+    if (s.hourglass > 0.0)
+        p.template emplace<HourglassForce<D>>(Phase::Evaluate, stencil, s.formulation != Formulation::Total);
 }
 
 /// Total Lagrangian (section 4): neighbours and corrections once, in the initial configuration.
@@ -52,6 +63,17 @@ void total_lagrangian(Pipeline<D>& p, const Settings& s, const Material& materia
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
     p.template emplace<InternalForce<D>>(Phase::Evaluate);
     hourglass(p, s);
+}
+
+/// Total Lagrangian on a lattice body: the same sums as stencils over the lattice's offsets,
+/// with no neighbour lists or pair weights (ARCHITECTURE.md, "Lattice stencils").
+template <int D>
+void total_lagrangian_stencil(Pipeline<D>& p, const Settings& s, const Material& material) {
+    p.template emplace<LatticeSetup<D>>(Phase::Setup);
+    p.template emplace<StencilDeformationGradient<D>>(Phase::Evaluate);
+    p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
+    p.template emplace<StencilInternalForce<D>>(Phase::Evaluate);
+    hourglass(p, s, true);
 }
 
 /// The updated family's Setup and Update phases (section 5): the neighbour and correction
@@ -146,10 +168,16 @@ Recipe<D> advance(Pipeline<D>& p, const Body<D>& body, const std::vector<Index>&
 }  // namespace
 
 template <int D>
-Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, const Material& material,
-                                 const Body<D>& body, const std::vector<Index>& internal_of_original) {
+Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings, PairLoops loops,
+                                 const Material& material, const Body<D>& body,
+                                 const std::vector<Index>& internal_of_original) {
     switch (settings.formulation) {
-    case Formulation::Total: total_lagrangian(pipeline, settings, material); break;
+    case Formulation::Total:
+        if (loops == PairLoops::Stencil)
+            total_lagrangian_stencil(pipeline, settings, material);
+        else
+            total_lagrangian(pipeline, settings, material);
+        break;
     case Formulation::Updated: updated_lagrangian(pipeline, settings, material); break;
     case Formulation::Stabilized:
         if (settings.hessian == HessianForm::Quadratic)
@@ -161,9 +189,30 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
     return advance(pipeline, body, internal_of_original);
 }
 
-template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, const Material&, const Body<2>&,
-                                             const std::vector<Index>&);
-template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, const Material&, const Body<3>&,
-                                             const std::vector<Index>&);
+template <int D>
+Pipeline<D> describe_pipeline(const Body<D>& body, const Settings& settings) {
+    settings.validate();
+    body.validate();
+    Pipeline<D> p({body_fields.begin(), body_fields.end()});
+    std::vector<Index> identity(static_cast<std::size_t>(body.size()));
+    std::iota(identity.begin(), identity.end(), Index(0));
+    FieldStore<D> X;  // the pair loops the body would run
+    X.allocate(Field::Position, body.size());
+    for (Index i = 0; i < body.size(); ++i) X.vec(Field::Position).set(i, body.position[static_cast<std::size_t>(i)]);
+    LatticeCells<D> cells;
+    const PairLoops loops =
+        resolve_pair_loops<D>(settings, std::as_const(X).vec(Field::Position), body.volume.data(), body.size(), cells);
+    add_formulation_stages(p, settings, loops, make_material(settings.material), body, identity);
+    State<D> empty;  // no particles: assemble() checks the order and allocates nothing of size
+    p.assemble(empty);
+    return p;
+}
+
+template Pipeline<2> describe_pipeline<2>(const Body<2>&, const Settings&);
+template Pipeline<3> describe_pipeline<3>(const Body<3>&, const Settings&);
+template Recipe<2> add_formulation_stages<2>(Pipeline<2>&, const Settings&, PairLoops, const Material&,
+                                             const Body<2>&, const std::vector<Index>&);
+template Recipe<3> add_formulation_stages<3>(Pipeline<3>&, const Settings&, PairLoops, const Material&,
+                                             const Body<3>&, const std::vector<Index>&);
 
 }  // namespace ulsph

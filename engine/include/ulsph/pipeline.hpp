@@ -22,6 +22,16 @@ enum class Phase {
 };
 inline constexpr int phase_count = 4;
 
+/// The phase's name as `ulsph describe` and ARCHITECTURE.md give it: "setup", "update", "evaluate", "advance".
+const char* phase_name(Phase phase);
+
+/// A stage as the pipeline holds it: its phase, name and declared reads and writes.
+struct StageDescription {
+    Phase phase;
+    std::string name;
+    Access access;
+};
+
 struct StageTiming {
     std::string name;
     double seconds = 0.0;
@@ -65,6 +75,8 @@ public:
     const std::string& update_inputs() const { return update_inputs_; }
     bool empty(Phase phase) const { return stages_[static_cast<int>(phase)].empty(); }
 
+    /// Memory the stages keep between runs (Stage::bytes).
+    std::size_t bytes() const;
     /// The fields the stages of a phase write, in stage order, each once.
     std::vector<Field> writes(Phase phase) const;
 
@@ -78,6 +90,10 @@ public:
     std::vector<std::string> stage_names(Phase phase) const;
     /// Every stage's name, phase by phase (Setup, Update, Evaluate, Advance), as summary.json lists them.
     std::vector<std::string> stage_names() const;
+    /// Every stage, phase by phase in order, with its declared access (what `ulsph describe` prints).
+    std::vector<StageDescription> describe() const;
+    /// The fields the pipeline has before any stage runs (the body's, and the host's: provide()).
+    const std::vector<Field>& provided() const { return provided_; }
     /// Every field some stage reads or writes, and the body's.
     std::vector<Field> fields() const;
 

@@ -187,7 +187,12 @@ public:
     /// (empty before the first bound).
     const std::array<std::vector<double>, D>& power_vector() const { return bound_.vector(); }
 
+    /// Memory the solver holds: fields, pair data and lists, the stages' buffers.
     std::size_t bytes() const;
+    /// The pair loops that run (discretization.pair_loops resolved for the body): Stencil or Csr.
+    PairLoops pair_loops() const { return pair_loops_; }
+    /// Neighbours per particle of the reference configuration (the lists' or the lattice's).
+    double mean_neighbours() const;
     /// The contact stage, or nullptr for a scene without rigid shapes.
     const Contact<D>* contact() const { return contact_; }
     Contact<D>* contact() { return contact_; }
@@ -243,6 +248,7 @@ private:
     }
     mutable std::unique_ptr<NeighbourList> initial_neighbours_;  ///< updated Lagrangian: for mode_indicator
     TimeStepBound<D> bound_;
+    PairLoops pair_loops_ = PairLoops::Csr;
 
     std::int64_t last_update_step_ = 0;
     bool evaluated_ = false;
@@ -253,5 +259,13 @@ private:
     bool strain_due_ = false;
     double max_incremental_strain_ = 0.0;
 };
+
+/// The pipeline a Solver<D>(body, settings) assembles (its formulation's stages for the body's
+/// constraints and rigid shapes), built and order-checked without running any stage: no
+/// neighbours, no set-up. Its describe() lists each stage phase by phase with its declared reads
+/// and writes: `ulsph describe` prints it, and ARCHITECTURE.md's stage tables are generated from
+/// it (tools/architecture). Throws SettingError or std::invalid_argument as the solver would.
+template <int D>
+Pipeline<D> describe_pipeline(const Body<D>& body, const Settings& settings);
 
 }  // namespace ulsph

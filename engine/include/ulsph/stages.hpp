@@ -153,23 +153,86 @@ private:
 /// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
 /// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)
 /// and of the stabilized operator without updates. Keeps the work the term has done in
-/// State::hourglass_energy (the energy it took out, trapezoidal in time).
+/// State::hourglass_energy (the energy it took out, trapezoidal in time). `stencil`: a lattice body's
+/// (its offsets, kernels::stencil_hourglass_force) instead of the CSR lists'. `plain_gradient`:
+/// gamma's F is the plain corrected gradient of x (TL's, kernels::deformation_gradient), not the
+/// formulation's F: with the stabilized F the term makes the stabilized operator grow
+/// (METHOD_STUDY.md, section 8), with the plain one it does not.
 template <int D>
 class HourglassForce final : public Stage<D> {
 public:
-    std::string name() const override { return "hourglass_force"; }
+    explicit HourglassForce(bool stencil = false, bool plain_gradient = false)
+        : stencil_(stencil), plain_(plain_gradient) {}
+    std::string name() const override { return stencil_ ? "stencil_hourglass_force" : "hourglass_force"; }
     Access access() const override {
-        return {{Field::InitialPosition, Field::Position, Field::Volume, Field::DefGrad, Field::Neighbours, Field::Force},
-                {Field::Force}};
+        Access a{{Field::InitialPosition, Field::Position, Field::Volume, Field::DefGrad,
+                  stencil_ ? Field::Lattice : Field::Neighbours, Field::Force},
+                 {Field::Force}};
+        if (plain_) a.reads.insert(a.reads.end(), {Field::PairWeight, Field::Correction});
+        return a;
     }
     void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
 
 private:
-    std::vector<double> c_;                       ///< c_ij per pair
+    bool stencil_, plain_;
+    std::array<AlignedBuffer, D * D> plain_F_;     ///< the plain corrected gradient (plain_gradient)
+    AlignedBuffer gradient_record_;               ///< kernels::gradient_record for it
+    std::vector<double> c_;                       ///< c_ij per pair (per tap on a lattice)
     std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
     std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
     AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
     std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
+};
+
+/// The total Lagrangian set-up on a lattice body (ARCHITECTURE.md, "Lattice stencils"), in place of
+/// NeighbourSearch and KernelCorrection: the lattice's stencil (State::lattice, lattice.hpp) and
+/// the kernel correction L_i, beta_i over its offsets (METHOD.md section 3), by
+/// kernels::stencil_correction. No neighbour lists or pair weights are stored. Fails, naming the
+/// particle, on an ill-conditioned moment matrix as KernelCorrection does.
+template <int D>
+class LatticeSetup final : public Stage<D> {
+public:
+    std::string name() const override { return "lattice_correction"; }
+    Access access() const override {
+        return {{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+    }
+    void run(StepContext<D>& ctx) override;
+};
+
+/// DeformationGradient on a lattice body (total Lagrangian, paper eq. 9):
+/// F_i = I + [sum_o u_(i+o) (x) c_o - u_i (x) beta_i] L_i (u = x - X) by
+/// kernels::stencil_deformation_gradient, the displacements copied into the stencil's grid first.
+template <int D>
+class StencilDeformationGradient final : public Stage<D> {
+public:
+    std::string name() const override { return "stencil_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum},
+                {Field::DefGrad}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D> grid_;  ///< u = x - X by component on the stencil's grid
+};
+
+/// InternalForce on a lattice body (total Lagrangian, eqs. 10-11):
+/// -T_i = V [sum_o Lambda_(i+o) c_o + Lambda_i beta_i] by kernels::stencil_internal_force, Lambda
+/// copied into the stencil's grid first.
+template <int D>
+class StencilInternalForce final : public Stage<D> {
+public:
+    std::string name() const override { return "stencil_internal_force"; }
+    Access access() const override {
+        return {{Field::StressCorrection, Field::Lattice, Field::GradSum, Field::Volume}, {Field::Force}};
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    std::array<AlignedBuffer, D * D> grid_;  ///< Lambda by component on the stencil's grid
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.
@@ -493,19 +556,5 @@ private:
     std::vector<Index> particles_;
     Vec<D> normal_;
 };
-
-}  // namespace ulsph
-
-namespace ulsph {
-
-/// Scalar reference of the corrected gradient (METHOD.md section 3) of a field psi given per
-/// particle (internal order): sum_k psi_k g_k(X_i), self weight included. For tests and
-/// diagnostics; stages use the factored loops above.
-template <int D>
-Vec<D> corrected_gradient(const State<D>& s, Index i, const double* psi);
-
-/// The corrected weights g_j(X_i) of particle i's neighbours (CSR order), without the self weight.
-template <int D>
-std::vector<Vec<D>> corrected_weights(const State<D>& s, Index i);
 
 }  // namespace ulsph
