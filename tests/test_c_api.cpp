@@ -131,7 +131,7 @@ TEST_CASE("bad arguments and options are status 2 with the command line's messag
     REQUIRE(!cli.empty());
     CHECK(error() == "ulsph_create: " + cli);
     CHECK(error() == "ulsph_create: options: key 'formulation.bogus': unknown key (known keys in [formulation]: eta, "
-                     "h_scale, hessian, kind, reference, update_energy, update_every, update_strain)");
+                     "h_scale, hessian, hourglass, kind, reference, update_energy, update_every, update_strain)");
     const std::string bad_value = std::string(options) + "[formulation]\nkind = \"lagrange\"\n";
     CHECK(ulsph_create(2, a.n, a.x.data(), nullptr, a.volume.data(), bad_value.c_str(), 1) == nullptr);
     CHECK(error() == "ulsph_create: options: key 'formulation.kind': expected one of \"total\", \"updated\", "

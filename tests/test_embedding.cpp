@@ -162,7 +162,7 @@ TEST_CASE("an options text has the scene file's sections, keys and messages") {
     CHECK(s.material.bulk_modulus == 3e6);
     const std::string bogus = "[formulation]\nbogus = 1\n";
     const std::string code = message_of([&] { parse_settings(options + bogus, "options"); });
-    CHECK(code == "options: key 'formulation.bogus': unknown key (known keys in [formulation]: eta, h_scale, hessian, "
+    CHECK(code == "options: key 'formulation.bogus': unknown key (known keys in [formulation]: eta, h_scale, hessian, hourglass, "
                   "kind, reference, update_energy, update_every, update_strain)");
     CHECK(code == message_of([&] { parse_scene(plate_scene({{"formulation.bogus", "1"}}), "options"); }));
     CHECK(message_of([&] { parse_settings(options + "[scene]\nkind = 1\n", "options"); }) ==
