@@ -148,7 +148,7 @@ private:
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
 };
 
-/// Hourglass control on a fixed reference (METHOD.md, "Hourglass control"; Ganzenmüller 2015):
+/// Hourglass control on a fixed reference (docs/METHOD_STUDY.md, section 10; Ganzenmüller 2015):
 /// adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij with gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij to the
 /// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
 /// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)

@@ -1,6 +1,6 @@
 /// Hourglass control for the forms on a fixed reference (total Lagrangian, the stabilized operator
 /// without updates): Ganzenmüller's pair force (Ganzenmüller, Comput. Methods Appl. Mech. Engrg. 286
-/// (2015) 87; METHOD.md, "Hourglass control"). For the pair (i, j), with X_ij = X_j - X_i and
+/// (2015) 87; docs/METHOD_STUDY.md, section 10). For the pair (i, j), with X_ij = X_j - X_i and
 /// x_ij = x_j - x_i, the error of the pair against the two particles' affine prediction,
 ///
 ///   gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij,        e_ij = x_ij / |x_ij|,
