@@ -99,8 +99,10 @@ add_library(ulsph_engine
   engine/src/lattice.cpp
   engine/src/lattice_stages.cpp
   engine/src/solver.cpp
+  engine/src/hourglass_stages.cpp
   kernels/src/total_lagrangian.cpp
   kernels/src/stress.cpp
+  kernels/src/hourglass.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/quadratic.cpp

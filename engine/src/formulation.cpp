@@ -45,24 +45,35 @@ std::unique_ptr<Stage<D>> sequence() {
     return std::make_unique<StageSequence<D>>(std::move(passes));
 }
 
+/// Hourglass control (formulation.hourglass > 0; Settings::validate allows it on a fixed reference
+/// only): its pair force after the formulation's force stage.
+template <int D>
+void hourglass(Pipeline<D>& p, const Settings& s, bool stencil = false) {
+    // The stabilized forms' F is not the plain corrected gradient the term is stable with.
+    if (s.hourglass > 0.0)
+        p.template emplace<HourglassForce<D>>(Phase::Evaluate, stencil, s.formulation != Formulation::Total);
+}
+
 /// Total Lagrangian (section 4): neighbours and corrections once, in the initial configuration.
 template <int D>
-void total_lagrangian(Pipeline<D>& p, const Material& material) {
+void total_lagrangian(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<NeighbourSearch<D>>(Phase::Setup, Field::InitialPosition);
     p.template emplace<KernelCorrection<D>>(Phase::Setup, Field::InitialPosition, Field::Volume);
     p.template emplace<DeformationGradient<D>>(Phase::Evaluate);
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
     p.template emplace<InternalForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// Total Lagrangian on a lattice body: the same sums as stencils over the lattice's offsets,
 /// with no neighbour lists or pair weights (ARCHITECTURE.md, "Lattice stencils").
 template <int D>
-void total_lagrangian_stencil(Pipeline<D>& p, const Material& material) {
+void total_lagrangian_stencil(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<LatticeSetup<D>>(Phase::Setup);
     p.template emplace<StencilDeformationGradient<D>>(Phase::Evaluate);
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material);
     p.template emplace<StencilInternalForce<D>>(Phase::Evaluate);
+    hourglass(p, s, true);
 }
 
 /// The updated family's Setup and Update phases (section 5): the neighbour and correction
@@ -116,6 +127,7 @@ void stabilized(Pipeline<D>& p, const Settings& s, const Material& material) {
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, true, true);
     p.template emplace<StabilizedStressFactor<D>>(Phase::Evaluate);
     p.template emplace<StabilizedForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// The stabilized operator without reference updates on a lattice body (section 6.1): the paper's
@@ -124,7 +136,7 @@ void stabilized(Pipeline<D>& p, const Settings& s, const Material& material) {
 /// reference is X, V^r = V and F^r = I, so P^r = P. `exchanged`: a distributed body's part, whose
 /// exchange carries Lambda' and Gamma in fields.
 template <int D>
-void stabilized_stencil(Pipeline<D>& p, const Material& material, bool exchanged) {
+void stabilized_stencil(Pipeline<D>& p, const Settings& s, const Material& material, bool exchanged) {
     auto grids = std::make_shared<StabilizedStencilGrids<D>>();
     p.template emplace<LatticeSetup<D>>(Phase::Setup, true);
     p.template emplace<StencilStabilizedIncrement<D>>(Phase::Evaluate, grids);
@@ -132,6 +144,7 @@ void stabilized_stencil(Pipeline<D>& p, const Material& material, bool exchanged
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, false, true);
     p.template emplace<StencilStabilizedStressFactor<D>>(Phase::Evaluate, grids, exchanged);
     p.template emplace<StencilStabilizedForce<D>>(Phase::Evaluate, grids, exchanged);
+    hourglass(p, s, true);
 }
 
 /// Stabilized updated Lagrangian with the quadratic Hessian difference (section 6.2).
@@ -145,6 +158,7 @@ void quadratic_stabilized(Pipeline<D>& p, const Settings& s, const Material& mat
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, true, true);
     p.template emplace<QuadraticStabilizedStressFactor<D>>(Phase::Evaluate);
     p.template emplace<QuadraticStabilizedForce<D>>(Phase::Evaluate);
+    hourglass(p, s);
 }
 
 /// Leap-frog time integration (section 8) with the body's constraints, then contact with its
@@ -177,14 +191,14 @@ Recipe<D> add_formulation_stages(Pipeline<D>& pipeline, const Settings& settings
     switch (settings.formulation) {
     case Formulation::Total:
         if (loops == PairLoops::Stencil)
-            total_lagrangian_stencil(pipeline, material);
+            total_lagrangian_stencil(pipeline, settings, material);
         else
-            total_lagrangian(pipeline, material);
+            total_lagrangian(pipeline, settings, material);
         break;
     case Formulation::Updated: updated_lagrangian(pipeline, settings, material); break;
     case Formulation::Stabilized:
         if (loops == PairLoops::Stencil)
-            stabilized_stencil(pipeline, material, distributed);
+            stabilized_stencil(pipeline, settings, material, distributed);
         else if (settings.hessian == HessianForm::Quadratic)
             quadratic_stabilized(pipeline, settings, material);
         else

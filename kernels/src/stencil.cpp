@@ -217,6 +217,37 @@ void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_o
     });
 }
 
+template <int D>
+void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const double* c,
+                             VecIn<D> x, MatIn<D> F, ParticleRange r, VecOut<D> f, VecOut<D> hg) {
+    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t end) {
+        for (std::int64_t i = b; i < end; ++i) {
+            double acc[D] = {};
+            for_neighbours<D>(st, particle_of_cell, run.cell + (i - run.particle), [&](std::int32_t j, double sign, std::int64_t t) {
+                // X_j - X_i = -sign dX_o; (gamma . x_ij) with gamma = 1/2 (F_i + F_j) X_ij - x_ij.
+                double dX[D], dx[D], r2 = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    dX[a] = -sign * st.dX[a][t];
+                    dx[a] = x[a][j] - x[a][i];
+                    r2 += dx[a] * dx[a];
+                }
+                double g = 0.0;
+                for (int a = 0; a < D; ++a) {
+                    double FX = 0.0;
+                    for (int q = 0; q < D; ++q) FX += (F[D * a + q][i] + F[D * a + q][j]) * dX[q];
+                    g += (0.5 * FX - dx[a]) * dx[a];
+                }
+                const double s = r2 > 0.0 ? c[t] * g / r2 : 0.0;
+                for (int a = 0; a < D; ++a) acc[a] -= s * dx[a];
+            });
+            for (int a = 0; a < D; ++a) {
+                f[a][i] += acc[a];
+                if (hg[0]) hg[a][i] = acc[a];
+            }
+        }
+    });
+}
+
 #define ULSPH_INSTANTIATE(D)                                                                                          \
     template void stencil_pack<D>(const Stencil<D>&, const double* const*, const double* const*, int, ParticleRange,  \
                                   double* const*);                                                                   \
@@ -227,7 +258,9 @@ void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_o
     template void stencil_correction<D>(const Stencil<D>&, const std::int32_t*, const CorrectionOptions&,            \
                                         ParticleRange, const CorrectionOutputs<D>&, std::int32_t*);                  \
     template void stencil_mode_indicator<D>(const Stencil<D>&, const std::int32_t*, const Kernel<D>&, VecIn<D>,      \
-                                            MatIn<D>, ParticleRange, double*);
+                                            MatIn<D>, ParticleRange, double*); \
+    template void stencil_hourglass_force<D>(const Stencil<D>&, const std::int32_t*, const double*, VecIn<D>,       \
+                                             MatIn<D>, ParticleRange, VecOut<D>, VecOut<D>);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE

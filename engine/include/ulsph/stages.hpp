@@ -14,6 +14,7 @@
 
 #include <memory>
 #include <variant>
+#include <vector>
 
 namespace ulsph {
 
@@ -146,6 +147,43 @@ private:
     /// State::reference_generation of the X lanes of State::stress_record (the force gather records
     /// [Lambda_j by rows, X_j] of kernels/total_lagrangian.hpp).
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
+};
+
+/// Hourglass control on a fixed reference (docs/METHOD_STUDY.md, section 10; Ganzenmüller 2015):
+/// adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij with gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij to the
+/// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
+/// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)
+/// and of the stabilized operator without updates. Keeps the work the term has done in
+/// State::hourglass_energy (the energy it took out, trapezoidal in time). `stencil`: a lattice body's
+/// (its offsets, kernels::stencil_hourglass_force) instead of the CSR lists'. `plain_gradient`:
+/// gamma's F is the plain corrected gradient of x (TL's, kernels::deformation_gradient), not the
+/// formulation's F: with the stabilized F the term makes the stabilized operator grow
+/// (METHOD_STUDY.md, section 8), with the plain one it does not.
+template <int D>
+class HourglassForce final : public Stage<D> {
+public:
+    explicit HourglassForce(bool stencil = false, bool plain_gradient = false)
+        : stencil_(stencil), plain_(plain_gradient) {}
+    std::string name() const override { return stencil_ ? "stencil_hourglass_force" : "hourglass_force"; }
+    Access access() const override {
+        Access a{{Field::InitialPosition, Field::Position, Field::Volume, Field::DefGrad,
+                  stencil_ ? Field::Lattice : Field::Neighbours, Field::Force},
+                 {Field::Force}};
+        if (plain_) a.reads.insert(a.reads.end(), {Field::PairWeight, Field::Correction});
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    bool stencil_, plain_;
+    std::array<AlignedBuffer, D * D> plain_F_;     ///< the plain corrected gradient (plain_gradient)
+    AlignedBuffer gradient_record_;               ///< kernels::gradient_record for it
+    std::vector<double> c_;                       ///< c_ij per pair (per tap on a lattice)
+    std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
+    std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
+    AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
+    std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
 };
 
 /// The total Lagrangian set-up on a lattice body (ARCHITECTURE.md, "Lattice stencils"), in place of

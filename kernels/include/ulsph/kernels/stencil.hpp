@@ -98,6 +98,14 @@ template <int D>
 void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_of_cell, const Kernel<D>& kernel,
                             VecIn<D> x, MatIn<D> F, ParticleRange r, double* e);
 
+/// The hourglass force of hourglass.hpp over the lattice's neighbours, added to f (and written alone
+/// to hg when hg[0] is given) for the particles of r: f_i = -sum_j c_o (gamma_ij . e_ij) e_ij with
+/// X_j - X_i = o dx and c_o = alpha mu V^2 W(|o| dx) / (|o| dx)^2 per tap (`c`); x and F are
+/// the particles' own arrays (no grid). Neighbours in tap order, both halves, as the mode indicator.
+template <int D>
+void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const double* c,
+                             VecIn<D> x, MatIn<D> F, ParticleRange r, VecOut<D> f, VecOut<D> hg);
+
 /// Useful flops per particle of the stencil loops with `taps` half-stencil taps and `nonzero`
 /// nonzero components of c over them (bench_kernels' counters).
 template <int D>
