@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <stdexcept>
 #include <numeric>
 #include <utility>
 
@@ -144,7 +145,8 @@ void stabilized_stencil(Pipeline<D>& p, const Settings& s, const Material& mater
     p.template emplace<StressUpdate<D>>(Phase::Evaluate, material, false, true);
     p.template emplace<StencilStabilizedStressFactor<D>>(Phase::Evaluate, grids, exchanged);
     p.template emplace<StencilStabilizedForce<D>>(Phase::Evaluate, grids, exchanged);
-    hourglass(p, s, true);
+    // formulation.hourglass > 0 resolves the stabilized operator to CSR (stencil_unavailable).
+    if (s.hourglass > 0.0) throw std::logic_error("stabilized_stencil: formulation.hourglass has no stencil form");
 }
 
 /// Stabilized updated Lagrangian with the quadratic Hessian difference (section 6.2).

@@ -72,6 +72,9 @@ std::string stencil_unavailable(const Settings& s) {
             return "formulation.hessian = \"quadratic\" has no stencil form (its weights are a least squares per particle)";
         if (s.reference == ReferenceKind::Filtered)
             return "formulation.reference = \"filtered\" has no stencil form";
+        if (s.hourglass > 0.0)
+            return "formulation.hourglass > 0 on the stabilized operator has no stencil form yet (its plain corrected "
+                   "gradient needs the pair weights)";
         if (s.update_every > 0) {
             why << "formulation.update_every = " << s.update_every << " moves the reference off the lattice every "
                 << s.update_every << " steps (the stencil runs the stabilized operator without updates, "
