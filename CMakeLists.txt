@@ -101,14 +101,17 @@ add_library(ulsph_engine
   engine/src/lattice.cpp
   engine/src/lattice_stages.cpp
   engine/src/solver.cpp
+  engine/src/hourglass_stages.cpp
   kernels/src/total_lagrangian.cpp
   kernels/src/stress.cpp
+  kernels/src/hourglass.cpp
   kernels/src/stabilized.cpp
   kernels/src/correction.cpp
   kernels/src/quadratic.cpp
   kernels/src/mode_indicator.cpp
   kernels/src/reference_filter.cpp
   kernels/src/stencil.cpp
+  kernels/src/stabilized_stencil.cpp
 )
 add_library(ulsph::engine ALIAS ulsph_engine)
 set_target_properties(ulsph_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME ulsph)

@@ -10,7 +10,7 @@ target_link_libraries(ulsph_reference PUBLIC ulsph::engine PRIVATE ulsph_warning
 target_include_directories(ulsph_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 option(ULSPH_PRECOMPILE_TEST_HEADERS "Compile the test suites with one precompiled header (OFF: each suite includes only what it names)" ON)
-set(ULSPH_TESTS smoothing pair_kernels cluster_kernels stabilized_kernels correction_kernels quadratic_kernels affine_kernels stencil_kernels stencil neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
+set(ULSPH_TESTS smoothing pair_kernels hourglass cluster_kernels stabilized_kernels correction_kernels quadratic_kernels affine_kernels stencil_kernels stencil neighbours thread_pool pipeline corrections deformation conservation determinism scene failure stabilization updated contact quadratic time_step material diagnostics probes run embedding c_api)
 foreach(name IN LISTS ULSPH_TESTS)
   add_executable(test_${name} test_${name}.cpp)
   target_link_libraries(test_${name} PRIVATE ulsph::io ulsph_reference ulsph_test_main ulsph_warnings)
@@ -45,6 +45,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
       test_stencil_kernels.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/total_lagrangian.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stabilized.cpp
       ${PROJECT_SOURCE_DIR}/bench/experiments/cluster.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stencil.cpp
+      ${PROJECT_SOURCE_DIR}/kernels/src/stabilized_stencil.cpp
       ${PROJECT_SOURCE_DIR}/kernels/src/correction.cpp ${PROJECT_SOURCE_DIR}/kernels/src/stress.cpp)
     target_include_directories(test_pair_kernels_${tag} PRIVATE ${PROJECT_SOURCE_DIR}/kernels/include
       ${PROJECT_SOURCE_DIR}/kernels/reference ${PROJECT_SOURCE_DIR}/bench)
@@ -308,6 +309,18 @@ if(TARGET ulsph AND EXISTS /usr/bin/python3)
       $<TARGET_FILE:ulsph> ${CMAKE_CURRENT_BINARY_DIR}/study_quick)
   set_tests_properties("tools: study plate --quick writes a CSV with every run's status and finite errors, and the figure"
     PROPERTIES LABELS no_sanitize)
+  # Every shipped scene completes with the formulation it ships (issue 27): each file of scenes/ run
+  # as it is, but at twice its spacing (seconds each; a new file gets its test at the next cmake).
+  # Not rerun under the sanitizers: the same code runs in the short scene runs above.
+  file(GLOB shipped_scenes CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/scenes/*.toml)
+  foreach(scene_file IN LISTS shipped_scenes)
+    get_filename_component(scene_name ${scene_file} NAME)
+    set(scene_test "scenes: ${scene_name} as shipped completes its end time (exit 0, status completed, J > 0) at twice its spacing")
+    add_test(NAME ${scene_test}
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_scene_completes.py $<TARGET_FILE:ulsph> ${scene_file}
+        ${CMAKE_CURRENT_BINARY_DIR}/shipped_scenes/${scene_name})
+    set_tests_properties(${scene_test} PROPERTIES TIMEOUT 120 LABELS no_sanitize)
+  endforeach()
 endif()
 
 # The engine's corrections match numpy on the 12 x 12 grid: tools/sph_weights.py always, and the
@@ -342,6 +355,16 @@ add_test(NAME "tools: linear_stability's stress-point model holds its checks (li
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-stress-points --quick)
 set_tests_properties("tools: linear_stability's stress-point model holds its checks (linear fields, wave speeds, Floquet against nonlinear runs)"
   PROPERTIES LABELS no_sanitize)
+# The pair penalty and the Updated Reference Lagrangian model of tools/linear_stability (issue 27;
+# pure numpy, seconds): zero on affine motion, conservation, and nonlinear runs of each scheme at the
+# rate of its Floquet model.
+add_test(NAME "tools: linear_stability's pair penalty holds its checks (zero on affine motion, conservation, Floquet against nonlinear runs)"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-hourglass --quick)
+add_test(NAME "tools: linear_stability's updated reference Lagrangian model holds its checks (upwind dissipation, pair force, Floquet against nonlinear runs)"
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/linear_stability --selftest-url --quick)
+set_tests_properties("tools: linear_stability's pair penalty holds its checks (zero on affine motion, conservation, Floquet against nonlinear runs)"
+  "tools: linear_stability's updated reference Lagrangian model holds its checks (upwind dissipation, pair force, Floquet against nonlinear runs)"
+  PROPERTIES LABELS no_sanitize)
 # The documentation stays inside the repository: the rule is in check_doc_paths.py.
 add_test(NAME "docs: no Markdown file links to or names a path outside the repository, and every relative link resolves"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_doc_paths.py ${PROJECT_SOURCE_DIR})
@@ -364,6 +387,17 @@ endif()
 # docs/fe/oscillating_plate and the scene file, CalculiX is not needed).
 add_test(NAME "fe: the committed CalculiX plate period is within 1% of the analytic one from the scene's keys"
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_plate.py ${PROJECT_SOURCE_DIR})
+# The FE punch is frictionless (issue 27): its rigid strip has nodes of its own, none of the block's
+# (the deck alone, no CalculiX); and, where ccx is installed, a short static run slides the block's
+# top nodes outward under the punch (skipped, saying so, without ccx).
+add_test(NAME "fe: the punch deck gives the rigid strip its own nodes, none of the block's in its node set or master surface"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_punch.py ${PROJECT_SOURCE_DIR} deck
+    ${CMAKE_CURRENT_BINARY_DIR}/fe_punch_deck)
+add_test(NAME "fe: under the frictionless punch the block's top nodes slide outward (ccx, a short static deck)"
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_fe_punch.py ${PROJECT_SOURCE_DIR} slide
+    ${CMAKE_CURRENT_BINARY_DIR}/fe_punch_slide)
+set_tests_properties("fe: under the frictionless punch the block's top nodes slide outward (ccx, a short static deck)"
+  PROPERTIES TIMEOUT 300 SKIP_REGULAR_EXPRESSION "ccx not found: skipping the sliding check" LABELS no_sanitize)
 
 # MPI (comm/): the partition's unit tests, and the self test run under the MPI launcher on 1, 2,
 # 3, 4 and 8 ranks (more than 2 oversubscribe this 2-core machine). Every launcher test has a timeout. Open MPI
@@ -435,10 +469,18 @@ if(ULSPH_HAVE_MPI)
     $<TARGET_FILE:mpi_distributed> ${cyl} 30 1 discretization.spacing=0.08 formulation.kind=updated formulation.update_every=5)
   ulsph_mpi_test("stabilized cylinder on 2 ranks x 2 threads is bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=4)
+  ulsph_mpi_test("stabilized cylinder without updates (the lattice stencil) on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.kind=stabilized formulation.update_every=0)
+  ulsph_mpi_test("stabilized plate without updates (the lattice stencil) on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=0)
   ulsph_mpi_test("stabilized plate updated every step on 3 ranks is bitwise one process" 3
     $<TARGET_FILE:mpi_distributed> ${plate} 30 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=1)
-  ulsph_mpi_test("the stabilized punch scene with its tool on 3 ranks is bitwise one process" 3
-    $<TARGET_FILE:mpi_distributed> ${punch} 300 1)
+  ulsph_mpi_test("TL punch with the hourglass force (the lattice stencil) on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${punch} 300 1 formulation.kind=total formulation.hourglass=1)
+  ulsph_mpi_test("TL cylinder with the hourglass force over neighbour lists on 2 ranks x 2 threads is bitwise one process" 2
+    $<TARGET_FILE:mpi_distributed> ${cyl} 30 2 discretization.spacing=0.08 formulation.hourglass=1 discretization.pair_loops=csr)
+  ulsph_mpi_test("the stabilized punch with its tool on 3 ranks is bitwise one process" 3
+    $<TARGET_FILE:mpi_distributed> ${punch} 300 1 formulation.kind=stabilized)
   ulsph_mpi_test("the rings scene (quadratic Hessian form) with wall contact on 2 ranks x 2 threads keeps and remakes its parts, bitwise one process" 2
     $<TARGET_FILE:mpi_distributed> --remade ${rings} 300 2)
   ulsph_mpi_test("stabilized rings (paper form) on 3 ranks are bitwise one process" 3
@@ -452,7 +494,7 @@ if(ULSPH_HAVE_MPI)
   ulsph_mpi_test("the stabilized plate on 1 rank (one part, no ghosts) is bitwise one process" 1
     $<TARGET_FILE:mpi_distributed> ${plate} 20 1 discretization.spacing=0.002 formulation.kind=stabilized formulation.update_every=3)
   ulsph_mpi_test("particles that change owner at re-partitions keep one process's bits (punch on 5 ranks)" 5
-    $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1)
+    $<TARGET_FILE:mpi_distributed> --rebalance ${punch} 30 1 formulation.kind=stabilized)
   # A time step twice the stable one inverts a particle at step 4, after the first reference update.
   ulsph_mpi_test("the stabilized punch going unstable on 2 ranks stops every rank with the one-process message" 2
     $<TARGET_FILE:mpi_distributed> --fail ${punch} 1 formulation.kind=stabilized formulation.update_every=3
@@ -503,8 +545,8 @@ if(ULSPH_HAVE_MPI)
       run ${plate} --set discretization.spacing=0.002 --set scene.end_time=0.05 --set output.frames=true --threads 2)
     ulsph_mpi_run_test("ulsph run of the TL punch on 2 ranks writes one process's history with the punch force and .pvtu frames VTK reads as one process's" 2 0
       run ${punch} --set formulation.kind=total --set discretization.spacing=0.0005 --set scene.end_time=0.002 --threads 1)
-    ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
-      run ${punch} --set scene.end_time=0.0005 --threads 1)
+    ulsph_mpi_run_test("ulsph run of the stabilized punch on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
+      run ${punch} --set formulation.kind=stabilized --set scene.end_time=0.0005 --threads 1)
     ulsph_mpi_run_test("ulsph run of the rings scene on 2 ranks writes one process's history and .pvtu frames VTK reads as one process's" 2 0
       run ${rings} --set scene.end_time=0.002 --threads 1)
     ulsph_mpi_run_test("ulsph run of the UL cylinder on 3 ranks x 2 threads writes one process's history and .pvtu frames VTK reads as one process's" 3 0
@@ -516,7 +558,7 @@ if(ULSPH_HAVE_MPI)
     ulsph_mpi_run_test("ulsph run of the stabilized punch scene on 8 ranks writes one process's history and .pvtu frames VTK reads as one process's" 8 0
       run ${punch} --set scene.end_time=0.0003 --threads 1)
     ulsph_mpi_run_test("an unstable stabilized ulsph run on 3 ranks exits 3 with one process's history, frames and failure" 3 3
-      run ${punch} --set discretization.dt=2e-5 --threads 1)
+      run ${punch} --set formulation.kind=stabilized --set discretization.dt=2e-5 --threads 1)
     ulsph_mpi_run_test("an unstable ulsph run on 2 ranks exits 3 with one process's history, frames and failure" 2 3
       run ${cyl} --set discretization.spacing=0.08 --set discretization.dt=0.004 --threads 1)
     add_test(NAME "mpi: a signal to the launcher ends every rank at one step with a final row, frame and an interrupted summary"
@@ -542,6 +584,13 @@ if(ULSPH_HAVE_MPI)
         "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.reference=filtered|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
         -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
     set_tests_properties("mpi: ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
+      PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+    add_test(NAME "mpi: ulsph run of the stabilized operator with the hourglass force on 2 ranks is refused before it writes anything"
+      COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
+        "-DEXPECT_TEXT=cannot run on 2 ranks: formulation.hourglass on the stabilized operator"
+        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.update_every=0|--set|formulation.hourglass=1|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused_hourglass"
+        -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused_hourglass -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+    set_tests_properties("mpi: ulsph run of the stabilized operator with the hourglass force on 2 ranks is refused before it writes anything"
       PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
   endif()
 else()

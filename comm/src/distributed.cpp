@@ -20,6 +20,17 @@
 #endif
 
 namespace ulsph::comm {
+
+std::string distributed_unavailable(const Settings& s) {
+    if (s.formulation != Formulation::Total && s.reference == ReferenceKind::Filtered)
+        return "the filtered reference (formulation.reference = \"filtered\") is not distributed yet: its update "
+               "filters positions over the old neighbours, which no exchange carries";
+    if (s.formulation == Formulation::Stabilized && s.hourglass > 0.0)
+        return "formulation.hourglass on the stabilized operator is not distributed yet: its term's plain corrected "
+               "gradient is a stage's own array, which no exchange carries (TL's hourglass force is distributed)";
+    return "";
+}
+
 namespace {
 
 /// Returns the heap's free pages to the system (glibc): the set-up's transient particles and
@@ -56,13 +67,6 @@ std::vector<T> gather_all(const Communicator& comm, const std::vector<T>& mine) 
     std::vector<T> out(bytes.size() / sizeof(T));
     std::memcpy(static_cast<void*>(out.data()), bytes.data(), bytes.size());
     return out;
-}
-
-std::string why_not(const Settings& s) {
-    if (s.formulation != Formulation::Total && s.reference == ReferenceKind::Filtered)
-        return "the filtered reference (formulation.reference = \"filtered\") is not distributed yet: its update "
-               "filters positions over the old neighbours, which no exchange carries";
-    return "";
 }
 
 /// The cell grid of the particles' bounding box over every rank (min and max reductions), cells
@@ -244,7 +248,7 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
     map_large_blocks();
     const Communicator& comm = dist_->communicator();
     settings_.validate();
-    if (const std::string why = why_not(settings_); !why.empty()) throw std::invalid_argument("distributed runs: " + why);
+    if (const std::string why = distributed_unavailable(settings_); !why.empty()) throw std::invalid_argument("distributed runs: " + why);
     if (!share.position.empty()) share.validate();
     if (index.size() != share.position.size())
         throw std::invalid_argument("distributed runs: " + std::to_string(index.size()) + " body indices for a share of " +
@@ -277,7 +281,8 @@ void DistributedSolver<D>::setup(const Body<D>& share, std::vector<Index> index,
     impl_->order.emplace(global_grid<D>(comm, mine.X, n_, settings_.support_radius()));
     // The pair loops one process would run on the whole body, and its order: every part runs them.
     settings_.pair_loops = resolve_distributed<D>(comm, settings_, mine.X, mine.volume, n_, *impl_->order);
-    const bool updated = settings_.formulation != Formulation::Total;
+    // The stabilized stencil has no reference updates: its part, like TL's, is kept for the run.
+    const bool updated = settings_.formulation != Formulation::Total && settings_.pair_loops != PairLoops::Stencil;
     const auto c = impl_->context(comm, settings_, updated);
     std::vector<Cell> cells(m);
     for (std::size_t k = 0; k < m; ++k) cells[k] = cell_of<D>(*impl_->order, mine.X[k]);
@@ -371,7 +376,7 @@ void DistributedSolver<D>::install(bool at_update) {
     // What a re-partition needs of the part that the solver does not keep (the updated family only).
     impl_->flags.clear();
     impl_->x_part.clear();
-    if (settings_.formulation != Formulation::Total) {
+    if (settings_.formulation != Formulation::Total && settings_.pair_loops != PairLoops::Stencil) {
         impl_->flags = part.held.flags;
         for (const IndexRange& r : part.info.owned)
             for (Index k = r.begin; k < r.end; ++k) impl_->x_part.push_back(part.held.x[static_cast<std::size_t>(k)]);

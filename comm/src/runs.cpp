@@ -70,13 +70,6 @@ private:
     std::unique_ptr<DistributedSolver<D>> solver_;
 };
 
-std::string why_not(const Settings& s) {
-    if (s.formulation != Formulation::Total && s.reference == ReferenceKind::Filtered)
-        return "the filtered reference (formulation.reference = \"filtered\") is not distributed yet: its update "
-               "filters positions over the old neighbours, which no exchange carries";
-    return "";
-}
-
 }  // namespace
 
 void distributed_runs(RunOptions& options, Communicator comm) {
@@ -94,8 +87,8 @@ void distributed_runs(RunOptions& options, Communicator comm) {
     options.limits.available_memory = comm.min(available_memory_bytes());
 }
 
-std::string why_not_distributed(const Settings& settings) { return why_not(settings); }
+std::string why_not_distributed(const Settings& settings) { return distributed_unavailable(settings); }
 
-std::string why_not_distributed(const SceneConfig& config) { return why_not(config.settings); }
+std::string why_not_distributed(const SceneConfig& config) { return distributed_unavailable(config.settings); }
 
 }  // namespace ulsph::comm

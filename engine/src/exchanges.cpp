@@ -168,7 +168,8 @@ void Pipeline<D>::place_exchanges() {
             if (place) placed.push_back(std::move(list[k]));
             if (phase == evaluate && k + 1 == inputs) out.after_inputs = stale;
         }
-        if ((phase == setup || phase == update) && stale.any()) {
+        // An empty Update phase (TL, no updates) never runs: nothing to place after it.
+        if ((phase == setup || (phase == update && !list.empty())) && stale.any()) {
             if (place) {
                 Entry x;
                 x.stage = std::make_unique<HaloExchange<D>>(stale, nullptr);
@@ -192,7 +193,7 @@ void Pipeline<D>::place_exchanges() {
         u |= ev.exit;
         Items e = moved;
         e |= walk(setup, entry[setup], false).exit;
-        e |= walk(update, u, false).exit;
+        if (!stages_[update].empty()) e |= walk(update, u, false).exit;
         e |= walk(advance, ev.exit, false).exit;
         e |= ev.exit;
         const bool stable = e == entry[evaluate] && u == entry[update] && ev.exit == entry[advance];

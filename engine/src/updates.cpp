@@ -15,6 +15,9 @@ void Solver<D>::update_reference() {
     if (state_.is_part())
         throw std::logic_error("update_reference: this is a part of a distributed body; its reference updates are "
                                "the distributed solver's (comm::DistributedSolver)");
+    if (pair_loops_ == PairLoops::Stencil)
+        throw std::logic_error("update_reference: the stabilized operator on the lattice stencil has no reference "
+                               "updates (discretization.pair_loops = \"csr\" runs them)");
     StepContext<D> ctx = context();
     // The Update phase reads F with the old reference at the current positions (which a host
     // may have changed through mutable_state() since the last evaluation).

@@ -14,6 +14,7 @@
 
 #include <memory>
 #include <variant>
+#include <vector>
 
 namespace ulsph {
 
@@ -156,6 +157,44 @@ private:
     std::uint64_t packed_generation_ = ~std::uint64_t(0);
 };
 
+/// Hourglass control on a fixed reference (docs/METHOD_STUDY.md, section 10; Ganzenmüller 2015):
+/// adds f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij with gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij to the
+/// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
+/// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)
+/// and of the stabilized operator without updates. Keeps the work the term has done in
+/// State::hourglass_energy (the energy it took out, trapezoidal in time). `stencil`: a lattice body's
+/// (its offsets, kernels::stencil_hourglass_force) instead of the CSR lists'. `plain_gradient`:
+/// gamma's F is the plain corrected gradient of x (TL's, kernels::deformation_gradient), not the
+/// formulation's F: with the stabilized F the term makes the stabilized operator grow
+/// (METHOD_STUDY.md, section 8), with the plain one it does not.
+template <int D>
+class HourglassForce final : public Stage<D> {
+public:
+    explicit HourglassForce(bool stencil = false, bool plain_gradient = false)
+        : stencil_(stencil), plain_(plain_gradient) {}
+    std::string name() const override { return stencil_ ? "stencil_hourglass_force" : "hourglass_force"; }
+    Access access() const override {
+        Access a{{Field::InitialPosition, Field::Position, Field::Volume, Field::DefGrad,
+                  stencil_ ? Field::Lattice : Field::Neighbours, Field::Force},
+                 {Field::Force},
+                 {Field::Position, Field::InitialPosition, Field::DefGrad}};
+        if (plain_) a.reads.insert(a.reads.end(), {Field::PairWeight, Field::Correction});
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+    std::size_t bytes() const override;
+
+private:
+    bool stencil_, plain_;
+    std::array<AlignedBuffer, D * D> plain_F_;     ///< the plain corrected gradient (plain_gradient)
+    AlignedBuffer gradient_record_;               ///< kernels::gradient_record for it
+    std::vector<double> c_;                       ///< c_ij per pair (per tap on a lattice)
+    std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
+    std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
+    AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
+    std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
+};
+
 /// The total Lagrangian set-up on a lattice body (ARCHITECTURE.md, "Lattice stencils"), in place of
 /// NeighbourSearch and KernelCorrection: the lattice's stencil (State::lattice, lattice.hpp) and
 /// the kernel correction L_i, beta_i over its offsets (METHOD.md section 3), by
@@ -164,11 +203,19 @@ private:
 template <int D>
 class LatticeSetup final : public Stage<D> {
 public:
-    std::string name() const override { return "lattice_correction"; }
+    /// hessian: also the corrected Hessian of section 6 over the offsets (the stabilized stencil
+    /// stages': Ah, l and Hself, as KernelCorrection with the Hessian writes them).
+    explicit LatticeSetup(bool hessian = false) : hessian_(hessian) {}
+    std::string name() const override { return hessian_ ? "lattice_and_hessian_correction" : "lattice_correction"; }
     Access access() const override {
-        return {{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+        Access a{{Field::InitialPosition, Field::Volume}, {Field::Lattice, Field::Correction, Field::GradSum}};
+        if (hessian_) a.writes.insert(a.writes.end(), {Field::HessianA, Field::CorrectedH, Field::HessianSelf});
+        return a;
     }
     void run(StepContext<D>& ctx) override;
+
+private:
+    bool hessian_;
 };
 
 /// DeformationGradient on a lattice body (total Lagrangian, paper eq. 9):
@@ -207,6 +254,113 @@ public:
 
 private:
     std::array<AlignedBuffer, D * D> grid_;  ///< Lambda by component on the stencil's grid
+};
+
+/// The grids the stabilized stencil stages share (kernels/stabilized_stencil.hpp), by component on
+/// the lattice's grid, zero where no particle is: f0 (F pass 1 writes its own particles' cells, pass
+/// 2 a part's ghosts'), P and l (the Q pass packs them), Lambda' and Gamma (the Q pass writes its
+/// own particles' cells, the force a part's ghosts').
+template <int D>
+struct StabilizedStencilGrids {
+    std::array<AlignedBuffer, D * D> f0, P, lam, gam;
+    std::array<AlignedBuffer, D> l;
+    bool l_packed = false;
+    std::size_t bytes() const;
+};
+
+/// The stabilized operator without reference updates on a lattice body (formulation.update_every =
+/// 0, METHOD.md section 6.1; ARCHITECTURE.md, "Lattice stencils"): the reference is X forever and
+/// every pair weight a function of the lattice offset, so the passes of StabilizedIncrement,
+/// StabilizedDeformationGradient, StabilizedStressFactor and StabilizedForce run as stencils over
+/// the offsets (kernels/stabilized_stencil.hpp), with no neighbour lists, pair weights or gather
+/// records, as stages named as those with "stencil_" before (a distributed body's exchanges go
+/// before them by name).
+/// F pass 1: u = x - X into its grid, then f0 and F1 = f0 + eta [the displacement's Hessian terms]
+/// (F, completed by pass 2).
+template <int D>
+class StencilStabilizedIncrement final : public Stage<D> {
+public:
+    explicit StencilStabilizedIncrement(std::shared_ptr<StabilizedStencilGrids<D>> grids) : grids_(std::move(grids)) {}
+    std::string name() const override { return "stencil_stabilized_increment"; }
+    Access access() const override {
+        return {{Field::Position, Field::InitialPosition, Field::Lattice, Field::Correction, Field::GradSum,
+                 Field::HessianA, Field::HessianSelf, Field::Volume},
+                {Field::IncDefGrad0, Field::DefGrad},
+                {Field::Position, Field::InitialPosition}};
+    }
+    void run(StepContext<D>& ctx) override;
+    /// The u grid and the shared grids (counted here once).
+    std::size_t bytes() const override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    std::array<AlignedBuffer, D> u_;
+};
+
+/// F pass 2 on the lattice: F = F1 - eta [sum_o f0_(i+o) (c_o . l_i) - f0_i (beta_i . l_i)], from
+/// f0's grid (a part's ghosts' f0, exchanged, copied in first).
+template <int D>
+class StencilStabilizedDeformationGradient final : public Stage<D> {
+public:
+    explicit StencilStabilizedDeformationGradient(std::shared_ptr<StabilizedStencilGrids<D>> grids)
+        : grids_(std::move(grids)) {}
+    std::string name() const override { return "stencil_stabilized_deformation_gradient"; }
+    Access access() const override {
+        return {{Field::IncDefGrad0, Field::Lattice, Field::GradSum, Field::CorrectedH, Field::DefGrad},
+                {Field::DefGrad},
+                {Field::IncDefGrad0}};
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+};
+
+/// The Q pass on the lattice: P (every particle's) and, once, l into their grids, then Lambda' =
+/// (P + eta Qs) L and Gamma = V P Ah into theirs. `exchanged` (a distributed body): also into the
+/// fields StabilizedStress and HessianStress, which the exchange before the force carries.
+template <int D>
+class StencilStabilizedStressFactor final : public Stage<D> {
+public:
+    StencilStabilizedStressFactor(std::shared_ptr<StabilizedStencilGrids<D>> grids, bool exchanged)
+        : grids_(std::move(grids)), exchanged_(exchanged) {}
+    std::string name() const override { return "stencil_stabilized_stress_factor"; }
+    Access access() const override {
+        Access a{{Field::Piola, Field::Lattice, Field::Correction, Field::CorrectedH, Field::HessianA, Field::GradSum,
+                  Field::Volume},
+                 {},
+                 {Field::Piola, Field::CorrectedH}};
+        if (exchanged_) a.writes = {Field::StabilizedStress, Field::HessianStress};
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    bool exchanged_;
+};
+
+/// The stabilized force's second pass on the lattice, from the grids of Lambda', Gamma and P (a
+/// part's ghosts' Lambda' and Gamma, exchanged, copied in first).
+template <int D>
+class StencilStabilizedForce final : public Stage<D> {
+public:
+    StencilStabilizedForce(std::shared_ptr<StabilizedStencilGrids<D>> grids, bool exchanged)
+        : grids_(std::move(grids)), exchanged_(exchanged) {}
+    std::string name() const override { return "stencil_stabilized_internal_force"; }
+    Access access() const override {
+        Access a{{Field::Lattice, Field::GradSum, Field::HessianSelf, Field::Volume}, {Field::Force}};
+        if (exchanged_) {
+            a.reads.insert(a.reads.end(), {Field::StabilizedStress, Field::HessianStress});
+            a.gathers = {Field::StabilizedStress, Field::HessianStress};
+        }
+        return a;
+    }
+    void run(StepContext<D>& ctx) override;
+
+private:
+    std::shared_ptr<StabilizedStencilGrids<D>> grids_;
+    bool exchanged_;
 };
 
 /// Sets the reference configuration to the initial one: x^r = X, V^r = V^0, F^r = I.

@@ -14,7 +14,8 @@
 /// updated family's ghosts reach (1 + ghost_skin) support radii: a reference update keeps the
 /// parts while no particle has moved half the skin since they were made, otherwise makes each
 /// anew from the peers' particles near it; a load imbalance past the threshold cuts the body
-/// again where it is. The filtered reference is refused with a message.
+/// again where it is. The filtered reference, and the hourglass force on the stabilized operator, are
+/// refused with a message (distributed_unavailable).
 #pragma once
 
 #include "ulsph/comm/communicator.hpp"
@@ -30,6 +31,10 @@
 #include <vector>
 
 namespace ulsph::comm {
+
+/// Why settings cannot run on a distributed body (empty: they can). DistributedSolver throws
+/// std::invalid_argument with it, before anything is built.
+std::string distributed_unavailable(const Settings& s);
 
 /// A body's builder (a scene's): it enumerates the whole body's particles and gives those `keep`
 /// accepts (by their index in the whole body and initial position), with their indices.

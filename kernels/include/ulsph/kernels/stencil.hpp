@@ -54,6 +54,11 @@ struct Stencil {
     std::array<const double*, D> c{};          ///< per tap: c_o = w_o dX_o, by component
     const double* w = nullptr;                 ///< per tap: w_o = V W'(r)/r
     const double* r = nullptr;                 ///< per tap: r = |o| dx
+    /// per tap: wa_o = V (W''(r) - W'(r)/r)/r^2, the corrected Hessian's radial weight (the
+    /// stabilized kernels and the Hessian correction; null when not built)
+    const double* wa = nullptr;
+    double volume = 0.0;   ///< V, every particle's volume
+    double d2_zero = 0.0;  ///< W''(0), the corrected Hessian's self term
     std::array<std::int64_t, (1 << D) + 1> class_begin{};
     std::int64_t taps() const { return class_begin[1 << D]; }
 };
@@ -80,8 +85,9 @@ void stencil_internal_force(const Stencil<D>& st, MatIn<D> Lambda_grid, VecIn<D>
 
 /// The kernel correction of kernel_correction (correction.hpp) on the lattice: the moments over the
 /// offsets whose cell holds a particle (`particle_of_cell`: the particle of each grid cell, -1 for
-/// none) and finish_correction. Gradient only (o.hessian must be false). Writes out.L, out.beta and
-/// out.condition for the particles of r; `neighbours` (if given) gets each one's count.
+/// none) and finish_correction. Writes out.L, out.beta and out.condition for the particles of r,
+/// with o.hessian also the Hessian correction's out.Ah, out.Lh and out.self (its moments from
+/// st.wa and st.volume, the self term from st.d2_zero); `neighbours` (if given) gets each one's count.
 template <int D>
 void stencil_correction(const Stencil<D>& st, const std::int32_t* particle_of_cell, const CorrectionOptions& o,
                         ParticleRange r, const CorrectionOutputs<D>& out, std::int32_t* neighbours);
@@ -91,6 +97,14 @@ void stencil_correction(const Stencil<D>& st, const std::int32_t* particle_of_ce
 template <int D>
 void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_of_cell, const Kernel<D>& kernel,
                             VecIn<D> x, MatIn<D> F, ParticleRange r, double* e);
+
+/// The hourglass force of hourglass.hpp over the lattice's neighbours, added to f (and written alone
+/// to hg when hg[0] is given) for the particles of r: f_i = -sum_j c_o (gamma_ij . e_ij) e_ij with
+/// X_j - X_i = o dx and c_o = alpha mu V^2 W(|o| dx) / (|o| dx)^2 per tap (`c`); x and F are
+/// the particles' own arrays (no grid). Neighbours in tap order, both halves, as the mode indicator.
+template <int D>
+void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const double* c,
+                             VecIn<D> x, MatIn<D> F, ParticleRange r, VecOut<D> f, VecOut<D> hg);
 
 /// Useful flops per particle of the stencil loops with `taps` half-stencil taps and `nonzero`
 /// nonzero components of c over them (bench_kernels' counters).
