@@ -1,4 +1,5 @@
-// The cell-list neighbour lists equal brute force, on random and lattice sets, in 2-D and 3-D.
+// The cell-list neighbour lists (and visit_neighbours's pairs) equal brute force, on random and
+// lattice sets, in 2-D and 3-D.
 #include "support.hpp"
 
 #include "ulsph/neighbours.hpp"
@@ -38,6 +39,26 @@ NeighbourList compare(const std::vector<Vec<D>>& p, double radius, int threads) 
     build_neighbours<D>(s.vec(Field::Position), n, radius, pool, transposed, nullptr, false);
     REQUIRE(transposed.offsets == ref.offsets);
     REQUIRE(std::equal(ref.indices.begin(), ref.indices.end(), transposed.indices.begin()));
+    // visit_neighbours: the same pairs, for the points it is asked for alone, in ascending i.
+    std::vector<std::vector<NeighbourIndex>> seen(static_cast<std::size_t>(n));
+    Index last = -1;
+    bool ascending = true;
+    visit_neighbours<D>(
+        s.vec(Field::Position), n, radius, [](Index i) { return i % 3 != 1; },
+        [&](Index i, Index j) {
+            ascending = ascending && i >= last;
+            last = i;
+            seen[static_cast<std::size_t>(i)].push_back(static_cast<NeighbourIndex>(j));
+        });
+    CHECK(ascending);
+    for (Index i = 0; i < n; ++i) {
+        auto& v = seen[static_cast<std::size_t>(i)];
+        std::sort(v.begin(), v.end());
+        if (i % 3 == 1)
+            REQUIRE(v.empty());
+        else
+            REQUIRE(std::equal(v.begin(), v.end(), ref.indices.begin() + ref.begin(i), ref.indices.begin() + ref.end(i)));
+    }
     // Symmetric: j in N(i) iff i in N(j).
     for (Index i = 0; i < n; ++i)
         for (Index q = fast.begin(i); q < fast.end(i); ++q) {

@@ -191,29 +191,49 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
     all = all.subset(sorted);
     const Index n = static_cast<Index>(all.size());
 
-    // The relations: neighbours in X within the radius, and (the updated family) in x within reach.
-    const auto lists = [&](const std::vector<Vec<D>>& p, double r) {
+    // The relations: neighbours in X within the radius, and (the updated family) in x within
+    // reach, visited from the own particles without storing their lists (which would be the
+    // set-up's peak): each own particle's load, the ghosts to keep, and the ranks each own
+    // particle goes to (those owning one of its neighbours, by the same relations, which its
+    // peers find too).
+    std::vector<char> keep(mine);
+    std::vector<std::int64_t> pairs(static_cast<std::size_t>(n), 0);
+    std::vector<std::pair<Index, int>> sends;  // (own particle, rank), ascending
+    {
         FieldStore<D> s;
         s.allocate(Field::Position, n);
-        const auto view = s.vec(Field::Position);
-        for (Index k = 0; k < n; ++k) view.set(k, p[static_cast<std::size_t>(k)]);
-        NeighbourList nl;
-        build_neighbours<D>(std::as_const(s).vec(Field::Position), n, r, pool, nl);
-        return nl;
-    };
-    const NeighbourList in_X = lists(all.X, c.radius);
-    const NeighbourList in_x = c.reach > c.radius ? lists(all.x, c.reach) : NeighbourList{};
-    std::vector<char> keep(mine);
-    std::vector<std::int64_t> loads;
-    for (Index i = 0; i < n; ++i) {
-        if (!mine[static_cast<std::size_t>(i)]) continue;
-        loads.push_back(in_X.end(i) - in_X.begin(i) + static_cast<std::int64_t>(particle_cost));
-        for (const NeighbourList* nl : {&in_X, &in_x})
-            if (!nl->offsets.empty())
-                for (Index p = nl->begin(i); p < nl->end(i); ++p) keep[nl->indices[static_cast<std::size_t>(p)]] = 1;
+        std::vector<int> to;
+        Index at = -1;
+        const auto flush = [&] {
+            std::sort(to.begin(), to.end());
+            to.erase(std::unique(to.begin(), to.end()), to.end());
+            for (int q : to) sends.emplace_back(at, q);
+            to.clear();
+        };
+        const auto relation = [&](const std::vector<Vec<D>>& p, double r, bool count) {
+            const auto view = s.vec(Field::Position);
+            for (Index k = 0; k < n; ++k) view.set(k, p[static_cast<std::size_t>(k)]);
+            visit_neighbours<D>(
+                std::as_const(s).vec(Field::Position), n, r, [&](Index i) { return mine[static_cast<std::size_t>(i)] != 0; },
+                [&](Index i, Index j) {
+                    if (i != at) flush(), at = i;
+                    if (count) ++pairs[static_cast<std::size_t>(i)];
+                    keep[static_cast<std::size_t>(j)] = 1;
+                    if (const int q = all.owner[static_cast<std::size_t>(j)]; q != me) to.push_back(q);
+                });
+            flush();
+            at = -1;
+        };
+        relation(all.X, c.radius, true);
+        if (c.reach > c.radius) relation(all.x, c.reach, false);
+        std::sort(sends.begin(), sends.end());
+        sends.erase(std::unique(sends.begin(), sends.end()), sends.end());
     }
-    // The halo plan, in the kept particles' numbering: an own particle goes to every rank owning
-    // one of its neighbours (by the same relations, which its peers find too).
+    std::vector<std::int64_t> loads;
+    for (Index i = 0; i < n; ++i)
+        if (mine[static_cast<std::size_t>(i)]) loads.push_back(pairs[static_cast<std::size_t>(i)] + static_cast<std::int64_t>(particle_cost));
+    pairs = {};
+    // The halo plan, in the kept particles' numbering.
     std::vector<Index> local(static_cast<std::size_t>(n), -1);
     std::vector<std::size_t> kept;
     for (Index i = 0; i < n; ++i)
@@ -221,23 +241,11 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
     Part<D> part;
     std::vector<HaloPlan::Peer> peers(static_cast<std::size_t>(c.comm.size()));
     for (int r = 0; r < c.comm.size(); ++r) peers[static_cast<std::size_t>(r)].rank = r;
-    std::vector<int> to;
     for (std::size_t k : kept) {
         const int o = all.owner[k];
-        const Index l = local[k];
-        if (o != me) {
-            peers[static_cast<std::size_t>(o)].recv.push_back(l);
-            continue;
-        }
-        to.clear();
-        for (const NeighbourList* nl : {&in_X, &in_x})
-            if (!nl->offsets.empty())
-                for (Index p = nl->begin(static_cast<Index>(k)); p < nl->end(static_cast<Index>(k)); ++p)
-                    if (const int q = all.owner[nl->indices[static_cast<std::size_t>(p)]]; q != me) to.push_back(q);
-        std::sort(to.begin(), to.end());
-        to.erase(std::unique(to.begin(), to.end()), to.end());
-        for (int q : to) peers[static_cast<std::size_t>(q)].send.push_back(l);
+        if (o != me) peers[static_cast<std::size_t>(o)].recv.push_back(local[k]);
     }
+    for (const auto& [i, q] : sends) peers[static_cast<std::size_t>(q)].send.push_back(local[static_cast<std::size_t>(i)]);
     for (auto& p : peers)
         if (!p.send.empty() || !p.recv.empty()) part.plan.peers.push_back(std::move(p));
     part.held = all.subset(kept);

@@ -791,6 +791,75 @@ NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double
 }
 
 template <int D>
+void visit_neighbours(VecView<D, const double> x, Index n, double radius, const std::function<bool(Index)>& want,
+                      const std::function<void(Index, Index)>& visit) {
+    if (!(radius > 0.0) || !std::isfinite(radius))
+        throw std::invalid_argument("neighbour search: the support radius must be positive and finite");
+    if (n == 0) return;
+    // Cells a little wider than the radius: a pair closer than it is in the same or adjacent
+    // cells whatever the rounding of its coordinates' cells.
+    const double cell = radius * (1.0 + 1e-9);
+    std::array<double, D> lo;
+    std::array<Index, D> dims;
+    lo.fill(std::numeric_limits<double>::infinity());
+    std::array<double, D> hi;
+    hi.fill(-std::numeric_limits<double>::infinity());
+    for (Index i = 0; i < n; ++i)
+        for (int a = 0; a < D; ++a) lo[a] = std::min(lo[a], x.c[a][i]), hi[a] = std::max(hi[a], x.c[a][i]);
+    for (int a = 0; a < D; ++a) {
+        if (!std::isfinite(lo[a]) || !std::isfinite(hi[a]))
+            throw std::invalid_argument("neighbour search: a coordinate is not finite");
+        dims[a] = static_cast<Index>(std::floor((hi[a] - lo[a]) / cell)) + 1;
+    }
+    const auto coord = [&](Index i, int a) {
+        return std::min(dims[a] - 1, static_cast<Index>(std::floor((x.c[a][i] - lo[a]) / cell)));
+    };
+    const auto cell_of = [&](Index i) {
+        Index c = 0;
+        for (int a = D - 1; a >= 0; --a) c = c * dims[a] + coord(i, a);
+        return c;
+    };
+    Index cells = 1;
+    for (int a = 0; a < D; ++a) cells *= dims[a];
+    // Points in cell order (a counting sort): start[c] .. start[c + 1] in `order`.
+    std::vector<Index> start(static_cast<std::size_t>(cells) + 1, 0), order(static_cast<std::size_t>(n));
+    for (Index i = 0; i < n; ++i) ++start[static_cast<std::size_t>(cell_of(i)) + 1];
+    for (Index c = 0; c < cells; ++c) start[static_cast<std::size_t>(c) + 1] += start[static_cast<std::size_t>(c)];
+    {
+        std::vector<Index> fill(start.begin(), start.end() - 1);
+        for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of(i))]++)] = i;
+    }
+    const double r2 = radius * radius;
+    for (Index i = 0; i < n; ++i) {
+        if (!want(i)) continue;
+        std::array<Index, D> q, q0, q1;
+        for (int a = 0; a < D; ++a) {
+            q[a] = coord(i, a);
+            q0[a] = std::max<Index>(0, q[a] - 1);
+            q1[a] = std::min<Index>(dims[a] - 1, q[a] + 1);
+        }
+        std::array<Index, D> k = q0;
+        for (;;) {
+            Index c = 0;
+            for (int a = D - 1; a >= 0; --a) c = c * dims[a] + k[a];
+            for (Index s = start[static_cast<std::size_t>(c)]; s < start[static_cast<std::size_t>(c) + 1]; ++s) {
+                const Index j = order[static_cast<std::size_t>(s)];
+                if (j != i && dist2<D>(x, i, j) < r2) visit(i, j);
+            }
+            int a = 0;
+            for (; a < D; ++a) {
+                if (k[a] < q1[a]) {
+                    ++k[a];
+                    break;
+                }
+                k[a] = q0[a];
+            }
+            if (a == D) break;
+        }
+    }
+}
+
+template <int D>
 ParticleOrder<D>::ParticleOrder(const std::array<double, D>& lo, const std::array<double, D>& hi, Index n,
                                 double cell_size) {
     if (!(cell_size > 0.0) || !std::isfinite(cell_size))
@@ -930,6 +999,10 @@ template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList
                                    FilterScratch&, bool);
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
+template void visit_neighbours<2>(VecView<2, const double>, Index, double, const std::function<bool(Index)>&,
+                                  const std::function<void(Index, Index)>&);
+template void visit_neighbours<3>(VecView<3, const double>, Index, double, const std::function<bool(Index)>&,
+                                  const std::function<void(Index, Index)>&);
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);
 template NeighbourList brute_force_neighbours<3>(VecView<3, const double>, Index, double);
 template class ParticleOrder<2>;

@@ -5,6 +5,7 @@
 #include "ulsph/thread_pool.hpp"
 
 #include <array>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -104,6 +105,14 @@ void drop_rows(NeighbourList& nl, const std::vector<IndexRange>& rows);
 /// Fills nl.reverse: the lists are symmetric and sorted, so each reverse pair is found by a
 /// binary search in the neighbour's list.
 void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool);
+
+/// build_neighbours's relation without its lists: for every i in [0, n) with want(i), in
+/// ascending i, visit(i, j) for each j != i with |x_j - x_i| < radius (the same arithmetic, so
+/// the same pairs), j in no particular order. Serial; its memory is a cell per point (a
+/// distributed body's set-up finds its ghosts and halo with it: the lists would be its peak).
+template <int D>
+void visit_neighbours(VecView<D, const double> x, Index n, double radius, const std::function<bool(Index)>& want,
+                      const std::function<void(Index, Index)>& visit);
 
 /// Brute-force O(n^2) reference of build_neighbours, for tests.
 template <int D>
