@@ -59,6 +59,24 @@ NeighbourList compare(const std::vector<Vec<D>>& p, double radius, int threads) 
         else
             REQUIRE(std::equal(v.begin(), v.end(), ref.indices.begin() + ref.begin(i), ref.indices.begin() + ref.end(i)));
     }
+    // With marked points (every 5th): a point it skips has no marked neighbour, the others have
+    // their whole lists.
+    std::vector<char> marked(static_cast<std::size_t>(n));
+    for (Index i = 0; i < n; ++i) marked[static_cast<std::size_t>(i)] = i % 5 == 0;
+    for (auto& v : seen) v.clear();
+    visit_neighbours<D>(
+        s.vec(Field::Position), n, radius, [](Index) { return true; },
+        [&](Index i, Index j) { seen[static_cast<std::size_t>(i)].push_back(static_cast<NeighbourIndex>(j)); },
+        marked.data());
+    for (Index i = 0; i < n; ++i) {
+        auto& v = seen[static_cast<std::size_t>(i)];
+        std::sort(v.begin(), v.end());
+        const auto b = ref.indices.begin() + ref.begin(i), e = ref.indices.begin() + ref.end(i);
+        if (v.empty())
+            REQUIRE(std::none_of(b, e, [&](NeighbourIndex j) { return marked[j] != 0; }));
+        else
+            REQUIRE(std::equal(v.begin(), v.end(), b, e));
+    }
     // Symmetric: j in N(i) iff i in N(j).
     for (Index i = 0; i < n; ++i)
         for (Index q = fast.begin(i); q < fast.end(i); ++q) {

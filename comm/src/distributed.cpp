@@ -113,7 +113,8 @@ struct DistributedSolver<D>::Impl {
 
     detail::PartContext<D> context(const Communicator& comm, const Settings& s, bool updated) {
         const double r = s.support_radius();
-        return {comm, *order, r, updated ? (1.0 + DistributedSolver<D>::ghost_skin) * r : r, &tag};
+        return {comm, *order, r, updated ? (1.0 + DistributedSolver<D>::ghost_skin) * r : r, &tag,
+                s.pair_loops != PairLoops::Stencil};
     }
 };
 

@@ -195,7 +195,11 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
     // reach, visited from the own particles without storing their lists (which would be the
     // set-up's peak): each own particle's load, the ghosts to keep, and the ranks each own
     // particle goes to (those owning one of its neighbours, by the same relations, which its
-    // peers find too).
+    // peers find too). Without pair loads only the own particles near another rank's are
+    // visited (the others have no ghost neighbour and go nowhere).
+    std::vector<char> foreign;
+    if (!c.pair_loads && !(c.reach > c.radius))
+        for (char m : mine) foreign.push_back(m ? 0 : 1);
     std::vector<char> keep(mine);
     std::vector<std::int64_t> pairs(static_cast<std::size_t>(n), 0);
     std::vector<std::pair<Index, int>> sends;  // (own particle, rank), ascending
@@ -220,7 +224,8 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
                     if (count) ++pairs[static_cast<std::size_t>(i)];
                     keep[static_cast<std::size_t>(j)] = 1;
                     if (const int q = all.owner[static_cast<std::size_t>(j)]; q != me) to.push_back(q);
-                });
+                },
+                count && !foreign.empty() ? foreign.data() : nullptr);
             flush();
             at = -1;
         };
@@ -231,7 +236,9 @@ Part<D> make_part(const PartContext<D>& c, Particles<D> own, Particles<D> cand, 
     }
     std::vector<std::int64_t> loads;
     for (Index i = 0; i < n; ++i)
-        if (mine[static_cast<std::size_t>(i)]) loads.push_back(pairs[static_cast<std::size_t>(i)] + static_cast<std::int64_t>(particle_cost));
+        if (mine[static_cast<std::size_t>(i)])
+            loads.push_back(c.pair_loads ? pairs[static_cast<std::size_t>(i)] + static_cast<std::int64_t>(particle_cost)
+                                         : std::max<std::int64_t>(1, static_cast<std::int64_t>(particle_cost)));
     pairs = {};
     // The halo plan, in the kept particles' numbering.
     std::vector<Index> local(static_cast<std::size_t>(n), -1);

@@ -50,6 +50,10 @@ struct PartContext {
     double radius;                  ///< the support radius: neighbours in X (every formulation's initial ones)
     double reach;                   ///< the ghosts' reach in x from the own particles (>= radius: the updated family's skin)
     int* tag;                       ///< the next message tag (collective calls take the same ones)
+    /// A particle's load counts its pairs (the neighbour-list loops), or not (the lattice
+    /// stencil's, the same for every particle: the set-up then visits only the particles near
+    /// another rank's).
+    bool pair_loads = true;
 };
 
 /// Collective: every particle k of `own` sent to the rank owners[k] (this rank keeps its own);

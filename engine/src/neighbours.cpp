@@ -792,7 +792,7 @@ NeighbourList brute_force_neighbours(VecView<D, const double> x, Index n, double
 
 template <int D>
 void visit_neighbours(VecView<D, const double> x, Index n, double radius, const std::function<bool(Index)>& want,
-                      const std::function<void(Index, Index)>& visit) {
+                      const std::function<void(Index, Index)>& visit, const char* marked) {
     if (!(radius > 0.0) || !std::isfinite(radius))
         throw std::invalid_argument("neighbour search: the support radius must be positive and finite");
     if (n == 0) return;
@@ -829,23 +829,26 @@ void visit_neighbours(VecView<D, const double> x, Index n, double radius, const 
         std::vector<Index> fill(start.begin(), start.end() - 1);
         for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of(i))]++)] = i;
     }
+    std::vector<char> cell_marked;
+    if (marked) {
+        cell_marked.assign(static_cast<std::size_t>(cells), 0);
+        for (Index i = 0; i < n; ++i)
+            if (marked[i]) cell_marked[static_cast<std::size_t>(cell_of(i))] = 1;
+    }
     const double r2 = radius * radius;
-    for (Index i = 0; i < n; ++i) {
-        if (!want(i)) continue;
-        std::array<Index, D> q, q0, q1;
+    // The cells of i's and those adjacent to it, in order: body(c) for each, until it returns false.
+    const auto around = [&](Index i, auto&& body) {
+        std::array<Index, D> q0, q1;
         for (int a = 0; a < D; ++a) {
-            q[a] = coord(i, a);
-            q0[a] = std::max<Index>(0, q[a] - 1);
-            q1[a] = std::min<Index>(dims[a] - 1, q[a] + 1);
+            const Index q = coord(i, a);
+            q0[a] = std::max<Index>(0, q - 1);
+            q1[a] = std::min<Index>(dims[a] - 1, q + 1);
         }
         std::array<Index, D> k = q0;
         for (;;) {
             Index c = 0;
             for (int a = D - 1; a >= 0; --a) c = c * dims[a] + k[a];
-            for (Index s = start[static_cast<std::size_t>(c)]; s < start[static_cast<std::size_t>(c) + 1]; ++s) {
-                const Index j = order[static_cast<std::size_t>(s)];
-                if (j != i && dist2<D>(x, i, j) < r2) visit(i, j);
-            }
+            if (!body(c)) return;
             int a = 0;
             for (; a < D; ++a) {
                 if (k[a] < q1[a]) {
@@ -854,8 +857,23 @@ void visit_neighbours(VecView<D, const double> x, Index n, double radius, const 
                 }
                 k[a] = q0[a];
             }
-            if (a == D) break;
+            if (a == D) return;
         }
+    };
+    for (Index i = 0; i < n; ++i) {
+        if (!want(i)) continue;
+        if (marked) {
+            bool near = false;
+            around(i, [&](Index c) { return !(near = cell_marked[static_cast<std::size_t>(c)] != 0); });
+            if (!near) continue;
+        }
+        around(i, [&](Index c) {
+            for (Index s = start[static_cast<std::size_t>(c)]; s < start[static_cast<std::size_t>(c) + 1]; ++s) {
+                const Index j = order[static_cast<std::size_t>(s)];
+                if (j != i && dist2<D>(x, i, j) < r2) visit(i, j);
+            }
+            return true;
+        });
     }
 }
 
@@ -1000,9 +1018,9 @@ template void filter_neighbours<3>(VecView<3, const double>, const NeighbourList
 template class NeighbourBuilder<2>;
 template class NeighbourBuilder<3>;
 template void visit_neighbours<2>(VecView<2, const double>, Index, double, const std::function<bool(Index)>&,
-                                  const std::function<void(Index, Index)>&);
+                                  const std::function<void(Index, Index)>&, const char*);
 template void visit_neighbours<3>(VecView<3, const double>, Index, double, const std::function<bool(Index)>&,
-                                  const std::function<void(Index, Index)>&);
+                                  const std::function<void(Index, Index)>&, const char*);
 template NeighbourList brute_force_neighbours<2>(VecView<2, const double>, Index, double);
 template NeighbourList brute_force_neighbours<3>(VecView<3, const double>, Index, double);
 template class ParticleOrder<2>;

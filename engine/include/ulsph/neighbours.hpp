@@ -110,9 +110,11 @@ void build_reverse_pairs(NeighbourList& nl, ThreadPool& pool);
 /// ascending i, visit(i, j) for each j != i with |x_j - x_i| < radius (the same arithmetic, so
 /// the same pairs), j in no particular order. Serial; its memory is a cell per point (a
 /// distributed body's set-up finds its ghosts and halo with it: the lists would be its peak).
+/// With `marked` (a flag per point), a wanted point is visited only if a marked point lies in
+/// its cell or an adjacent one: a point it skips has no marked neighbour.
 template <int D>
 void visit_neighbours(VecView<D, const double> x, Index n, double radius, const std::function<bool(Index)>& want,
-                      const std::function<void(Index, Index)>& visit);
+                      const std::function<void(Index, Index)>& visit, const char* marked = nullptr);
 
 /// Brute-force O(n^2) reference of build_neighbours, for tests.
 template <int D>
