@@ -29,7 +29,8 @@ enum class Receive {
 };
 
 /// Collective over the ranks that take part (with Receive::Any, every rank of the communicator:
-/// one reduction of a count per rank tells each how many messages it gets). Sends every message
+/// synchronous sends and a nonblocking barrier tell each when all its messages have come, with no
+/// count per rank reduced, so a rank's cost grows with its own messages and log P). Sends every message
 /// of `out` and fills `in`; returns when all have arrived. A message to this rank itself is not
 /// allowed. `tag` separates exchanges that may overlap.
 void exchange(const Communicator& comm, std::span<const Outgoing> out, std::vector<Incoming>& in, Receive how, int tag);
