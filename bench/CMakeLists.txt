@@ -29,6 +29,8 @@ target_include_directories(bench_kernels PRIVATE ${PROJECT_SOURCE_DIR}/kernels/r
 add_executable(bench_stencil bench_stencil.cpp)
 target_link_libraries(bench_stencil PRIVATE ulsph::engine benchmark::benchmark ulsph_warnings)
 target_compile_options(bench_stencil PRIVATE -O3 ${ULSPH_ISA_FLAGS})
+# The hourglass force's scalar twin (kernels/reference, test-only headers) beside its SIMD kernel.
+target_include_directories(bench_stencil PRIVATE ${PROJECT_SOURCE_DIR}/kernels/reference)
 
 # The thread pool's cost per loop (empty bodies), 1 and 2 threads.
 add_executable(bench_pool bench_pool.cpp)

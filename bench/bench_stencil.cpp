@@ -6,9 +6,12 @@
 // as the stages hand them ("threads" = pool size). Items are particles. Counters per particle: the
 // streamed bytes (the grid's cells once each, the particle arrays read and written: each grid value
 // is reused by the taps from cache), the flops, and their rates bytes_per_second and flops, to set
-// against bench_roofline's triad and FMA peak; taps and nonzero components of c_o.
+// against bench_roofline's triad and FMA peak; taps and nonzero components of c_o. The hourglass
+// force (formulation.hourglass) twice: the SIMD kernel and its scalar twin of kernels/reference
+// (pair by pair from the definition), per particle.
 #include "ulsph/kernels/stabilized_stencil.hpp"
 #include "ulsph/kernels/stencil.hpp"
+#include "ulsph/kernels/stencil_reference.hpp"
 #include "ulsph/lattice.hpp"
 #include "ulsph/thread_pool.hpp"
 #include "ulsph/types.hpp"
@@ -37,7 +40,10 @@ struct Cube {
     // The stabilized operator without updates: the Hessian correction's Ah, l, Hself; f0 and its
     // grid; the grids of P, l, Lambda' and Gamma.
     std::vector<AlignedBuffer> Ah, l, self, f0, f0grid, Pgrid, elgrid, lamgrid, gamgrid;
-    AlignedBuffer V;
+    // The hourglass force: the grids of x and F, the occupancy, c_o per tap.
+    std::vector<AlignedBuffer> xgrid, Fgrid;
+    AlignedBuffer V, occupied;
+    std::vector<double> hc;
     double cells_per_particle = 0.0;
 };
 
@@ -46,6 +52,7 @@ using bench::out;
 using bench::pool;
 
 constexpr double eta = 1.5;  // the stabilized cases' (h = 0.1 dx (1, 1, 1))
+constexpr double hourglass_modulus = 3.0 * 1e6;  // alpha mu of the hourglass cases
 
 Cube& cube() {
     static const std::unique_ptr<Cube> c = [] {
@@ -102,6 +109,15 @@ Cube& cube() {
         k::stabilized_stencil_stress_factor<D>(st, in<D * D>(t.Pgrid), in<D>(t.elgrid), in<D>(t.beta), in<D * D>(t.L),
                                                in<D * D>(t.Ah), t.V.data(), eta, {0, t.n}, out<D * D>(t.lamgrid),
                                                out<D * D>(t.gamgrid), {}, {});
+        t.xgrid = field(D, st.cells);
+        t.Fgrid = field(D * D, st.cells);
+        t.occupied.resize(st.cells);
+        k::stencil_pack<D>(st, in<D>(t.x).data(), nullptr, D, {0, t.n}, out<D>(t.xgrid).data());
+        k::stencil_pack<D>(st, in<D * D>(t.F).data(), nullptr, D * D, {0, t.n}, out<D * D>(t.Fgrid).data());
+        k::stencil_occupancy<D>(st, t.stencil.particle_of_cell(), t.occupied.data());
+        const k::Kernel<D> kernel(s.kernel, s.smoothing_length());
+        for (std::int64_t q = 0; q < st.taps(); ++q)
+            t.hc.push_back(hourglass_modulus * st.volume * st.volume * kernel.value(st.r[q]) / (st.r[q] * st.r[q]));
         return p;
     }();
     return *c;
@@ -212,6 +228,38 @@ void BM_StabilizedStencilForce(benchmark::State& bs) {
     });
 }
 
+// The hourglass force (kernels/stencil.hpp): per neighbour (both halves) x_j and F_j from their
+// grids and the occupancy, D + D*D + 1 loads, and about 3 D + 2 D nonzero + 12 flops (the
+// difference, |x_ij|^2, 1/2 F_j X_ij, gamma . x_ij, the inverse and its two Newton steps, the
+// sum); f read and written.
+double hourglass_flops() {
+    const double pairs = 2.0 * taps(), nz = 2.0 * nonzero();
+    return pairs * (3.0 * D + 12.0) + 2.0 * D * nz;
+}
+void BM_StencilHourglassForce(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    const double bytes = 8.0 * ((D + D * D + 1) * t.cells_per_particle + 2 * D);
+    run(bs, bytes, hourglass_flops(), [&](Index b, Index e) {
+        k::stencil_hourglass_force<D>(st, t.occupied.data(), t.hc.data(), in<D>(t.xgrid), in<D * D>(t.Fgrid), {b, e},
+                                      out<D>(t.f), {});
+    });
+}
+void BM_StencilHourglassForceScalar(benchmark::State& bs) {
+    Cube& t = cube();
+    const k::Stencil<D> st = t.stencil.view();
+    const k::Kernel<D> kernel(k::KernelKind::CubicSpline, 1.3);  // the cube's (h = 1.3 dx, dx = 1)
+    const double bytes = 8.0 * ((D + D * D) * t.cells_per_particle + 2 * D);
+    run(bs, bytes, hourglass_flops(), [&](Index b, Index e) {
+        const auto f = out<D>(t.f);
+        for (Index i = b; i < e; ++i) {
+            const auto v = k::reference::stencil_hourglass_force<D>(st, t.stencil.particle_of_cell(), kernel,
+                                                                    hourglass_modulus, in<D>(t.x), in<D * D>(t.F), i);
+            for (int a = 0; a < D; ++a) f[a][i] += v[a];
+        }
+    });
+}
+
 }  // namespace
 
 #define ULSPH_BENCH(name) BENCHMARK(name)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()
@@ -223,4 +271,6 @@ ULSPH_BENCH(BM_StabilizedStencilIncrement);
 ULSPH_BENCH(BM_StabilizedStencilGradient);
 ULSPH_BENCH(BM_StabilizedStencilStressFactor);
 ULSPH_BENCH(BM_StabilizedStencilForce);
+ULSPH_BENCH(BM_StencilHourglassForce);
+ULSPH_BENCH(BM_StencilHourglassForceScalar);
 BENCHMARK_MAIN();

@@ -255,3 +255,37 @@ TEST_CASE("hourglass force with the stabilized operator without updates: zero on
     CHECK(dL < 1e-14);
     CHECK(solver.hourglass_energy() != 0.0);
 }
+
+TEST_CASE("hourglass force on the lattice stencil: the same bits on 1, 2 and 3 threads over 30 steps (the punch's body)") {
+    const SceneConfig config = load_scene(std::string(ULSPH_SOURCE_DIR "/scenes/punch.toml"),
+                                          {{"formulation.kind", "total"}, {"discretization.spacing", "0.0005"},
+                                           {"formulation.hourglass", "3"}, {"discretization.pair_loops", "stencil"}});
+    const SceneSetup<2> setup = build_scene<2>(config);
+    std::vector<std::vector<double>> x;
+    std::vector<double> energy;
+    for (int threads : {1, 2, 3}) {
+        Solver<2> solver(setup.body, config.settings, threads);
+        REQUIRE(solver.pair_loops() == PairLoops::Stencil);
+        // A checkerboard velocity (the zero-energy pattern the term acts on) on top of rest.
+        auto v = solver.mutable_state().particles.vec(Field::Velocity);
+        const auto X = std::as_const(solver.state().particles).vec(Field::InitialPosition);
+        const double dx = config.settings.spacing;
+        for (Index i = 0; i < solver.size(); ++i) {
+            const Vec<2> p = X.get(i);
+            const double sign = (std::lround(p[0] / dx) + std::lround(p[1] / dx)) % 2 == 0 ? 1.0 : -1.0;
+            v.set(i, Vec<2>(0.3 * sign, -0.2 * sign));
+        }
+        for (int k = 0; k < 30; ++k) solver.step();
+        const auto xs = solver.state().particles.vec(Field::Position);
+        std::vector<double> xi;
+        for (Index k = 0; k < solver.size(); ++k)
+            for (int a = 0; a < 2; ++a) xi.push_back(xs.c[a][solver.internal(k)]);
+        x.push_back(xi);
+        energy.push_back(solver.hourglass_energy());
+    }
+    CHECK(energy[0] > 0.0);
+    for (std::size_t k = 1; k < x.size(); ++k) {
+        CHECK(x[k] == x[0]);
+        CHECK(energy[k] == energy[0]);
+    }
+}

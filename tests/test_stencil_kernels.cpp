@@ -497,6 +497,65 @@ void check_stabilized_force() {
     CHECK(wf < 1e-13);
 }
 
+/// The hourglass force on a deformed lattice with holes and F far from the gradient of x: SIMD
+/// against the pair formulas, added in place to f, its term alone in hg, the same bits over ranges.
+template <int D>
+void check_hourglass() {
+    const Lattice<D> lat(D == 3 ? 9 : 23);
+    const Kernel<D> kernel = Lattice<D>::smoothing();
+    const double modulus = 2.5;
+    Columns x(D, lat.n, 11), F(D * D, lat.n, 12, -0.2, 0.2), f0(D, lat.n, 13);
+    for (std::int64_t i = 0; i < lat.n; ++i) {
+        for (int a = 0; a < D; ++a) {
+            const double X = lat.k[i][a] * dx;
+            x.v[a][i] = X + 0.3 * std::sin(3.0 * X + a) + 0.01 * x.v[a][i];
+        }
+        for (int a = 0; a < D; ++a) F.v[D * a + a][i] += 1.0;
+    }
+    Columns grid(D + D * D, lat.cells, 0, 0.0, 0.0), occupied(1, lat.cells, 0, 0.0, 0.0);
+    auto g = grid.out<D + D * D>();
+    stencil_pack<D>(lat.st, x.in<D>().data(), nullptr, D, {0, lat.n}, g.data());
+    stencil_pack<D>(lat.st, F.in<D * D>().data(), nullptr, D * D, {0, lat.n}, g.data() + D);
+    stencil_occupancy<D>(lat.st, lat.particle_of_cell.data(), occupied.v[0].data());
+    VecIn<D> xg;
+    MatIn<D> Fg;
+    for (int a = 0; a < D; ++a) xg[a] = g[a];
+    for (int k = 0; k < D * D; ++k) Fg[k] = g[D + k];
+    std::vector<double> c;
+    for (std::int64_t t = 0; t < lat.st.taps(); ++t)
+        c.push_back(modulus * lat.st.volume * lat.st.volume * kernel.value(lat.r[t]) / (lat.r[t] * lat.r[t]));
+    std::vector<Columns> f, hg;
+    for (std::int64_t piece : {lat.n, std::int64_t(29), std::int64_t(2), std::int64_t(1)}) {
+        f.push_back(f0);
+        hg.emplace_back(D, lat.n, 0, 0.0, 0.0);
+        auto fo = f.back().out<D>();
+        auto ho = hg.back().out<D>();
+        in_pieces(lat.n, piece, [&](ParticleRange r) {
+            stencil_hourglass_force<D>(lat.st, occupied.v[0].data(), c.data(), xg, Fg, r, fo, ho);
+        });
+    }
+    // Without hg: the same f.
+    Columns fa = f0;
+    stencil_hourglass_force<D>(lat.st, occupied.v[0].data(), c.data(), xg, Fg, {0, lat.n}, fa.out<D>(), VecOut<D>{});
+    double worst = 0.0, largest = 0.0;
+    for (std::int64_t i = 0; i < lat.n; ++i) {
+        const auto R = reference::stencil_hourglass_force<D>(lat.st, lat.particle_of_cell.data(), kernel, modulus,
+                                                             x.in<D>(), F.in<D * D>(), i);
+        largest = std::max(largest, R.norm());
+        for (int a = 0; a < D; ++a) {
+            worst = std::max(worst, std::abs(hg[0].v[a][i] - R[a]) / R.norm());
+            REQUIRE(f[0].v[a][i] == f0.v[a][i] + hg[0].v[a][i]);
+            REQUIRE(fa.v[a][i] == f[0].v[a][i]);
+            for (std::size_t k = 1; k < f.size(); ++k) {
+                REQUIRE(f[k].v[a][i] == f[0].v[a][i]);
+                REQUIRE(hg[k].v[a][i] == hg[0].v[a][i]);
+            }
+        }
+    }
+    CHECK(largest > 0.0);
+    CHECK(worst < 1e-12);
+}
+
 }  // namespace
 
 TEST_CASE("stencil deformation gradient matches the reference, in any ranges (2-D, 3-D, total and updated)") {
@@ -529,4 +588,9 @@ TEST_CASE("stabilized stencil F (both passes) matches the pair formulas, in any 
 TEST_CASE("stabilized stencil Q pass and force match the pair formulas, in any ranges (2-D, 3-D)") {
     check_stabilized_force<2>();
     check_stabilized_force<3>();
+}
+
+TEST_CASE("stencil hourglass force matches the pair formulas, added in place, in any ranges (2-D, 3-D)") {
+    check_hourglass<2>();
+    check_hourglass<3>();
 }

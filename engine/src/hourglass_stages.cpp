@@ -6,6 +6,7 @@
 #include "ulsph/kernels/stencil.hpp"
 #include "ulsph/stages.hpp"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace ulsph {
@@ -42,6 +43,10 @@ void HourglassForce<D>::run(StepContext<D>& ctx) {
                 kernels::hourglass_coefficients<D>(pl, kernel, X, V, modulus, {b, e}, c_.data());
             });
         }
+        if (stencil_) {
+            occupied_.resize(st.cells);
+            kernels::stencil_occupancy<D>(st, s.lattice.particle_of_cell(), occupied_.data());
+        }
         generation_ = s.reference_generation;
         hg_.assign(D * n, 0.0);
         hg_prev_.assign(D * n, 0.0);
@@ -74,8 +79,21 @@ void HourglassForce<D>::run(StepContext<D>& ctx) {
     for (int a = 0; a < D; ++a) hg[a] = hg_.data() + a * n;
     const auto f = s.particles.vec(Field::Force).c;
     if (stencil_) {
+        // x and F of every particle into the stencil's grids, then the force of the own particles.
+        for (auto& g : grid_)
+            if (g.size() != st.cells) g.resize(st.cells);
+        std::array<double*, D + D * D> grid{};
+        for (int k = 0; k < D + D * D; ++k) grid[k] = grid_[k].data();
+        ctx.pool.for_ranges(s.n, [&](Index b, Index e) {
+            kernels::stencil_pack<D>(st, x.data(), nullptr, D, {b, e}, grid.data());
+            kernels::stencil_pack<D>(st, Fg.data(), nullptr, D * D, {b, e}, grid.data() + D);
+        });
+        kernels::VecIn<D> xg;
+        kernels::MatIn<D> Fgg;
+        for (int a = 0; a < D; ++a) xg[a] = grid[a];
+        for (int k = 0; k < D * D; ++k) Fgg[k] = grid[D + k];
         ctx.for_owned([&](Index b, Index e) {
-            kernels::stencil_hourglass_force<D>(st, s.lattice.particle_of_cell(), c_.data(), x, Fg, {b, e}, f, hg);
+            kernels::stencil_hourglass_force<D>(st, occupied_.data(), c_.data(), xg, Fgg, {b, e}, f, hg);
         });
     } else {
         constexpr int S = kernels::hourglass_record::stride<D>;
@@ -87,31 +105,43 @@ void HourglassForce<D>::run(StepContext<D>& ctx) {
     // first evaluation of each step (the time-step bound's evaluations at perturbed positions
     // come after it in the same step, and a restarted Evaluate in a step is the same state).
     if (s.step == step_) return;
-    if (step_ >= 0) {
-        const double work = ctx.reduce_owned(
-            0.0,
-            [&](Index b, Index e) {
-                double w = 0.0;
-                for (Index i = b; i < e; ++i)
-                    for (int a = 0; a < D; ++a) {
-                        const std::size_t k = a * n + static_cast<std::size_t>(i);
-                        w += 0.5 * (hg_prev_[k] + hg_[k]) * (x[a][i] - x_prev_[k]);
-                    }
-                return w;
-            },
-            [](double acc, double w) { return acc + w; });
-        s.hourglass_energy -= work;
-    }
+    // The work by component over each chunk's contiguous values, in four sums by position in the
+    // chunk (the pool's chunks are fixed, so the same bits on any thread count) so that the adds
+    // do not wait on each other; then x^n kept as the next step's x^{n-1} (the owned particles
+    // are all of them: no distributed body).
+    const double work = ctx.reduce_owned(
+        0.0,
+        [&](Index b, Index e) {
+            double w0 = 0.0, w1 = 0.0, w2 = 0.0, w3 = 0.0;
+            for (int a = 0; a < D; ++a) {
+                const double* xa = x[a];
+                const double* h0 = hg_prev_.data() + a * n;
+                const double* h1 = hg_.data() + a * n;
+                double* xp = x_prev_.data() + a * n;
+                const auto term = [&](Index i) { return 0.5 * (h0[i] + h1[i]) * (xa[i] - xp[i]); };
+                Index i = b;
+                for (; i + 4 <= e; i += 4) {
+                    w0 += term(i);
+                    w1 += term(i + 1);
+                    w2 += term(i + 2);
+                    w3 += term(i + 3);
+                }
+                for (; i < e; ++i) w0 += term(i);
+                std::copy(xa + b, xa + e, xp + b);
+            }
+            return (w0 + w1) + (w2 + w3);
+        },
+        [](double acc, double w) { return acc + w; });
+    if (step_ >= 0) s.hourglass_energy -= work;
     hg_prev_.swap(hg_);
-    for (int a = 0; a < D; ++a)
-        for (std::size_t i = 0; i < n; ++i) x_prev_[a * n + i] = x[a][i];
     step_ = s.step;
 }
 
 template <int D>
 std::size_t HourglassForce<D>::bytes() const {
     std::size_t b = sizeof(double) * (c_.size() + hg_.size() + hg_prev_.size() + x_prev_.size()) + record_.bytes() +
-                    gradient_record_.bytes();
+                    gradient_record_.bytes() + occupied_.bytes();
+    for (const auto& g : grid_) b += g.bytes();
     for (const auto& g : plain_F_) b += g.bytes();
     return b;
 }

@@ -217,35 +217,95 @@ void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_o
     });
 }
 
-template <int D>
-void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const double* c,
-                             VecIn<D> x, MatIn<D> F, ParticleRange r, VecOut<D> f, VecOut<D> hg) {
-    for_run_parts(st.runs, st.run_count, r, [&](const StencilRun& run, std::int64_t b, std::int64_t end) {
-        for (std::int64_t i = b; i < end; ++i) {
-            double acc[D] = {};
-            for_neighbours<D>(st, particle_of_cell, run.cell + (i - run.particle), [&](std::int32_t j, double sign, std::int64_t t) {
-                // X_j - X_i = -sign dX_o; (gamma . x_ij) with gamma = 1/2 (F_i + F_j) X_ij - x_ij.
-                double dX[D], dx[D], r2 = 0.0;
-                for (int a = 0; a < D; ++a) {
-                    dX[a] = -sign * st.dX[a][t];
-                    dx[a] = x[a][j] - x[a][i];
-                    r2 += dx[a] * dx[a];
-                }
-                double g = 0.0;
-                for (int a = 0; a < D; ++a) {
-                    double FX = 0.0;
-                    for (int q = 0; q < D; ++q) FX += (F[D * a + q][i] + F[D * a + q][j]) * dX[q];
-                    g += (0.5 * FX - dx[a]) * dx[a];
-                }
-                const double s = r2 > 0.0 ? c[t] * g / r2 : 0.0;
-                for (int a = 0; a < D; ++a) acc[a] -= s * dx[a];
-            });
-            for (int a = 0; a < D; ++a) {
-                f[a][i] += acc[a];
-                if (hg[0]) hg[a][i] = acc[a];
-            }
+namespace {
+
+/// 1/r2 without a division (its throughput bounds the loop): the hardware's estimate where there is
+/// one (AVX-512's 14 bits; elsewhere xsimd divides) refined by two Newton steps, e = 1 - r2 y,
+/// y += y e, to the last bit or two of the quotient.
+inline B inverse(const B& r2) {
+    B y = xsimd::reciprocal(r2);
+    for (int k = 0; k < 2; ++k) y = xsimd::fma(y, xsimd::fnma(r2, y, B(1.0)), y);
+    return y;
+}
+
+/// acc[a] -= s_ij x_ij[a] over the lattice neighbours j = i + o and i - o of the taps of class
+/// Mask (tap order, then the two sides), s_ij = c_o occ_j (gamma_ij . x_ij) / |x_ij|^2 and
+/// gamma_ij = 1/2 F_i X_ij + 1/2 F_j X_ij - x_ij, X_ij = X_j - X_i = o dx = -dX_o on the side
+/// i + o (1/2 F_i X_ij once per tap, its sign flipped for the other side).
+template <int D, unsigned Mask>
+inline void hourglass_class(const Stencil<D>& st, const double* c, const double* occ, VecIn<D> xg, MatIn<D> Fg,
+                            std::int64_t g, const B (&xin)[D], const B (&Fin)[D * D], B (&accio)[D]) {
+    // Local copies: the grids' loads could alias arrays the caller holds, which would keep them in
+    // memory; the two sides add into sums of their own (two chains of FMAs instead of one).
+    B xi[D], Fi[D * D], acc[2][D];
+    for (int a = 0; a < D; ++a) xi[a] = xin[a], acc[0][a] = accio[a], acc[1][a] = B(0.0);
+    for (int k = 0; k < D * D; ++k) Fi[k] = Fin[k];
+    for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
+        // 1/2 X_ij on the side i + o (exact halving), its zero components skipped.
+        double hX[D];
+        for (int q = 0; q < D; ++q) hX[q] = -0.5 * st.dX[q][t];
+        B FiX[D];
+        for (int a = 0; a < D; ++a) {
+            FiX[a] = B(0.0);
+            for (int q = 0; q < D; ++q)
+                if ((Mask >> q) & 1u) FiX[a] = xsimd::fma(Fi[D * a + q], B(hX[q]), FiX[a]);
         }
-    });
+        const B ct(c[t]);
+        for (int side = 0; side < 2; ++side) {
+            const std::int64_t j = g + (side == 0 ? st.delta[t] : -st.delta[t]);
+            const double sign = side == 0 ? 1.0 : -1.0;
+            B dx[D];
+            B r2(0.0);
+            for (int a = 0; a < D; ++a) {
+                dx[a] = at(xg[a], j) - xi[a];
+                r2 = xsimd::fma(dx[a], dx[a], r2);
+            }
+            B gx(0.0);
+            for (int a = 0; a < D; ++a) {
+                B FX = side == 0 ? FiX[a] : -FiX[a];
+                for (int q = 0; q < D; ++q)
+                    if ((Mask >> q) & 1u) FX = xsimd::fma(at(Fg[D * a + q], j), B(sign * hX[q]), FX);
+                gx = xsimd::fma(FX - dx[a], dx[a], gx);
+            }
+            const B s = xsimd::select(r2 > B(0.0), (ct * at(occ, j)) * gx * inverse(r2), B(0.0));
+            for (int a = 0; a < D; ++a) acc[side][a] = xsimd::fnma(s, dx[a], acc[side][a]);
+        }
+    }
+    for (int a = 0; a < D; ++a) accio[a] = acc[0][a] + acc[1][a];
+}
+
+}  // namespace
+
+template <int D>
+void stencil_hourglass_force(const Stencil<D>& st, const double* occupied, const double* c, VecIn<D> xg, MatIn<D> Fg,
+                             ParticleRange r, VecOut<D> f, VecOut<D> hg) {
+    std::array<const double*, D> src{};
+    std::array<double*, D> dst{};
+    for (int a = 0; a < D; ++a) src[a] = f[a], dst[a] = f[a];
+    const bool alone = hg[0] != nullptr;
+    std::array<double*, D> hdst{};
+    for (int a = 0; a < D; ++a) hdst[a] = hg[a];
+    // f is updated in place: no register overlaps another (for_blocks without overlap).
+    for_registers<D>(
+        st, r, src,
+        [&](std::int64_t p, std::int64_t g, const Lanes<D>& in, std::int64_t count, bool whole, B (&)[D][D]) {
+            B xi[D], Fi[D * D], acc[D];
+            for (int a = 0; a < D; ++a) xi[a] = at(xg[a], g), acc[a] = B(0.0);
+            for (int k = 0; k < D * D; ++k) Fi[k] = at(Fg[k], g);
+            for_each_class<D>([&](auto mask) {
+                hourglass_class<D, decltype(mask)::value>(st, c, occupied, xg, Fg, g, xi, Fi, acc);
+            });
+            B out[D];
+            for (int a = 0; a < D; ++a) out[a] = B::load_unaligned(in.in[a]) + acc[a];
+            store<D>(dst, p, count, whole, out);
+            if (alone) store<D>(hdst, p, count, whole, acc);
+        },
+        false);
+}
+
+template <int D>
+void stencil_occupancy(const Stencil<D>& st, const std::int32_t* particle_of_cell, double* occupied) {
+    for (std::int64_t g = 0; g < st.cells; ++g) occupied[g] = particle_of_cell[g] >= 0 ? 1.0 : 0.0;
 }
 
 #define ULSPH_INSTANTIATE(D)                                                                                          \
@@ -259,8 +319,9 @@ void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_
                                         ParticleRange, const CorrectionOutputs<D>&, std::int32_t*);                  \
     template void stencil_mode_indicator<D>(const Stencil<D>&, const std::int32_t*, const Kernel<D>&, VecIn<D>,      \
                                             MatIn<D>, ParticleRange, double*); \
-    template void stencil_hourglass_force<D>(const Stencil<D>&, const std::int32_t*, const double*, VecIn<D>,       \
-                                             MatIn<D>, ParticleRange, VecOut<D>, VecOut<D>);
+    template void stencil_hourglass_force<D>(const Stencil<D>&, const double*, const double*, VecIn<D>, MatIn<D>,   \
+                                             ParticleRange, VecOut<D>, VecOut<D>);                                  \
+    template void stencil_occupancy<D>(const Stencil<D>&, const std::int32_t*, double*);
 ULSPH_INSTANTIATE(2)
 ULSPH_INSTANTIATE(3)
 #undef ULSPH_INSTANTIATE

@@ -183,6 +183,8 @@ private:
     std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
     std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
     AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
+    std::array<AlignedBuffer, D + D * D> grid_;   ///< x, then F by component on a lattice body's grid
+    AlignedBuffer occupied_;                      ///< 1 in the grid's cells that hold a particle
     std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
 };
 

@@ -100,11 +100,18 @@ void stencil_mode_indicator(const Stencil<D>& st, const std::int32_t* particle_o
 
 /// The hourglass force of hourglass.hpp over the lattice's neighbours, added to f (and written alone
 /// to hg when hg[0] is given) for the particles of r: f_i = -sum_j c_o (gamma_ij . e_ij) e_ij with
-/// X_j - X_i = o dx and c_o = alpha mu V^2 W(|o| dx) / (|o| dx)^2 per tap (`c`); x and F are
-/// the particles' own arrays (no grid). Neighbours in tap order, both halves, as the mode indicator.
+/// X_j - X_i = o dx and c_o = alpha mu V^2 W(|o| dx) / (|o| dx)^2 per tap (`c`), from the grids of
+/// the positions `xg` and of F `Fg` (stencil_pack) and `occupied` (stencil_occupancy: an empty
+/// cell's pair is zero). Neighbours by tap class, in tap order, each tap's two sides (i + o, i - o)
+/// in sums of their own. f is read and written in place.
 template <int D>
-void stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const double* c,
-                             VecIn<D> x, MatIn<D> F, ParticleRange r, VecOut<D> f, VecOut<D> hg);
+void stencil_hourglass_force(const Stencil<D>& st, const double* occupied, const double* c, VecIn<D> xg, MatIn<D> Fg,
+                             ParticleRange r, VecOut<D> f, VecOut<D> hg);
+
+/// `occupied` for stencil_hourglass_force: 1 where particle_of_cell holds a particle, 0 elsewhere,
+/// over the grid's st.cells cells.
+template <int D>
+void stencil_occupancy(const Stencil<D>& st, const std::int32_t* particle_of_cell, double* occupied);
 
 /// Useful flops per particle of the stencil loops with `taps` half-stencil taps and `nonzero`
 /// nonzero components of c over them (bench_kernels' counters).

@@ -78,6 +78,25 @@ void stencil_moments(const Stencil<D>& st, const std::int32_t* particle_of_cell,
     });
 }
 
+/// The hourglass force of stencil_hourglass_force from its definition (hourglass.hpp) over the
+/// lattice's neighbours: f_i = -sum_j c_ij (gamma_ij . e_ij) e_ij, gamma_ij = 1/2 (F_i + F_j) X_ij -
+/// x_ij, e_ij = x_ij / |x_ij|, c_ij = modulus V^2 W(|X_ij|) / |X_ij|^2 (X_ij = X_j - X_i = -dX_ij).
+template <int D>
+V<D> stencil_hourglass_force(const Stencil<D>& st, const std::int32_t* particle_of_cell, const Kernel<D>& kernel,
+                             double modulus, VecIn<D> x, MatIn<D> F, std::int64_t i) {
+    V<D> f = V<D>::Zero();
+    for_lattice_neighbours<D>(st, particle_of_cell, i, [&](std::int64_t j, const V<D>& dX, double) {
+        const V<D> Xij = -dX;
+        const V<D> xij = get<D>(x, j) - get<D>(x, i);
+        const double r0 = Xij.norm();
+        const V<D> gamma = 0.5 * (get<D>(F, i) + get<D>(F, j)) * Xij - xij;
+        const V<D> e = xij / xij.norm();
+        const double c = modulus * st.volume * st.volume * kernel.value(r0) / (r0 * r0);
+        f -= c * gamma.dot(e) * e;
+    });
+    return f;
+}
+
 /// The stabilized stencil kernels (stabilized_stencil.hpp) from the pair formulas of
 /// stabilized_reference.hpp over the lattice's neighbours: `in` as there (x the positions, Xr
 /// unused: dX_ij comes from the offset; V^r_j = st.volume).
