@@ -230,45 +230,48 @@ inline B inverse(const B& r2) {
 
 /// acc[a] -= s_ij x_ij[a] over the lattice neighbours j = i + o and i - o of the taps of class
 /// Mask (tap order, then the two sides), s_ij = c_o occ_j (gamma_ij . x_ij) / |x_ij|^2 and
-/// gamma_ij = 1/2 F_i X_ij + 1/2 F_j X_ij - x_ij, X_ij = X_j - X_i = o dx = -dX_o on the side
-/// i + o (1/2 F_i X_ij once per tap, its sign flipped for the other side).
+/// gamma_ij = 1/2 (F_i + F_j) X_ij - x_ij, X_ij = X_j - X_i = o dx = -dX_o on the side i + o. With
+/// T = 1/2 F_i dXo + 1/2 F_j dXo, dXo = o dx (1/2 F_i dXo once per tap), gamma = T - x_ij on the
+/// side i + o and -(T + x_ij) on the side i - o, whose sign goes into the last FMA instead. The
+/// first term of each sum is a product (an FMA onto zero would cost the same and add nothing).
 template <int D, unsigned Mask>
 inline void hourglass_class(const Stencil<D>& st, const double* c, const double* occ, VecIn<D> xg, MatIn<D> Fg,
                             std::int64_t g, const B (&xin)[D], const B (&Fin)[D * D], B (&accio)[D]) {
     // Local copies: the grids' loads could alias arrays the caller holds, which would keep them in
     // memory; the two sides add into sums of their own (two chains of FMAs instead of one).
+    constexpr int first = Mask & 1u ? 0 : (Mask & 2u ? 1 : 2);  // the class's first nonzero component
     B xi[D], Fi[D * D], acc[2][D];
     for (int a = 0; a < D; ++a) xi[a] = xin[a], acc[0][a] = accio[a], acc[1][a] = B(0.0);
     for (int k = 0; k < D * D; ++k) Fi[k] = Fin[k];
     for (std::int64_t t = st.class_begin[Mask]; t < st.class_begin[Mask + 1]; ++t) {
-        // 1/2 X_ij on the side i + o (exact halving), its zero components skipped.
+        // 1/2 o dx (exact halving), its zero components skipped.
         double hX[D];
         for (int q = 0; q < D; ++q) hX[q] = -0.5 * st.dX[q][t];
         B FiX[D];
         for (int a = 0; a < D; ++a) {
-            FiX[a] = B(0.0);
-            for (int q = 0; q < D; ++q)
+            FiX[a] = Fi[D * a + first] * B(hX[first]);
+            for (int q = first + 1; q < D; ++q)
                 if ((Mask >> q) & 1u) FiX[a] = xsimd::fma(Fi[D * a + q], B(hX[q]), FiX[a]);
         }
         const B ct(c[t]);
         for (int side = 0; side < 2; ++side) {
             const std::int64_t j = g + (side == 0 ? st.delta[t] : -st.delta[t]);
-            const double sign = side == 0 ? 1.0 : -1.0;
             B dx[D];
-            B r2(0.0);
+            for (int a = 0; a < D; ++a) dx[a] = at(xg[a], j) - xi[a];
+            B r2 = dx[0] * dx[0];
+            for (int a = 1; a < D; ++a) r2 = xsimd::fma(dx[a], dx[a], r2);
+            B gx;
             for (int a = 0; a < D; ++a) {
-                dx[a] = at(xg[a], j) - xi[a];
-                r2 = xsimd::fma(dx[a], dx[a], r2);
-            }
-            B gx(0.0);
-            for (int a = 0; a < D; ++a) {
-                B FX = side == 0 ? FiX[a] : -FiX[a];
+                B T = FiX[a];
                 for (int q = 0; q < D; ++q)
-                    if ((Mask >> q) & 1u) FX = xsimd::fma(at(Fg[D * a + q], j), B(sign * hX[q]), FX);
-                gx = xsimd::fma(FX - dx[a], dx[a], gx);
+                    if ((Mask >> q) & 1u) T = xsimd::fma(at(Fg[D * a + q], j), B(hX[q]), T);
+                const B e = side == 0 ? T - dx[a] : T + dx[a];
+                gx = a == 0 ? e * dx[a] : xsimd::fma(e, dx[a], gx);
             }
+            // side 0: acc -= s dx with s = c occ gx / r2; side 1: gamma . x = -gx, so acc += ...
             const B s = xsimd::select(r2 > B(0.0), (ct * at(occ, j)) * gx * inverse(r2), B(0.0));
-            for (int a = 0; a < D; ++a) acc[side][a] = xsimd::fnma(s, dx[a], acc[side][a]);
+            for (int a = 0; a < D; ++a)
+                acc[side][a] = side == 0 ? xsimd::fnma(s, dx[a], acc[side][a]) : xsimd::fma(s, dx[a], acc[side][a]);
         }
     }
     for (int a = 0; a < D; ++a) accio[a] = acc[0][a] + acc[1][a];
