@@ -2,9 +2,10 @@
 // scalar references (kernels/reference/.../stencil_reference.hpp) on a lattice with holes and short
 // runs, in 2-D and 3-D, from plain arrays: deformation gradient (total and updated), internal force,
 // the kernel correction (and the Hessian's, against the CSR reference on the lattice's lists), the
-// stabilized passes; and their bits independent of how the particles are split into ranges (a run
-// cut into pieces shorter than a register goes through the copy path). The grid and
-// the taps are built here independently of the engine's LatticeStencil.
+// stabilized passes, the hourglass force (added in place, its term alone); and their bits
+// independent of how the particles are split into ranges (a run cut into pieces shorter than a
+// register goes through the copy path). The grid and the taps are built here independently of the
+// engine's LatticeStencil.
 #include "ulsph/kernels/correction_reference.hpp"
 #include "ulsph/kernels/stabilized_stencil.hpp"
 #include "ulsph/kernels/stencil.hpp"
