@@ -420,6 +420,16 @@ Energies Solver<D>::energies() const {
 }
 
 template <int D>
+double Solver<D>::hourglass_energy() const {
+    StepContext<D> ctx{const_cast<State<D>&>(state_), *pool_, settings_, distribution_};
+    const std::vector<double>& w = state_.hourglass_work;
+    return -ctx.template sum_owned<1>([&](Index b, Index e, auto& sums) {
+        if (w.empty()) return;
+        for (Index i = b; i < e; ++i) sums[0].add(w[static_cast<std::size_t>(i)]);
+    })[0];
+}
+
+template <int D>
 double Solver<D>::mean_neighbours() const {
     return pair_loops_ == PairLoops::Stencil ? state_.lattice.mean_neighbours() : state_.neighbours.mean_neighbours();
 }
@@ -429,7 +439,8 @@ std::size_t Solver<D>::bytes() const {
     // Fields, pair data, lists and the stages' own buffers (gather records, the stencil's grids).
     return state_.particles.bytes() + state_.pairs.bytes() + state_.neighbours.bytes() + state_.lattice.bytes() +
            (initial_neighbours_ ? initial_neighbours_->bytes() : 0) + state_.original_id.capacity() * sizeof(Index) * 2 +
-           state_.stress_record.bytes() + state_.gradient_record.bytes() + state_.force_record.bytes() + pipeline_.bytes();
+           state_.stress_record.bytes() + state_.gradient_record.bytes() + state_.force_record.bytes() +
+           state_.hourglass_work.capacity() * sizeof(double) + pipeline_.bytes();
 }
 
 template class Solver<2>;

@@ -139,8 +139,9 @@ public:
     /// only with Settings::update_energy (0 otherwise).
     double update_energy() const { return update_energy_; }
     /// The energy the hourglass force (formulation.hourglass) has taken out of the body so far
-    /// (minus its work; State::hourglass_energy). 0 without it.
-    double hourglass_energy() const { return state_.hourglass_energy; }
+    /// (minus its work; State::hourglass_work). 0 without it.
+    /// Collective on a distributed body (an exact sum over every process's own particles).
+    double hourglass_energy() const;
     /// Runs of the whole Evaluate phase so far (steps, reference updates and power iterations),
     /// and runs of its F stage alone (before each update, which reads F with the old reference).
     std::int64_t evaluations() const { return evaluations_; }

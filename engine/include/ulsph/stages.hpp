@@ -162,7 +162,7 @@ private:
 /// internal force, c_ij = alpha mu V_i V_j W(|X_ij|) / |X_ij|^2 (kernels/hourglass.hpp), alpha =
 /// formulation.hourglass. Runs after the force stage of the total Lagrangian form (both its loops)
 /// and of the stabilized operator without updates. Keeps the work the term has done in
-/// State::hourglass_energy (the energy it took out, trapezoidal in time). `stencil`: a lattice body's
+/// State::hourglass_work (its work per particle, trapezoidal in time). `stencil`: a lattice body's
 /// (its offsets, kernels::stencil_hourglass_force) instead of the CSR lists'. `plain_gradient`:
 /// gamma's F is the plain corrected gradient of x (TL's, kernels::deformation_gradient), not the
 /// formulation's F: with the stabilized F the term makes the stabilized operator grow
@@ -192,6 +192,8 @@ private:
     std::uint64_t generation_ = ~std::uint64_t(0);  ///< State::reference_generation c_ was built for
     std::vector<double> hg_, hg_prev_, x_prev_;   ///< this step's and the last step's term, x^{n-1}
     AlignedBuffer record_;                        ///< kernels::hourglass_record, packed every step
+    std::array<AlignedBuffer, D + D * D> grid_;   ///< x, then F by component on a lattice body's grid
+    AlignedBuffer occupied_;                      ///< 1 in the grid's cells that hold a particle
     std::int64_t step_ = -1;                      ///< the step x_prev_ and hg_prev_ are of
 };
 

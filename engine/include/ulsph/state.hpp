@@ -61,9 +61,10 @@ struct State {
     /// The stabilized force's pass-2 gather records (kernels::stabilized_force_record), written by
     /// StabilizedStressFactor (the Q pass), read by StabilizedForce.
     AlignedBuffer force_record;
-    /// The energy the hourglass force (HourglassForce) has taken out of the body so far: minus its
-    /// work, sum over the steps of 1/2 (f^{n-1} + f^n) . (x^n - x^{n-1}). Zero without the term.
-    double hourglass_energy = 0.0;
+    /// The hourglass force's (HourglassForce) work on each own particle so far, sum over the steps
+    /// of 1/2 (f^{n-1} + f^n) . (x^n - x^{n-1}); minus its exact total is the energy the term took
+    /// out (Solver::hourglass_energy). Empty without the term.
+    std::vector<double> hourglass_work;
     /// A process's part of a distributed body (distribution.hpp): its own particles are the ranges
     /// `owned` (ascending, disjoint), the others are ghosts, which the stages read as neighbours but
     /// never compute (exchanges fill them). Empty on one process, which owns every particle.
