@@ -578,20 +578,22 @@ if(ULSPH_HAVE_MPI)
         $<TARGET_FILE:ulsph> ${cyl} ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs)
     set_tests_properties("mpi: ulsph run on 3 ranks prints its estimate per rank, which bounds each rank's peak, and the guard refuses a run over the limit per rank"
       PROPERTIES TIMEOUT 180 LABELS "mpi;no_sanitize" ENVIRONMENT "${ulsph_mpi_env}")
-    add_test(NAME "mpi: ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
-      COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
-        "-DEXPECT_TEXT=cannot run on 2 ranks: the filtered reference"
-        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.reference=filtered|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused"
-        -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-    set_tests_properties("mpi: ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
-      PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
-    add_test(NAME "mpi: ulsph run of the stabilized operator with the hourglass force on 2 ranks is refused before it writes anything"
-      COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2
-        "-DEXPECT_TEXT=cannot run on 2 ranks: formulation.hourglass on the stabilized operator"
-        "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|--set|formulation.kind=stabilized|--set|formulation.update_every=0|--set|formulation.hourglass=1|--out|${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused_hourglass"
-        -DEXPECT_ABSENT=${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/refused_hourglass -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-    set_tests_properties("mpi: ulsph run of the stabilized operator with the hourglass force on 2 ranks is refused before it writes anything"
-      PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+    # A run on 2 ranks refused with exit 2 and `text` before it writes anything (its --out folder absent).
+    function(ulsph_mpi_refused name text folder)
+      string(REPLACE ";" "|" sets "${ARGN}")
+      set(out ${CMAKE_CURRENT_BINARY_DIR}/mpi_runs/${folder})
+      add_test(NAME "mpi: ${name}"
+        COMMAND ${CMAKE_COMMAND} -DPROGRAM=${MPIEXEC_EXECUTABLE} -DEXPECT_CODE=2 "-DEXPECT_TEXT=cannot run on 2 ranks: ${text}"
+          "-DARGS=-n|2|$<TARGET_FILE:ulsph>|run|${cyl}|${sets}|--out|${out}"
+          -DEXPECT_ABSENT=${out} -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+      set_tests_properties("mpi: ${name}" PROPERTIES TIMEOUT 60 LABELS mpi ENVIRONMENT "${ulsph_mpi_env}")
+    endfunction()
+    ulsph_mpi_refused("ulsph run of the filtered reference on 2 ranks is refused before it writes anything"
+      "the filtered reference" refused
+      --set formulation.kind=stabilized --set formulation.reference=filtered)
+    ulsph_mpi_refused("ulsph run of the stabilized operator with the hourglass force on 2 ranks is refused before it writes anything"
+      "formulation.hourglass on the stabilized operator" refused_hourglass
+      --set formulation.kind=stabilized --set formulation.update_every=0 --set formulation.hourglass=1)
   endif()
 else()
   # Skipped with a message (ctest prints it as "Not Run" / skipped, not as a pass).
